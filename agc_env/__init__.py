@@ -1,0 +1,1 @@
+"""agc_env: a 2D town simulator for air-ground collaborative vision-and-language navigation."""

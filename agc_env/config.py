@@ -1,0 +1,228 @@
+"""The environment's configuration: one frozen dataclass with validated values.
+
+Every value has the original protocol's default (DESIGN section 1). ``EnvConfig()`` is the
+default config; ``EnvConfig.from_dict({"uav_camera.rate_hz": 2})`` or
+``config.replace(**{"termination": "either"})`` change it, with dotted keys for the
+nested camera configs. A bad value raises :class:`ConfigError` naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the field."""
+
+
+def _check(cond: bool, name: str, msg: str) -> None:
+    if not cond:
+        raise ConfigError(f"{name}: {msg}")
+
+
+@dataclass(frozen=True)
+class DownwardCameraConfig:
+    """The UAV's downward RGB camera (pinhole, square pixels, principal point at centre).
+
+    ``rate_hz`` is the capture rate in simulated time; between captures the last frame
+    is returned with its capture time. ``rate_hz=0`` or ``enabled=False`` turns the
+    camera off (black frames stamped -1), for methods that never look.
+    """
+
+    width: int = 1280
+    height: int = 960
+    fov_deg: float = 108.0
+    rate_hz: float = 1.0
+    enabled: bool = True
+    noise_std: float = 0.0
+
+    def __post_init__(self):
+        _check(16 <= self.width <= 8192, "width", f"must be in [16, 8192], got {self.width}")
+        _check(16 <= self.height <= 8192, "height", f"must be in [16, 8192], got {self.height}")
+        _check(10.0 <= self.fov_deg <= 170.0, "fov_deg", f"must be in [10, 170], got {self.fov_deg}")
+        _check(self.rate_hz >= 0, "rate_hz", f"must be >= 0, got {self.rate_hz}")
+        _check(self.noise_std >= 0, "noise_std", f"must be >= 0, got {self.noise_std}")
+
+
+@dataclass(frozen=True)
+class ForwardCameraConfig:
+    """The UGV's hood camera: looks along the car's heading, pitch 0."""
+
+    width: int = 960
+    height: int = 540
+    fov_deg: float = 110.0
+    rate_hz: float = 1.0
+    enabled: bool = True
+    noise_std: float = 0.0
+    mount_forward: float = 1.8
+    mount_up: float = 1.3
+
+    def __post_init__(self):
+        _check(16 <= self.width <= 8192, "width", f"must be in [16, 8192], got {self.width}")
+        _check(16 <= self.height <= 8192, "height", f"must be in [16, 8192], got {self.height}")
+        _check(10.0 <= self.fov_deg <= 170.0, "fov_deg", f"must be in [10, 170], got {self.fov_deg}")
+        _check(self.rate_hz >= 0, "rate_hz", f"must be >= 0, got {self.rate_hz}")
+        _check(self.noise_std >= 0, "noise_std", f"must be >= 0, got {self.noise_std}")
+        _check(self.mount_up > 0, "mount_up", f"must be > 0, got {self.mount_up}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Configuration of :class:`agc_env.env.AirGroundEnv`.
+
+    Attributes:
+        dt: physics step and env step, seconds.
+        time_budget: episode limit T_max in seconds (None: the scenario's, 180 s).
+        success_radius: eps in metres (None: the scenario's, 5 m).
+        termination: ``"both"`` (end when both agents have arrived, the original) or
+            ``"either"``.
+        uav_altitude: UAV start height above ground (None: the scenario's, 60 m).
+        uav_max_speed, uav_max_vz: velocity limits (m/s) that scale the UAV's actions.
+        uav_max_accel: horizontal and vertical acceleration limit (m/s^2).
+        uav_max_yaw_rate: rad/s.
+        observe_goal: include the episode's goal coordinate in observations.
+        pose_frame: ``"world"``, or ``"carla_air"`` (UGV in CARLA's frame, UAV in NED
+            relative to its spawn; actions in the same frames).
+        raster_resolution: metres per pixel of the static town raster.
+        reward_progress, reward_arrival, reward_collision: reward weights (per metre of
+            progress, once on first arrival, per collision).
+    """
+
+    dt: float = 0.05
+    time_budget: float | None = None
+    success_radius: float | None = None
+    termination: str = "both"
+    uav_altitude: float | None = None
+    uav_max_speed: float = 5.0
+    uav_max_vz: float = 5.0
+    uav_max_accel: float = 4.0
+    uav_max_yaw_rate: float = math.radians(90.0)
+    observe_goal: bool = True
+    pose_frame: str = "world"
+    raster_resolution: float = 0.1
+    reward_progress: float = 0.1
+    reward_arrival: float = 10.0
+    reward_collision: float = -1.0
+    uav_camera: DownwardCameraConfig = field(default_factory=DownwardCameraConfig)
+    ugv_camera: ForwardCameraConfig = field(default_factory=ForwardCameraConfig)
+
+    def __post_init__(self):
+        _check(0.001 <= self.dt <= 0.5, "dt", f"must be in [0.001, 0.5] s, got {self.dt}")
+        _check(
+            self.time_budget is None or self.time_budget > 0,
+            "time_budget",
+            f"must be > 0, got {self.time_budget}",
+        )
+        _check(
+            self.success_radius is None or self.success_radius > 0,
+            "success_radius",
+            f"must be > 0, got {self.success_radius}",
+        )
+        _check(
+            self.termination in ("both", "either"),
+            "termination",
+            f"must be 'both' or 'either', got {self.termination!r}",
+        )
+        _check(
+            self.uav_altitude is None or 2.0 <= self.uav_altitude <= 500.0,
+            "uav_altitude",
+            f"must be in [2, 500] m, got {self.uav_altitude}",
+        )
+        for name in ("uav_max_speed", "uav_max_vz", "uav_max_accel", "uav_max_yaw_rate"):
+            _check(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        _check(
+            self.pose_frame in ("world", "carla_air"),
+            "pose_frame",
+            f"must be 'world' or 'carla_air', got {self.pose_frame!r}",
+        )
+        _check(
+            0.02 <= self.raster_resolution <= 1.0,
+            "raster_resolution",
+            f"must be in [0.02, 1.0] m/px, got {self.raster_resolution}",
+        )
+
+    def replace(self, **changes: Any) -> EnvConfig:
+        """A copy with ``changes`` applied; keys may be dotted (``"uav_camera.rate_hz"``)."""
+        return apply_changes(self, changes)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> EnvConfig:
+        return apply_changes(cls(), values)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def apply_changes(obj, changes: dict[str, Any]):
+    """Apply ``changes`` (dotted keys, nested dicts allowed) to a frozen dataclass.
+
+    Values are coerced to the field's type where that is unambiguous (``"2"`` -> 2.0 for
+    a float field), so ``--set key=value`` strings work. Unknown keys are a
+    :class:`ConfigError` that lists the valid ones.
+    """
+    nested: dict[str, dict[str, Any]] = {}
+    flat: dict[str, Any] = {}
+    for key, value in changes.items():
+        head, _, rest = key.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        elif isinstance(value, dict) and dataclasses.is_dataclass(getattr(obj, head, None)):
+            nested.setdefault(head, {}).update(value)
+        else:
+            flat[head] = value
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    hints = typing.get_type_hints(type(obj))
+    out: dict[str, Any] = {}
+    for key in list(flat) + list(nested):
+        if key not in fields:
+            raise ConfigError(
+                f"{type(obj).__name__} has no field {key!r}; valid fields: {', '.join(fields)}"
+            )
+    for key, value in flat.items():
+        out[key] = coerce(value, hints[key], key)
+    for key, sub in nested.items():
+        child = getattr(obj, key)
+        if not dataclasses.is_dataclass(child):
+            raise ConfigError(f"{key}: is not a nested config")
+        try:
+            out[key] = apply_changes(child, sub)
+        except ConfigError as e:
+            raise ConfigError(f"{key}.{e}") from None
+    return dataclasses.replace(obj, **out)
+
+
+def coerce(value: Any, hint: Any, name: str) -> Any:
+    """Coerce ``value`` (possibly a string from the command line) to type ``hint``."""
+    args = typing.get_args(hint)
+    optional = type(None) in args
+    base = [a for a in args if a is not type(None)]
+    target = base[0] if (optional and len(base) == 1) else hint
+    if value is None or (optional and isinstance(value, str) and value.lower() in ("none", "null")):
+        if optional:
+            return None
+        raise ConfigError(f"{name}: must not be None")
+    try:
+        if target is bool:
+            if isinstance(value, str):
+                low = value.lower()
+                if low in ("1", "true", "yes", "on"):
+                    return True
+                if low in ("0", "false", "no", "off"):
+                    return False
+                raise ValueError(value)
+            return bool(value)
+        if target is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError(value)
+            return int(value)
+        if target is float:
+            return float(value)
+        if target is str:
+            return str(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: expected {getattr(target, '__name__', target)}, got {value!r}")
+    return value

@@ -1,0 +1,25 @@
+"""Towns: the static world (roads, dressing, road graph) and how to load one."""
+
+from agc_env.town.model import (
+    LANE_TYPES,
+    Building,
+    Landmark,
+    LaneCenterline,
+    Marking,
+    RoadGraph,
+    Town,
+    Tree,
+    Vehicle,
+)
+
+__all__ = [
+    "LANE_TYPES",
+    "Building",
+    "Landmark",
+    "LaneCenterline",
+    "Marking",
+    "RoadGraph",
+    "Town",
+    "Tree",
+    "Vehicle",
+]

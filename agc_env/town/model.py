@@ -1,0 +1,239 @@
+"""The town: everything static that the simulator, the cameras and the metrics share.
+
+World frame: right-handed, metres, x east, y north, z up, yaw counter-clockwise from +x,
+in radians. Polygons are ``(N, 2)`` float64 arrays, counter-clockwise, not closed (the
+first point is not repeated). A ``Town`` is plain data plus a few cached queries; it is
+built by :mod:`agc_env.town.opendrive` (real maps) or :mod:`agc_env.town.procedural`.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+LANE_TYPES = ("driving", "shoulder", "sidewalk", "median")
+"""Surface types a town's lane polygons are grouped by, drawn in this order."""
+
+RGB = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class Building:
+    """A building: footprint polygon (CCW, metres) extruded to ``height`` metres."""
+
+    footprint: np.ndarray
+    height: float
+    roof_color: RGB = (150, 150, 150)
+    wall_color: RGB = (190, 180, 170)
+
+    @functools.cached_property
+    def centroid(self) -> np.ndarray:
+        return self.footprint.mean(axis=0)
+
+
+@dataclass(frozen=True)
+class Tree:
+    """A tree: trunk at (x, y), crown of ``radius`` metres, top at ``height`` metres."""
+
+    x: float
+    y: float
+    radius: float
+    height: float
+    trunk_radius: float = 0.25
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A vehicle box: centre (x, y), heading ``yaw``, size in metres, a colour.
+
+    ``kind`` is ``"car"``, ``"van"`` or ``"truck"``; ``color_name`` is the word an
+    instruction would use ("red", "white", ...). Used for parked dressing, the target
+    truck, distractors and (with a changing pose) the UGV itself when drawn.
+    """
+
+    x: float
+    y: float
+    yaw: float
+    length: float
+    width: float
+    height: float
+    color: RGB
+    color_name: str
+    kind: str = "car"
+    id: str = ""
+
+    def corners(self) -> np.ndarray:
+        """The footprint's four corners, CCW, as a ``(4, 2)`` array."""
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        hl, hw = self.length / 2, self.width / 2
+        local = np.array([[hl, -hw], [hl, hw], [-hl, hw], [-hl, -hw]])
+        rot = np.array([[c, -s], [s, c]])
+        return local @ rot.T + np.array([self.x, self.y])
+
+
+@dataclass(frozen=True)
+class Marking:
+    """A painted line: polyline ``points`` (N, 2), ``style`` solid|dashed|double,
+    ``color`` white|yellow, ``width`` metres."""
+
+    points: np.ndarray
+    style: str = "solid"
+    color: str = "white"
+    width: float = 0.15
+
+
+@dataclass(frozen=True)
+class LaneCenterline:
+    """The centreline of one driving lane as a polyline with its width.
+
+    ``direction`` is +1 if traffic flows from ``points[0]`` to ``points[-1]``, -1 if the
+    other way. ``successors`` / ``predecessors`` hold the ids of connected lanes.
+    """
+
+    id: str
+    road: str
+    points: np.ndarray
+    width: float
+    junction: bool = False
+    direction: int = 1
+    successors: tuple[str, ...] = ()
+    predecessors: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A named place an instruction can refer to: ``kind`` junction|park|boulevard|
+    plaza|tower|..., a position and a short description ("the five-way junction")."""
+
+    kind: str
+    x: float
+    y: float
+    description: str
+
+
+@dataclass
+class RoadGraph:
+    """An undirected graph over sampled lane-centreline points.
+
+    ``nodes`` is ``(N, 2)``; ``edges`` is a list of ``(i, j, length)``. Cars in this
+    simulator (as in CARLA-Air's path tracker) may drive against the lane direction, so
+    the graph is undirected; neighbouring lanes of one road are linked sideways.
+    """
+
+    nodes: np.ndarray
+    edges: list[tuple[int, int, float]]
+
+    def nearest_node(self, xy) -> int:
+        d = np.linalg.norm(self.nodes - np.asarray(xy, dtype=float)[:2], axis=1)
+        return int(np.argmin(d))
+
+
+@dataclass
+class Town:
+    """A town: road surfaces, road graph, dressing, and the map border.
+
+    Attributes:
+        name: e.g. ``"Town10HD"`` or ``"procedural-7"``.
+        lanes: surface polygons by type (see :data:`LANE_TYPES`); they may overlap.
+        centerlines: the driving lanes' centrelines.
+        graph: the road graph (see :class:`RoadGraph`).
+        junctions: junction areas as polygons (convex hulls of their connecting roads).
+        crosswalks: crosswalk rectangles as polygons.
+        markings: painted lines.
+        buildings, trees, parked: static dressing.
+        landmarks: named places for instructions.
+        areas: other ground surfaces by kind: ``"grass"`` (parks, verges), ``"plaza"``
+            (paved squares), ``"parking"`` (lots); drawn under the dressing.
+        bounds: ``(x_min, y_min, x_max, y_max)`` of the whole map, border included.
+        source: the path or generator spec it was built from.
+    """
+
+    name: str
+    lanes: dict[str, list[np.ndarray]]
+    centerlines: list[LaneCenterline]
+    graph: RoadGraph
+    junctions: list[np.ndarray] = field(default_factory=list)
+    crosswalks: list[np.ndarray] = field(default_factory=list)
+    markings: list[Marking] = field(default_factory=list)
+    buildings: list[Building] = field(default_factory=list)
+    trees: list[Tree] = field(default_factory=list)
+    parked: list[Vehicle] = field(default_factory=list)
+    landmarks: list[Landmark] = field(default_factory=list)
+    areas: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    bounds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    source: str = ""
+
+    MASK_RESOLUTION = 0.25  # metres per cell of the cached surface masks
+
+    # -- cached rasters of the surfaces, for fast point queries ---------------------------
+
+    @functools.cached_property
+    def _mask_transform(self) -> tuple[float, float, int, int]:
+        x0, y0, x1, y1 = self.bounds
+        res = self.MASK_RESOLUTION
+        return x0, y1, int(np.ceil((x1 - x0) / res)) + 1, int(np.ceil((y1 - y0) / res)) + 1
+
+    def surface_mask(self, lane_type: str) -> np.ndarray:
+        """A boolean grid of ``lane_type`` surface at :attr:`MASK_RESOLUTION` m/cell.
+
+        Row 0 is the northern edge (``y = bounds[3]``), column 0 the western edge.
+        """
+        return self._surface_masks[lane_type]
+
+    @functools.cached_property
+    def _surface_masks(self) -> dict[str, np.ndarray]:
+        import cv2
+
+        x0, y1, w, h = self._mask_transform
+        res = self.MASK_RESOLUTION
+        masks = {}
+        for kind in LANE_TYPES:
+            m = np.zeros((h, w), np.uint8)
+            polys = [
+                np.round(
+                    np.column_stack([(p[:, 0] - x0) / res, (y1 - p[:, 1]) / res]) * 4
+                ).astype(np.int32)
+                for p in self.lanes.get(kind, [])
+                if len(p) >= 3
+            ]
+            if polys:
+                cv2.fillPoly(m, polys, 1, lineType=cv2.LINE_8, shift=2)
+            masks[kind] = m.astype(bool)
+        return masks
+
+    def world_to_mask(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns of the mask cells holding points ``xy`` (N, 2)."""
+        x0, y1, w, h = self._mask_transform
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        col = np.floor((xy[:, 0] - x0) / self.MASK_RESOLUTION).astype(int)
+        row = np.floor((y1 - xy[:, 1]) / self.MASK_RESOLUTION).astype(int)
+        return row, col
+
+    def on_surface(self, xy, lane_type: str = "driving") -> np.ndarray:
+        """Whether each point of ``xy`` (N, 2) lies on a ``lane_type`` surface."""
+        mask = self.surface_mask(lane_type)
+        row, col = self.world_to_mask(xy)
+        inside = (row >= 0) & (row < mask.shape[0]) & (col >= 0) & (col < mask.shape[1])
+        out = np.zeros(len(row), bool)
+        out[inside] = mask[row[inside], col[inside]]
+        return out
+
+    def is_drivable(self, x: float, y: float) -> bool:
+        """Whether (x, y) lies on a driving lane."""
+        return bool(self.on_surface([[x, y]], "driving")[0])
+
+    def surface_area(self, lane_type: str = "driving") -> float:
+        """Area in m2 of the union of ``lane_type`` polygons (from the cached mask)."""
+        return float(self.surface_mask(lane_type).sum()) * self.MASK_RESOLUTION**2
+
+    def shortest_drivable_path(self, start, goal) -> tuple[float, np.ndarray]:
+        """Length (m) and polyline (N, 2) of the shortest path on the road graph.
+
+        ``start`` and ``goal`` are (x, y) points anywhere near the roads; they are joined
+        to their nearest graph nodes by straight segments, which are counted.
+        """
+        from agc_env.town.graph import shortest_path
+
+        return shortest_path(self.graph, start, goal)
