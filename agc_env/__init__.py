@@ -1,1 +1,63 @@
-"""agc_env: a 2D town simulator for air-ground collaborative vision-and-language navigation."""
+"""agc_env: a 2D town simulator for air-ground collaborative vision-and-language navigation.
+
+``agc_env.parallel_env(suite="town10hd", episode=0)`` gives a PettingZoo ParallelEnv with a
+drone (``"uav"``) and a car (``"ugv"``); ``agc_env.env(...)`` the same through the AEC API;
+``agc_env.load_town(...)`` a town; ``agc_env.load_suite(...)`` a suite's scenarios.
+
+Names are imported on first use, so ``import agc_env.town`` stays light.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "ConfigError": "agc_env.config",
+    "DownwardCameraConfig": "agc_env.config",
+    "EnvConfig": "agc_env.config",
+    "ForwardCameraConfig": "agc_env.config",
+    "AirGroundEnv": "agc_env.env",
+    "env": "agc_env.env",
+    "parallel_env": "agc_env.env",
+    "raw_env": "agc_env.env",
+    "Scenario": "agc_env.scenario",
+    "SuiteError": "agc_env.scenario",
+    "get_scenario": "agc_env.scenario",
+    "load_suite": "agc_env.scenario",
+    "make_suite": "agc_env.scenario",
+    "Town": "agc_env.town",
+    "load_town": "agc_env.town",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'agc_env' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
+
+
+def _register() -> None:
+    """Register with PettingZoo's registry (1.27+): ``pettingzoo.make("parallel",
+    "agc_vln/air_ground_v0")``. Entry points are strings, so nothing heavy is imported."""
+    try:
+        from pettingzoo import register
+    except ImportError:  # older PettingZoo has no registry
+        return
+    for kind, entry in (("parallel", "parallel_env"), ("aec", "env")):
+        # Already registered (a re-import) is not an error.
+        with contextlib.suppress(Exception):
+            register(kind, "agc_vln/air_ground_v0", entry_point=f"agc_env.env:{entry}")
+
+
+_register()

@@ -43,7 +43,9 @@ class DownwardCameraConfig:
     def __post_init__(self):
         _check(16 <= self.width <= 8192, "width", f"must be in [16, 8192], got {self.width}")
         _check(16 <= self.height <= 8192, "height", f"must be in [16, 8192], got {self.height}")
-        _check(10.0 <= self.fov_deg <= 170.0, "fov_deg", f"must be in [10, 170], got {self.fov_deg}")
+        _check(
+            10.0 <= self.fov_deg <= 170.0, "fov_deg", f"must be in [10, 170], got {self.fov_deg}"
+        )
         _check(self.rate_hz >= 0, "rate_hz", f"must be >= 0, got {self.rate_hz}")
         _check(self.noise_std >= 0, "noise_std", f"must be >= 0, got {self.noise_std}")
 
@@ -64,7 +66,9 @@ class ForwardCameraConfig:
     def __post_init__(self):
         _check(16 <= self.width <= 8192, "width", f"must be in [16, 8192], got {self.width}")
         _check(16 <= self.height <= 8192, "height", f"must be in [16, 8192], got {self.height}")
-        _check(10.0 <= self.fov_deg <= 170.0, "fov_deg", f"must be in [10, 170], got {self.fov_deg}")
+        _check(
+            10.0 <= self.fov_deg <= 170.0, "fov_deg", f"must be in [10, 170], got {self.fov_deg}"
+        )
         _check(self.rate_hz >= 0, "rate_hz", f"must be >= 0, got {self.rate_hz}")
         _check(self.noise_std >= 0, "noise_std", f"must be >= 0, got {self.noise_std}")
         _check(self.mount_up > 0, "mount_up", f"must be > 0, got {self.mount_up}")
@@ -224,5 +228,6 @@ def coerce(value: Any, hint: Any, name: str) -> Any:
         if target is str:
             return str(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{name}: expected {getattr(target, '__name__', target)}, got {value!r}")
+        expected = getattr(target, "__name__", target)
+        raise ConfigError(f"{name}: expected {expected}, got {value!r}") from None
     return value

@@ -113,7 +113,7 @@ class Landmark:
     description: str
 
 
-@dataclass
+@dataclass(eq=False)
 class RoadGraph:
     """An undirected graph over sampled lane-centreline points.
 
@@ -130,9 +130,11 @@ class RoadGraph:
         return int(np.argmin(d))
 
 
-@dataclass
+@dataclass(eq=False)
 class Town:
     """A town: road surfaces, road graph, dressing, and the map border.
+
+    Compared and hashed by identity: a loaded town is treated as immutable.
 
     Attributes:
         name: e.g. ``"Town10HD"`` or ``"procedural-7"``.
@@ -192,9 +194,9 @@ class Town:
         for kind in LANE_TYPES:
             m = np.zeros((h, w), np.uint8)
             polys = [
-                np.round(
-                    np.column_stack([(p[:, 0] - x0) / res, (y1 - p[:, 1]) / res]) * 4
-                ).astype(np.int32)
+                np.round(np.column_stack([(p[:, 0] - x0) / res, (y1 - p[:, 1]) / res]) * 4).astype(
+                    np.int32
+                )
                 for p in self.lanes.get(kind, [])
                 if len(p) >= 3
             ]

@@ -1,0 +1,241 @@
+"""The simulation of one episode: town, scenario, physics, both vehicles and cameras.
+
+This is the game; :class:`agc_env.env.AirGroundEnv` only wraps it in PettingZoo's API
+(as cooperative_pong keeps its game in a class of its own). Everything here is in the
+world frame and in SI units: commands are velocities in m/s and the car's pedals.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agc_env.config import EnvConfig
+from agc_env.physics import Car, CarParams, Drone, DroneParams, ObstacleHeights, PhysicsWorld
+from agc_env.scenario import Scenario
+from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
+from agc_env.town import Town, Vehicle, load_town
+
+UGV_COLOR = (0, 168, 170)
+"""The UGV is painted teal, a colour no truck or parked car uses."""
+
+
+@dataclass
+class CameraClock:
+    """When a camera with rate ``rate_hz`` captures, in whole physics steps."""
+
+    rate_hz: float
+    dt: float
+    next_index: int = 0
+
+    def due(self, step: int) -> bool:
+        if self.rate_hz <= 0:
+            return False
+        if step >= self._step_of(self.next_index):
+            # Skip captures that fell inside one step (rates above 1/dt).
+            while self._step_of(self.next_index) <= step:
+                self.next_index += 1
+            return True
+        return False
+
+    def _step_of(self, k: int) -> int:
+        return math.ceil(k / (self.rate_hz * self.dt) - 1e-9)
+
+
+@dataclass
+class AgentRecord:
+    """Running per-agent facts of an episode."""
+
+    arrival_time: float | None = None
+    trajectory: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+class Simulation:
+    """One episode's world. ``reset`` rebuilds it; ``step`` advances it by ``dt``.
+
+    Attributes (read-only for users; ground truth, never handed to policies):
+        town, scenario, config, world (:class:`PhysicsWorld`), car (:class:`Car`),
+        drone (:class:`Drone`), raster, time, step_count, frames (latest camera frames
+        and their capture times, by agent).
+    """
+
+    AGENTS = ("uav", "ugv")
+
+    def __init__(
+        self, scenario: Scenario, config: EnvConfig | None = None, town: Town | None = None
+    ):
+        self.config = config or EnvConfig()
+        self.scenario = scenario
+        if self.config.uav_altitude is not None:
+            self.scenario = scenario.with_uav_altitude(self.config.uav_altitude)
+        self.town = town if town is not None else load_town(scenario.town)
+        self.time_budget = float(self.config.time_budget or self.scenario.time_budget)
+        self.success_radius = float(self.config.success_radius or self.scenario.success_radius)
+        self.down_cam = DownwardCamera(self.config.uav_camera)
+        self.fwd_cam = ForwardCamera(self.config.ugv_camera)
+        self._raster: TownRaster | None = None
+        self.heights = ObstacleHeights(self.town, self.scenario.vehicles)
+        self.static_vehicles: list[Vehicle] = [*self.town.parked, *self.scenario.vehicles]
+        self.car_params = CarParams()
+        self.rng = np.random.default_rng(0)
+        self.reset(0)
+
+    @property
+    def raster(self) -> TownRaster:
+        if self._raster is None:
+            self._raster = TownRaster.for_town(self.town, self.config.raster_resolution)
+        return self._raster
+
+    @property
+    def goal(self) -> np.ndarray:
+        return np.asarray(self.scenario.goal, dtype=float)
+
+    def reset(self, seed: int | None) -> None:
+        cfg = self.config
+        self.rng = np.random.default_rng(seed)
+        self.world = PhysicsWorld(self.town, dt=cfg.dt, extra_vehicles=self.scenario.vehicles)
+        x, y, yaw = self.scenario.ugv_start
+        self.car: Car = self.world.add_car(x, y, yaw, self.car_params)
+        ux, uy, uz, uyaw = self.scenario.uav_start
+        self.drone = Drone(
+            ux,
+            uy,
+            uz,
+            uyaw,
+            DroneParams(
+                max_speed=cfg.uav_max_speed,
+                max_vz=cfg.uav_max_vz,
+                max_accel=cfg.uav_max_accel,
+                max_yaw_rate=cfg.uav_max_yaw_rate,
+            ),
+            obstacles=self.heights,
+        )
+        self.time = 0.0
+        self.step_count = 0
+        self.records = {a: AgentRecord() for a in self.AGENTS}
+        self.clocks = {
+            "uav": CameraClock(cfg.uav_camera.rate_hz if cfg.uav_camera.enabled else 0, cfg.dt),
+            "ugv": CameraClock(cfg.ugv_camera.rate_hz if cfg.ugv_camera.enabled else 0, cfg.dt),
+        }
+        self.frames = {
+            "uav": np.zeros((cfg.uav_camera.height, cfg.uav_camera.width, 3), np.uint8),
+            "ugv": np.zeros((cfg.ugv_camera.height, cfg.ugv_camera.width, 3), np.uint8),
+        }
+        self.frame_times = {"uav": -1.0, "ugv": -1.0}
+        self._after_step()
+
+    def step(self, uav_velocity, ugv_control) -> None:
+        """Advance ``dt``: UAV velocity command (vx, vy, vz, yaw_rate) in m/s and rad/s,
+        world frame; UGV pedals (throttle in [-1, 1], steer in [-1, 1], brake in [0, 1])."""
+        vx, vy, vz, wz = (float(v) for v in uav_velocity)
+        self.drone.command(vx, vy, vz, wz)
+        throttle, steer, brake = (float(v) for v in ugv_control)
+        self.car.control(throttle, steer, brake)
+        self.world.step()
+        self.drone.step(self.config.dt)
+        self.step_count += 1
+        self.time = self.step_count * self.config.dt
+        self._after_step()
+
+    def _after_step(self) -> None:
+        for agent in self.AGENTS:
+            rec = self.records[agent]
+            rec.trajectory.append(tuple(self.position(agent)))
+            if rec.arrival_time is None and self.distance(agent) <= self.success_radius:
+                rec.arrival_time = self.time
+            if self.clocks[agent].due(self.step_count):
+                self.frames[agent] = self.render_camera(agent)
+                self.frame_times[agent] = self.time
+
+    # -- ground truth ---------------------------------------------------------------------
+
+    def position(self, agent: str) -> np.ndarray:
+        if agent == "uav":
+            return np.asarray(self.drone.position, dtype=float)
+        x, y, _ = self.car.pose
+        return np.array([x, y, 0.0])
+
+    def pose(self, agent: str) -> np.ndarray:
+        """World pose ``(x, y, z, yaw, vx, vy, vz, yaw_rate)``."""
+        if agent == "uav":
+            x, y, z = self.drone.position
+            vx, vy, vz = self.drone.velocity
+            return np.array([x, y, z, self.drone.yaw, vx, vy, vz, self.drone.yaw_rate])
+        x, y, yaw = self.car.pose
+        vx, vy = self.car.velocity
+        return np.array([x, y, 0.0, yaw, vx, vy, 0.0, self.car.yaw_rate])
+
+    def distance(self, agent: str) -> float:
+        """Distance to the goal: the UAV's in 3D, the UGV's in the plane (as released)."""
+        p = self.position(agent)
+        if agent == "uav":
+            return float(np.linalg.norm(p - self.goal))
+        return float(np.hypot(p[0] - self.goal[0], p[1] - self.goal[1]))
+
+    def arrived(self, agent: str) -> bool:
+        return self.distance(agent) <= self.success_radius
+
+    def success(self, agent: str) -> bool:
+        return self.records[agent].arrival_time is not None
+
+    def collisions(self, agent: str) -> tuple[int, dict[str, int]]:
+        body = self.drone if agent == "uav" else self.car
+        return int(body.collisions), dict(body.collisions_by_kind)
+
+    def path_length(self, agent: str) -> float:
+        return float(self.drone.odometer if agent == "uav" else self.car.odometer)
+
+    def speed(self, agent: str) -> float:
+        if agent == "uav":
+            return float(np.linalg.norm(self.drone.velocity))
+        return float(abs(self.car.speed))
+
+    # -- rendering ------------------------------------------------------------------------
+
+    def ugv_vehicle(self) -> Vehicle:
+        x, y, yaw = self.car.pose
+        p = self.car_params
+        return Vehicle(
+            x=x,
+            y=y,
+            yaw=yaw,
+            length=p.length,
+            width=p.width,
+            height=1.45,
+            color=UGV_COLOR,
+            color_name="teal",
+            kind="car",
+            id="ugv",
+        )
+
+    def render_camera(self, agent: str) -> np.ndarray:
+        """A fresh frame of ``agent``'s camera at the current state."""
+        if agent == "uav":
+            x, y, z = self.drone.position
+            return self.down_cam.render(
+                self.raster,
+                self.town,
+                [*self.static_vehicles, self.ugv_vehicle()],
+                (x, y, z, self.drone.yaw),
+                rng=self.rng if self.config.uav_camera.noise_std > 0 else None,
+            )
+        return self.fwd_cam.render(
+            self.raster,
+            self.town,
+            self.static_vehicles,
+            self.car.pose,
+            rng=self.rng if self.config.ugv_camera.noise_std > 0 else None,
+        )
+
+    def drone_footprint(self) -> np.ndarray:
+        """The downward camera's ground footprint (4, 2), world frame."""
+        x, y, z = self.drone.position
+        cfg = self.config.uav_camera
+        half_w = z * math.tan(math.radians(cfg.fov_deg) / 2)
+        half_h = half_w * cfg.height / cfg.width
+        c, s = math.cos(self.drone.yaw), math.sin(self.drone.yaw)
+        fwd, right = np.array([c, s]), np.array([s, -c])
+        corners = [(half_h, -half_w), (half_h, half_w), (-half_h, half_w), (-half_h, -half_w)]
+        return np.array([[x, y] + a * fwd + b * right for a, b in corners])
