@@ -4,7 +4,8 @@
 drone (``"uav"``) and a car (``"ugv"``); ``agc_env.env(...)`` the same through the AEC API;
 ``agc_env.load_town(...)`` a town; ``agc_env.load_suite(...)`` a suite's scenarios.
 
-Names are imported on first use, so ``import agc_env.town`` stays light.
+Most names are imported on first use; the env factories are imported at once, because
+``agc_env.env`` must be the AEC factory, not the submodule of the same name.
 """
 
 from __future__ import annotations
@@ -19,10 +20,6 @@ _EXPORTS = {
     "DownwardCameraConfig": "agc_env.config",
     "EnvConfig": "agc_env.config",
     "ForwardCameraConfig": "agc_env.config",
-    "AirGroundEnv": "agc_env.env",
-    "env": "agc_env.env",
-    "parallel_env": "agc_env.env",
-    "raw_env": "agc_env.env",
     "Scenario": "agc_env.scenario",
     "SuiteError": "agc_env.scenario",
     "get_scenario": "agc_env.scenario",
@@ -32,7 +29,25 @@ _EXPORTS = {
     "load_town": "agc_env.town",
 }
 
-__all__ = sorted(_EXPORTS)
+from agc_env.env import AirGroundEnv, env, parallel_env, raw_env  # noqa: E402
+
+__all__ = [
+    "AirGroundEnv",
+    "ConfigError",
+    "DownwardCameraConfig",
+    "EnvConfig",
+    "ForwardCameraConfig",
+    "Scenario",
+    "SuiteError",
+    "Town",
+    "env",
+    "get_scenario",
+    "load_suite",
+    "load_town",
+    "make_suite",
+    "parallel_env",
+    "raw_env",
+]
 
 
 def __getattr__(name: str):
