@@ -1,5 +1,6 @@
 """Towns: the static world (roads, dressing, road graph) and how to load one."""
 
+from agc_env.town.loader import TownLoadError, load_town
 from agc_env.town.model import (
     LANE_TYPES,
     Building,
@@ -20,6 +21,8 @@ __all__ = [
     "Marking",
     "RoadGraph",
     "Town",
+    "TownLoadError",
     "Tree",
     "Vehicle",
+    "load_town",
 ]

@@ -19,6 +19,54 @@ LANE_TYPES = ("driving", "shoulder", "sidewalk", "median")
 RGB = tuple[int, int, int]
 
 
+def rasterize_polygons(polygons, x0: float, y1: float, res: float, shape) -> np.ndarray:
+    """Boolean ``shape`` (rows, cols) grid of the cells whose centre lies in any polygon.
+
+    Cell (r, c) covers ``x in [x0 + c res, x0 + (c+1) res)`` and
+    ``y in (y1 - (r+1) res, y1 - r res]``. Unlike ``cv2.fillPoly`` this is exact and
+    unbiased (fillPoly also fills every cell an edge touches, growing areas by about
+    half a cell along the outline, and fills overlaps of one call even-odd). Each
+    polygon is even-odd filled on its own; the result is their union.
+    """
+    h, w = shape
+    polys = [np.asarray(p, dtype=float) for p in polygons if len(p) >= 3]
+    if not polys or h <= 0 or w <= 0:
+        return np.zeros((max(h, 0), max(w, 0)), bool)
+    sizes = np.array([len(p) for p in polys])
+    pts = np.concatenate(polys)
+    u = (pts[:, 0] - x0) / res - 0.5  # cell centres at integer (u, v)
+    v = (y1 - pts[:, 1]) / res - 0.5
+    ends = np.cumsum(sizes)
+    nxt = np.arange(len(pts)) + 1
+    nxt[ends - 1] = ends - sizes
+    va, vb = v, v[nxt]
+    # each edge crosses the rows r with min(va, vb) <= r < max(va, vb)
+    r0 = np.clip(np.ceil(np.minimum(va, vb)), 0, h).astype(np.int64)
+    r1 = np.clip(np.ceil(np.maximum(va, vb)), 0, h).astype(np.int64)
+    cnt = np.maximum(r1 - r0, 0)
+    total = int(cnt.sum())
+    if total == 0:
+        return np.zeros((h, w), bool)
+    edge = np.repeat(np.arange(len(pts)), cnt)
+    rows = np.repeat(r0, cnt) + np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    t = (rows - va[edge]) / (vb[edge] - va[edge])
+    xs = u[edge] + t * (u[nxt][edge] - u[edge])
+    poly = np.repeat(np.arange(len(polys)), sizes)[edge]
+    order = np.lexsort((xs, rows, poly))
+    # every (polygon, row) group has an even count: consecutive pairs are spans
+    xs, rows = xs[order], rows[order]
+    c0 = np.clip(np.ceil(xs[0::2]), 0, w).astype(np.int64)
+    c1 = np.clip(np.floor(xs[1::2]) + 1, 0, w).astype(np.int64)
+    keep = c1 > c0
+    start = rows[0::2][keep] * w + c0[keep]
+    length = (c1 - c0)[keep]
+    # the flat index of every covered cell (work grows with the area, not the grid)
+    offsets = np.repeat(start - (np.cumsum(length) - length), length)
+    out = np.zeros(h * w, bool)
+    out[offsets + np.arange(int(length.sum()))] = True
+    return out.reshape(h, w)
+
+
 @dataclass(frozen=True)
 class Building:
     """A building: footprint polygon (CCW, metres) extruded to ``height`` metres."""
@@ -186,24 +234,12 @@ class Town:
 
     @functools.cached_property
     def _surface_masks(self) -> dict[str, np.ndarray]:
-        import cv2
-
         x0, y1, w, h = self._mask_transform
         res = self.MASK_RESOLUTION
-        masks = {}
-        for kind in LANE_TYPES:
-            m = np.zeros((h, w), np.uint8)
-            polys = [
-                np.round(np.column_stack([(p[:, 0] - x0) / res, (y1 - p[:, 1]) / res]) * 4).astype(
-                    np.int32
-                )
-                for p in self.lanes.get(kind, [])
-                if len(p) >= 3
-            ]
-            if polys:
-                cv2.fillPoly(m, polys, 1, lineType=cv2.LINE_8, shift=2)
-            masks[kind] = m.astype(bool)
-        return masks
+        return {
+            kind: rasterize_polygons(self.lanes.get(kind, []), x0, y1, res, (h, w))
+            for kind in LANE_TYPES
+        }
 
     def world_to_mask(self, xy) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of the mask cells holding points ``xy`` (N, 2)."""

@@ -1,0 +1,202 @@
+"""The road graph: an undirected graph over points sampled along driving-lane centrelines.
+
+Nodes are spaced ~2 m along each centreline; consecutive nodes are joined. A lane end
+is joined to every node of another lane within ``join_radius`` (lane-to-lane and
+junction connections, merges). Nodes of neighbouring parallel lanes of one road are
+joined sideways, including diagonally, so a lane change costs little more than its
+length. :func:`shortest_path` runs A* over it.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from agc_env.town.model import LaneCenterline, RoadGraph
+
+NODE_SPACING = 2.0  # m between nodes along a centreline
+JOIN_RADIUS = 1.2  # m: lane ends this close to another lane's node are connected
+SIDE_SLACK = 0.4  # m of tolerance on the centre distance of neighbouring lanes
+
+
+def _resample(points: np.ndarray, spacing: float) -> np.ndarray:
+    seg = np.hypot(*np.diff(points, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] <= 1e-9:
+        return points[:1]
+    n = max(int(np.ceil(cum[-1] / spacing)), 1)
+    s = np.linspace(0.0, cum[-1], n + 1)
+    return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
+
+
+def _pairs_within(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j) with ``|a[i] - b[j]| <= r``, via a uniform grid on ``b``."""
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    cell_b = np.floor(b / r).astype(np.int64)
+    key_b = cell_b[:, 0] * 1_000_003 + cell_b[:, 1]
+    order = np.argsort(key_b, kind="stable")
+    keys_sorted = key_b[order]
+    cell_a = np.floor(a / r).astype(np.int64)
+    ii, jj = [], []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            key = (cell_a[:, 0] + dx) * 1_000_003 + cell_a[:, 1] + dy
+            lo = np.searchsorted(keys_sorted, key, side="left")
+            hi = np.searchsorted(keys_sorted, key, side="right")
+            cnt = hi - lo
+            if not cnt.any():
+                continue
+            i = np.repeat(np.arange(len(a)), cnt)
+            start = np.repeat(lo - np.cumsum(cnt) + cnt, cnt)
+            j = order[np.arange(len(i)) + start]
+            ii.append(i)
+            jj.append(j)
+    if not ii:
+        return np.zeros(0, int), np.zeros(0, int)
+    i, j = np.concatenate(ii), np.concatenate(jj)
+    keep = np.hypot(*(a[i] - b[j]).T) <= r
+    return i[keep], j[keep]
+
+
+def build_road_graph(
+    centerlines: Sequence[LaneCenterline],
+    spacing: float = NODE_SPACING,
+    join_radius: float = JOIN_RADIUS,
+) -> RoadGraph:
+    """The undirected :class:`RoadGraph` of ``centerlines`` (see the module docstring)."""
+    samples = [_resample(np.asarray(c.points, dtype=float), spacing) for c in centerlines]
+    sizes = np.array([len(s) for s in samples], dtype=int)
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    if offsets[-1] == 0:
+        return RoadGraph(np.zeros((0, 2)), [])
+    nodes = np.concatenate(samples)
+    lane_of = np.repeat(np.arange(len(samples)), sizes)
+
+    # along each lane
+    idx = np.arange(len(nodes))
+    along = idx[:-1][lane_of[:-1] == lane_of[1:]]
+    ei, ej = [along], [along + 1]
+
+    # lane ends to nearby nodes of other lanes
+    ends = np.unique(np.concatenate([offsets[:-1], offsets[1:] - 1]))
+    i, j = _pairs_within(nodes[ends], nodes, join_radius)
+    i = ends[i]
+    other = lane_of[i] != lane_of[j]
+    ei.append(i[other])
+    ej.append(j[other])
+
+    # sideways between neighbouring lanes of one road (diagonals included)
+    by_road: dict[str, list[int]] = {}
+    for k, c in enumerate(centerlines):
+        by_road.setdefault(c.road, []).append(k)
+    for members in by_road.values():
+        for a_pos, a in enumerate(members):
+            for b in members[a_pos + 1 :]:
+                lateral = (centerlines[a].width + centerlines[b].width) / 2 + SIDE_SLACK
+                pa = nodes[offsets[a] : offsets[a + 1]]
+                pb = nodes[offsets[b] : offsets[b + 1]]
+                d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+                # only where the lanes run side by side (closest approach ~ lateral)
+                if d.min() > lateral:
+                    continue
+                reach = math.hypot(lateral, 2 * spacing)
+                near_a = d.min(axis=1) <= lateral
+                ia, ib = np.nonzero((d <= reach) & near_a[:, None])
+                ei.append(offsets[a] + ia)
+                ej.append(offsets[b] + ib)
+
+    i, j = np.concatenate(ei), np.concatenate(ej)
+    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    pairs = np.unique(np.column_stack([lo, hi])[lo != hi], axis=0)
+    lengths = np.hypot(*(nodes[pairs[:, 0]] - nodes[pairs[:, 1]]).T)
+    edges = [(int(a), int(b), float(w)) for (a, b), w in zip(pairs, lengths, strict=True)]
+    return RoadGraph(nodes=nodes, edges=edges)
+
+
+def _adjacency(graph: RoadGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR adjacency (indptr, neighbours, lengths) of ``graph``, cached on it."""
+    cached = graph.__dict__.get("_csr")
+    if cached is not None and cached[0] == len(graph.edges):
+        return cached[1]
+    n = len(graph.nodes)
+    if graph.edges:
+        e = np.array(graph.edges, dtype=float)
+        a, b, w = e[:, 0].astype(int), e[:, 1].astype(int), e[:, 2]
+    else:
+        a = b = np.zeros(0, int)
+        w = np.zeros(0)
+    src = np.concatenate([a, b])
+    dst = np.concatenate([b, a])
+    ww = np.concatenate([w, w])
+    order = np.argsort(src, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=n))])
+    csr = (indptr, dst[order], ww[order])
+    graph.__dict__["_csr"] = (len(graph.edges), csr)
+    return csr
+
+
+def connected_components(graph: RoadGraph) -> np.ndarray:
+    """A component label per node (0-based, in order of first appearance)."""
+    indptr, nbr, _ = _adjacency(graph)
+    labels = np.full(len(graph.nodes), -1, dtype=int)
+    current = 0
+    for seed in range(len(graph.nodes)):
+        if labels[seed] >= 0:
+            continue
+        labels[seed] = current
+        stack = [seed]
+        while stack:
+            u = stack.pop()
+            for v in nbr[indptr[u] : indptr[u + 1]]:
+                if labels[v] < 0:
+                    labels[v] = current
+                    stack.append(int(v))
+        current += 1
+    return labels
+
+
+def shortest_path(graph: RoadGraph, start, goal) -> tuple[float, np.ndarray]:
+    """Length (m) and polyline (N, 2) of the shortest route from ``start`` to ``goal``.
+
+    Both points join their nearest graph nodes by straight segments, which are counted.
+    Returns ``(inf, empty (0, 2) array)`` if the goal cannot be reached.
+    """
+    start = np.asarray(start, dtype=float)[:2]
+    goal = np.asarray(goal, dtype=float)[:2]
+    if len(graph.nodes) == 0:
+        return math.inf, np.zeros((0, 2))
+    s, g = graph.nearest_node(start), graph.nearest_node(goal)
+    nodes = graph.nodes
+    indptr, nbr, wts = _adjacency(graph)
+    gx, gy = nodes[g]
+    heur = np.hypot(nodes[:, 0] - gx, nodes[:, 1] - gy)
+    dist = {s: 0.0}
+    parent = {s: -1}
+    done = set()
+    heap = [(heur[s], 0.0, s)]
+    while heap:
+        _, du, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        if u == g:
+            break
+        done.add(u)
+        lo, hi = indptr[u], indptr[u + 1]
+        for v, w in zip(nbr[lo:hi].tolist(), wts[lo:hi].tolist(), strict=True):
+            dv = du + w
+            if dv < dist.get(v, math.inf):
+                dist[v] = dv
+                parent[v] = u
+                heapq.heappush(heap, (dv + heur[v], dv, v))
+    if g not in dist:
+        return math.inf, np.zeros((0, 2))
+    chain = [g]
+    while chain[-1] != s:
+        chain.append(parent[chain[-1]])
+    pts = np.vstack([start, nodes[chain[::-1]], goal])
+    length = dist[g] + float(np.hypot(*(start - nodes[s]))) + float(np.hypot(*(goal - nodes[g])))
+    return length, pts

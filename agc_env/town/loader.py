@@ -1,0 +1,94 @@
+"""``load_town``: a dressed town by name, ``.xodr`` path or procedural spec, cached."""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+import os
+from pathlib import Path
+
+from agc_env.town.city import dress_town
+from agc_env.town.model import Town
+from agc_env.town.opendrive import OpenDriveError, parse_opendrive
+
+PACKAGED = {"town10hd": "Town10HD.xodr"}
+"""Names of the maps shipped in ``agc_env/data`` (lower case) and their files."""
+
+
+class TownLoadError(ValueError):
+    """A town that cannot be loaded: unknown name, unreadable or malformed map."""
+
+
+def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = None) -> Town:
+    """Load a dressed :class:`Town`.
+
+    ``name_or_path`` is a packaged map name (``"town10hd"``, any case), a path to an
+    OpenDRIVE ``.xodr`` file, ``"procedural"`` (generated from ``seed``, default 0) or
+    ``"procedural:SEED"``. ``seed`` seeds the dressing of real maps (default 0, so
+    Town10HD is always the same town). Towns are cached per process and must be treated
+    as immutable. Raises :class:`TownLoadError` naming the map and the problem.
+    """
+    spec = os.fspath(name_or_path).strip()
+    low = spec.lower()
+    if low == "procedural" or low.startswith("procedural:"):
+        tail = spec.split(":", 1)[1].strip() if ":" in spec else ""
+        try:
+            town_seed = int(tail) if tail else (0 if seed is None else int(seed))
+        except ValueError:
+            raise TownLoadError(f"{spec!r}: the procedural seed must be an integer") from None
+        return _procedural(town_seed)
+    dress_seed = 0 if seed is None else int(seed)
+    if low in PACKAGED:
+        return _packaged(PACKAGED[low], dress_seed)
+    path = Path(spec).expanduser()
+    if not path.is_file():
+        known = ", ".join(sorted(PACKAGED))
+        raise TownLoadError(
+            f"{spec!r}: no such map file; use {known}, 'procedural[:SEED]' or an .xodr path"
+        )
+    path = path.resolve()
+    stat = path.stat()
+    return _from_file(str(path), stat.st_mtime_ns, stat.st_size, dress_seed)
+
+
+@functools.lru_cache(maxsize=16)
+def _packaged(filename: str, seed: int) -> Town:
+    try:
+        text = importlib.resources.files("agc_env").joinpath("data", filename).read_text("utf-8")
+    except OSError:
+        # importlib.resources cannot read namespace-style (stale editable) installs
+        try:
+            text = (Path(__file__).resolve().parents[1] / "data" / filename).read_text("utf-8")
+        except OSError as exc:
+            raise TownLoadError(f"packaged map {filename}: cannot read it ({exc})") from exc
+    return _build(text, Path(filename).stem, f"agc_env/data/{filename}", seed)
+
+
+@functools.lru_cache(maxsize=16)
+def _from_file(path: str, mtime_ns: int, size: int, seed: int) -> Town:
+    del mtime_ns, size  # part of the cache key only: a changed file is re-read
+    try:
+        text = Path(path).read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise TownLoadError(f"{path}: cannot read it ({exc.strerror or exc})") from exc
+    return _build(text, Path(path).stem, path, seed)
+
+
+def _build(text: str, name: str, source: str, seed: int) -> Town:
+    try:
+        town = parse_opendrive(text, name=name)
+    except OpenDriveError as exc:
+        msg = str(exc).replace("<xodr text>", source, 1)
+        if source not in msg:
+            msg = f"{source}: {msg}"
+        raise TownLoadError(msg) from exc
+    town = dress_town(town, seed)
+    town.source = source
+    return town
+
+
+@functools.lru_cache(maxsize=16)
+def _procedural(seed: int) -> Town:
+    from agc_env.town.procedural import generate_town
+
+    return generate_town(seed)

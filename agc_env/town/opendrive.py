@@ -1,0 +1,714 @@
+"""Import an OpenDRIVE (``.xodr``) road network as an undressed :class:`~agc_env.town.Town`.
+
+OpenDRIVE's inertial frame (x east, y north) is the simulator's world frame: nothing is
+flipped. Elevation and superelevation are ignored (flat ground). Supported: plan-view
+``line``, ``arc``, ``spiral``, ``poly3`` and ``paramPoly3`` (``arcLength`` and
+``normalized``), ``laneOffset``, lane sections, piecewise width polynomials, left/right
+lanes, lane and road links, junction connecting roads, ``roadMark`` lines and crosswalk
+objects. Reference lines are sampled every ~1 m, more densely where they curve.
+
+The result has road surfaces, centrelines, markings, crosswalks, junction hulls, junction
+landmarks, the road graph and bounds with room for the building band; buildings and
+trees come from :func:`agc_env.town.city.dress_town`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from agc_env.town.city import BORDER_MARGIN, describe_junctions
+from agc_env.town.graph import build_road_graph
+from agc_env.town.model import LaneCenterline, Marking, Town
+
+LANE_TYPE_MAP: dict[str, str] = {
+    **dict.fromkeys(
+        (
+            "driving",
+            "bidirectional",
+            "entry",
+            "exit",
+            "onramp",
+            "offramp",
+            "connectingramp",
+            "bus",
+            "taxi",
+            "hov",
+            "mwyentry",
+            "mwyexit",
+        ),
+        "driving",
+    ),
+    **dict.fromkeys(
+        (
+            "shoulder",
+            "border",
+            "parking",
+            "curb",
+            "stop",
+            "biking",
+            "roadworks",
+            "tram",
+            "rail",
+            "special1",
+            "special2",
+            "special3",
+        ),
+        "shoulder",
+    ),
+    "sidewalk": "sidewalk",
+    "walking": "sidewalk",
+    "median": "median",
+    "restricted": "median",
+}
+"""OpenDRIVE lane type (lower case) -> surface type; unlisted types (``none``) are dropped."""
+
+MARK_STYLES: dict[str, str] = {
+    "solid": "solid",
+    "broken": "dashed",
+    "botts dots": "dashed",
+    "solid solid": "double",
+    "solid broken": "double",
+    "broken solid": "double",
+    "broken broken": "double",
+}
+"""OpenDRIVE ``roadMark`` type -> :class:`Marking` style; others (none, curb, grass) skipped."""
+
+MAX_STEP = 1.0  # m between reference-line samples on straight roads
+MIN_STEP = 0.25  # m, the densest sampling on tight curves
+ANGLE_STEP = 0.05  # rad of heading change allowed between samples
+CHUNK = 24  # samples per lane polygon, so long curved lanes stay simple polygons
+MIN_CENTERLINE_WIDTH = 1.0  # m; narrower driving lanes (tapers) get no centreline
+
+
+class OpenDriveError(ValueError):
+    """An OpenDRIVE document that cannot be read or makes no sense."""
+
+
+# -- parsed records -------------------------------------------------------------------------
+
+
+@dataclass
+class _Cubics:
+    """Piecewise cubic polynomials ``a + b ds + c ds^2 + d ds^3`` starting at ``starts``."""
+
+    starts: np.ndarray
+    coeffs: np.ndarray  # (n, 4)
+
+    @classmethod
+    def parse(cls, elements, key: str) -> _Cubics:
+        rows = sorted(
+            (_f(e, key), _f(e, "a"), _f(e, "b"), _f(e, "c"), _f(e, "d")) for e in elements
+        )
+        if not rows:
+            return cls(np.zeros(1), np.zeros((1, 4)))
+        arr = np.array(rows, dtype=float)
+        return cls(arr[:, 0], arr[:, 1:])
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        i = np.clip(np.searchsorted(self.starts, s, side="right") - 1, 0, len(self.starts) - 1)
+        ds = s - self.starts[i]
+        a, b, c, d = self.coeffs[i].T
+        return a + ds * (b + ds * (c + ds * d))
+
+
+@dataclass
+class _Geometry:
+    s: float
+    x: float
+    y: float
+    hdg: float
+    length: float
+    kind: str
+    params: dict[str, float]
+    _table: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def evaluate(self, ds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World x, y, heading at distances ``ds`` from this geometry's start."""
+        ds = np.clip(ds, 0.0, self.length)
+        if self.kind == "arc" and abs(self.params["curvature"]) > 1e-12:
+            k = self.params["curvature"]
+            h = self.hdg + k * ds
+            return (
+                self.x + (np.sin(h) - np.sin(self.hdg)) / k,
+                self.y - (np.cos(h) - np.cos(self.hdg)) / k,
+                h,
+            )
+        if self.kind in ("line", "arc"):
+            c, s = np.cos(self.hdg), np.sin(self.hdg)
+            return self.x + ds * c, self.y + ds * s, np.full_like(ds, self.hdg)
+        ts, tx, ty, th = self.table()
+        return np.interp(ds, ts, tx), np.interp(ds, ts, ty), np.interp(ds, ts, th)
+
+    def max_curvature(self) -> float:
+        if self.kind == "line":
+            return 0.0
+        if self.kind == "arc":
+            return abs(self.params["curvature"])
+        ts, _, _, th = self.table()
+        if len(ts) < 2:
+            return 0.0
+        return float(np.max(np.abs(np.diff(th)) / np.maximum(np.diff(ts), 1e-9)))
+
+    def table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """A dense (s, x, y, heading) table for curves without a closed form."""
+        if self._table is None:
+            self._table = self._build_table()
+        return self._table
+
+    def _build_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        n = int(min(max(np.ceil(self.length / 0.05), 16), 20000))
+        p = self.params
+        if self.kind == "spiral":
+            c0, c1 = p["curvStart"], p["curvEnd"]
+            s = np.linspace(0.0, self.length, n + 1)
+            dc = (c1 - c0) / max(self.length, 1e-12)
+            mid = (s[:-1] + s[1:]) / 2
+            theta_mid = c0 * mid + 0.5 * dc * mid**2
+            ds = np.diff(s)
+            u = np.concatenate([[0.0], np.cumsum(np.cos(theta_mid) * ds)])
+            v = np.concatenate([[0.0], np.cumsum(np.sin(theta_mid) * ds)])
+            theta = c0 * s + 0.5 * dc * s**2
+        else:
+            if self.kind == "poly3":
+                # u runs along the local x axis; the arc length is at least u.
+                q = np.linspace(0.0, self.length, n + 1)
+                u = q
+                v = p["a"] + q * (p["b"] + q * (p["c"] + q * p["d"]))
+                du = np.ones_like(q)
+                dv = p["b"] + q * (2 * p["c"] + 3 * q * p["d"])
+            elif self.kind == "paramPoly3":
+                q_end = 1.0 if p.get("normalized", 1.0) else self.length
+                q = np.linspace(0.0, q_end, n + 1)
+                u = p["aU"] + q * (p["bU"] + q * (p["cU"] + q * p["dU"]))
+                v = p["aV"] + q * (p["bV"] + q * (p["cV"] + q * p["dV"]))
+                du = p["bU"] + q * (2 * p["cU"] + 3 * q * p["dU"])
+                dv = p["bV"] + q * (2 * p["cV"] + 3 * q * p["dV"])
+            else:
+                raise OpenDriveError(f"unsupported geometry {self.kind!r}")
+            seg = np.hypot(np.diff(u), np.diff(v))
+            s = np.concatenate([[0.0], np.cumsum(seg)])
+            if self.kind == "poly3" and s[-1] > self.length:
+                keep = int(np.searchsorted(s, self.length)) + 1
+                s, u, v, du, dv = s[:keep], u[:keep], v[:keep], du[:keep], dv[:keep]
+            elif s[-1] > 0:
+                s = s * (self.length / s[-1])  # paramPoly3: trust the declared length
+            theta = np.unwrap(np.arctan2(dv, du))
+        c, sn = np.cos(self.hdg), np.sin(self.hdg)
+        return s, self.x + u * c - v * sn, self.y + u * sn + v * c, self.hdg + theta
+
+
+@dataclass
+class _Lane:
+    id: int
+    type: str
+    width: _Cubics
+    border: _Cubics | None
+    marks: list[tuple[float, str, str, float]]  # sOffset, type, colour, width
+    predecessors: tuple[int, ...]
+    successors: tuple[int, ...]
+
+
+@dataclass
+class _Section:
+    s: float
+    left: list[_Lane]  # ids 1, 2, ... (centre outward)
+    right: list[_Lane]  # ids -1, -2, ...
+    center_marks: list[tuple[float, str, str, float]]
+
+
+@dataclass
+class _Link:
+    kind: str  # "road" | "junction"
+    id: str
+    contact: str  # "start" | "end" | ""
+
+
+@dataclass
+class _Road:
+    id: str
+    junction: str
+    length: float
+    lht: bool
+    geometries: list[_Geometry]
+    offset: _Cubics
+    sections: list[_Section]
+    predecessor: _Link | None
+    successor: _Link | None
+    objects: list[ET.Element] = field(default_factory=list)
+
+    @property
+    def in_junction(self) -> bool:
+        return self.junction not in ("-1", "")
+
+
+@dataclass
+class _Connection:
+    incoming: str
+    connecting: str
+    contact: str
+    lane_links: list[tuple[int, int]]
+
+
+def _f(e: ET.Element, key: str, default: float | None = 0.0) -> float:
+    v = e.get(key)
+    if v is None:
+        if default is None:
+            raise OpenDriveError(f"<{e.tag}> lacks attribute {key!r}")
+        return default
+    try:
+        return float(v)
+    except ValueError as exc:
+        raise OpenDriveError(f"<{e.tag}> has a non-numeric {key}={v!r}") from exc
+
+
+def _parse_geometry(g: ET.Element) -> _Geometry:
+    base = (_f(g, "s"), _f(g, "x"), _f(g, "y"), _f(g, "hdg"), _f(g, "length", None))
+    if len(g) == 0:
+        raise OpenDriveError("<geometry> without a shape element")
+    shape = g[0]
+    kind = shape.tag
+    if kind == "line":
+        params: dict[str, float] = {}
+    elif kind == "arc":
+        params = {"curvature": _f(shape, "curvature", None)}
+    elif kind == "spiral":
+        params = {"curvStart": _f(shape, "curvStart"), "curvEnd": _f(shape, "curvEnd")}
+    elif kind == "poly3":
+        params = {k: _f(shape, k) for k in "abcd"}
+    elif kind == "paramPoly3":
+        params = {k: _f(shape, k) for k in ("aU", "bU", "cU", "dU", "aV", "bV", "cV", "dV")}
+        params["normalized"] = float(shape.get("pRange", "normalized") != "arcLength")
+    else:
+        raise OpenDriveError(f"unsupported plan-view geometry <{kind}>")
+    return _Geometry(*base, kind=kind, params=params)
+
+
+def _parse_marks(lane: ET.Element) -> list[tuple[float, str, str, float]]:
+    marks = [
+        (
+            _f(m, "sOffset"),
+            (m.get("type") or "none").strip().lower(),
+            (m.get("color") or "white").strip().lower(),
+            _f(m, "width", 0.12) or 0.12,
+        )
+        for m in lane.findall("roadMark")
+    ]
+    return sorted(marks)
+
+
+def _link_ids(lane: ET.Element, tag: str) -> tuple[int, ...]:
+    return tuple(int(e.get("id", "0")) for e in lane.findall(f"link/{tag}"))
+
+
+def _parse_lane(e: ET.Element) -> _Lane:
+    borders = e.findall("border")
+    widths = e.findall("width")
+    return _Lane(
+        id=int(e.get("id", "0")),
+        type=(e.get("type") or "none").lower(),
+        width=_Cubics.parse(widths, "sOffset"),
+        border=_Cubics.parse(borders, "sOffset") if borders and not widths else None,
+        marks=_parse_marks(e),
+        predecessors=_link_ids(e, "predecessor"),
+        successors=_link_ids(e, "successor"),
+    )
+
+
+def _parse_link(e: ET.Element | None) -> _Link | None:
+    if e is None:
+        return None
+    return _Link(e.get("elementType", "road"), e.get("elementId", ""), e.get("contactPoint", ""))
+
+
+def _parse_road(r: ET.Element) -> _Road:
+    rid = r.get("id", "?")
+    try:
+        geoms = sorted(
+            (_parse_geometry(g) for g in r.findall("planView/geometry")), key=lambda g: g.s
+        )
+        if not geoms:
+            raise OpenDriveError("no plan-view geometry")
+        sections = []
+        for sec in sorted(r.findall("lanes/laneSection"), key=lambda e: _f(e, "s")):
+            left = sorted((_parse_lane(e) for e in sec.findall("left/lane")), key=lambda x: x.id)
+            right = sorted((_parse_lane(e) for e in sec.findall("right/lane")), key=lambda x: -x.id)
+            center = sec.find("center/lane")
+            sections.append(
+                _Section(_f(sec, "s"), left, right, [] if center is None else _parse_marks(center))
+            )
+        if not sections:
+            raise OpenDriveError("no lane sections")
+        rule = (r.get("rule") or "RHT").upper()
+        return _Road(
+            id=rid,
+            junction=r.get("junction", "-1"),
+            length=_f(r, "length", None),
+            lht=rule == "LHT",
+            geometries=geoms,
+            offset=_Cubics.parse(r.findall("lanes/laneOffset"), "s"),
+            sections=sections,
+            predecessor=_parse_link(r.find("link/predecessor")),
+            successor=_parse_link(r.find("link/successor")),
+            objects=[o for o in r.findall("objects/object")],
+        )
+    except ValueError as exc:  # bad numbers as well as OpenDriveError
+        raise OpenDriveError(f"road {rid}: {exc}") from exc
+
+
+def _parse_junctions(root: ET.Element) -> dict[str, list[_Connection]]:
+    out: dict[str, list[_Connection]] = {}
+    for j in root.findall("junction"):
+        conns = []
+        for c in j.findall("connection"):
+            links = [
+                (int(ll.get("from", "0")), int(ll.get("to", "0"))) for ll in c.findall("laneLink")
+            ]
+            conns.append(
+                _Connection(
+                    c.get("incomingRoad", ""),
+                    c.get("connectingRoad", ""),
+                    c.get("contactPoint", "start"),
+                    links,
+                )
+            )
+        out[j.get("id", "?")] = conns
+    return out
+
+
+# -- geometry -------------------------------------------------------------------------------
+
+
+@dataclass
+class _Sampled:
+    """A road's reference line sampled at ``s``."""
+
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    hdg: np.ndarray
+    offset: np.ndarray
+
+    def lateral(self, sl: slice, t: np.ndarray) -> np.ndarray:
+        """Points at lateral offsets ``t`` (left positive) from the reference line."""
+        h = self.hdg[sl]
+        return np.column_stack([self.x[sl] - t * np.sin(h), self.y[sl] + t * np.cos(h)])
+
+    def at(self, s: float) -> tuple[float, float, float]:
+        i = int(np.clip(np.searchsorted(self.s, s), 1, len(self.s) - 1))
+        s0, s1 = self.s[i - 1], self.s[i]
+        w = 0.0 if s1 <= s0 else float(np.clip((s - s0) / (s1 - s0), 0.0, 1.0))
+        h0, h1 = self.hdg[i - 1], self.hdg[i]
+        h1 = h0 + (h1 - h0 + np.pi) % (2 * np.pi) - np.pi
+        return (
+            float(self.x[i - 1] + w * (self.x[i] - self.x[i - 1])),
+            float(self.y[i - 1] + w * (self.y[i] - self.y[i - 1])),
+            float(h0 + w * (h1 - h0)),
+        )
+
+
+def _sample_road(road: _Road) -> _Sampled:
+    pieces = []
+    for g in road.geometries:
+        k = g.max_curvature()
+        step = MAX_STEP if k < 1e-9 else float(np.clip(ANGLE_STEP / k, MIN_STEP, MAX_STEP))
+        n = max(int(np.ceil(g.length / step)), 1)
+        pieces.append(g.s + np.linspace(0.0, g.length, n + 1)[:-1])
+    breaks = [road.offset.starts, [road.length]]
+    for sec in road.sections:
+        breaks.append([sec.s])
+        for lane in (*sec.left, *sec.right):
+            breaks.append(sec.s + lane.width.starts)
+            breaks.append(sec.s + np.array([m[0] for m in lane.marks] or [0.0]))
+    s = np.concatenate(pieces + [np.asarray(b, dtype=float) for b in breaks])
+    s = np.unique(np.clip(s, 0.0, road.length))
+    s = s[np.concatenate([[True], np.diff(s) > 1e-3])]
+    if s[-1] < road.length:
+        s[-1] = road.length
+    starts = np.array([g.s for g in road.geometries])
+    gi = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(starts) - 1)
+    x, y, h = np.empty_like(s), np.empty_like(s), np.empty_like(s)
+    for i, g in enumerate(road.geometries):
+        m = gi == i
+        if m.any():
+            x[m], y[m], h[m] = g.evaluate(s[m] - g.s)
+    return _Sampled(s, x, y, h, road.offset(s))
+
+
+def strip_polygons(inner: np.ndarray, outer: np.ndarray) -> list[np.ndarray]:
+    """The strip between two boundary polylines as CCW polygons of at most CHUNK samples."""
+    n = len(inner)
+    polys = []
+    for a in range(0, max(n - 1, 1), CHUNK - 1):
+        b = min(a + CHUNK, n)
+        p = np.concatenate([inner[a:b], outer[a:b][::-1]])
+        if _signed_area(p) < 0:
+            p = p[::-1]
+        polys.append(np.ascontiguousarray(p))
+    return polys
+
+
+def _signed_area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
+
+
+def ccw(p: np.ndarray) -> np.ndarray:
+    """``p`` ordered counter-clockwise."""
+    return p[::-1].copy() if _signed_area(p) < 0 else p
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """The convex hull of ``points`` (N, 2) as a CCW polygon."""
+    hull = cv2.convexHull(np.asarray(points, dtype=np.float32)).reshape(-1, 2).astype(float)
+    return ccw(hull)
+
+
+# -- the import -----------------------------------------------------------------------------
+
+
+@dataclass
+class _Built:
+    lanes: dict[str, list[np.ndarray]] = field(
+        default_factory=lambda: {"driving": [], "shoulder": [], "sidewalk": [], "median": []}
+    )
+    centerlines: dict[tuple[str, int, int], LaneCenterline] = field(default_factory=dict)
+    markings: list[Marking] = field(default_factory=list)
+    crosswalks: list[np.ndarray] = field(default_factory=list)
+    junction_points: dict[str, list[np.ndarray]] = field(default_factory=dict)
+
+
+def _build_road(road: _Road, smp: _Sampled, out: _Built) -> None:
+    n_sec = len(road.sections)
+    for k, sec in enumerate(road.sections):
+        s1 = road.sections[k + 1].s if k + 1 < n_sec else road.length
+        i0 = int(np.searchsorted(smp.s, sec.s - 1e-6))
+        i1 = int(np.searchsorted(smp.s, s1 + 1e-6))
+        if i1 - i0 < 2:
+            continue
+        sl = slice(i0, i1)
+        ds = smp.s[sl] - sec.s
+        base = smp.offset[sl]
+        if sec.center_marks and not road.in_junction:
+            _add_marks(out, sec.center_marks, ds, smp.lateral(sl, base))
+        for side, lanes in ((1, sec.left), (-1, sec.right)):
+            inner_t = base
+            for lane in lanes:
+                if lane.border is not None:  # outer limit as t from the reference line
+                    outer_t = side * np.abs(lane.border(ds))
+                else:
+                    outer_t = inner_t + side * np.maximum(lane.width(ds), 0.0)
+                width = np.abs(outer_t - inner_t)
+                kind = LANE_TYPE_MAP.get(lane.type)
+                if kind is not None and width.max() > 0.01:
+                    inner = smp.lateral(sl, inner_t)
+                    outer = smp.lateral(sl, outer_t)
+                    out.lanes[kind].extend(strip_polygons(inner, outer))
+                    if road.in_junction and kind == "driving":
+                        out.junction_points.setdefault(road.junction, []).extend([inner, outer])
+                if kind == "driving" and width.max() >= MIN_CENTERLINE_WIDTH:
+                    forward = (side < 0) != road.lht
+                    lid = (road.id, k, lane.id)
+                    out.centerlines[lid] = LaneCenterline(
+                        id=f"{road.id}:{k}:{lane.id}",
+                        road=road.id,
+                        points=smp.lateral(sl, (inner_t + outer_t) / 2),
+                        width=float(width.mean()),
+                        junction=road.in_junction,
+                        direction=1 if forward else -1,
+                    )
+                if lane.marks and not road.in_junction:
+                    _add_marks(out, lane.marks, ds, smp.lateral(sl, outer_t))
+                inner_t = outer_t
+
+
+def _add_marks(out: _Built, marks, ds: np.ndarray, line: np.ndarray) -> None:
+    """Markings along ``line`` for roadMark records; equal neighbours become one line."""
+    runs: list[list] = []  # [start, end, style, colour, width]
+    for i, (s_off, mtype, color, width) in enumerate(marks):
+        s_end = marks[i + 1][0] if i + 1 < len(marks) else np.inf
+        style = MARK_STYLES.get(mtype)
+        color = "yellow" if color in ("yellow", "orange") else "white"
+        if style is None:
+            continue
+        if runs and runs[-1][1] == s_off and runs[-1][2:] == [style, color, width]:
+            runs[-1][1] = s_end
+        else:
+            runs.append([s_off, s_end, style, color, width])
+    for s_off, s_end, style, color, width in runs:
+        m = (ds >= s_off - 1e-6) & (ds <= s_end + 1e-6)
+        if m.sum() >= 2:
+            out.markings.append(Marking(np.ascontiguousarray(line[m]), style, color, float(width)))
+
+
+def _crosswalk(smp: _Sampled, obj: ET.Element) -> np.ndarray | None:
+    s, t = _f(obj, "s"), _f(obj, "t")
+    x, y, h = smp.at(s)
+    px, py = x - t * np.sin(h), y + t * np.cos(h)
+    yaw = h + _f(obj, "hdg")
+    local = [(_f(c, "u"), _f(c, "v")) for c in obj.findall("outline/cornerLocal")]
+    if local:
+        uv = np.array(local)
+        c, sn = np.cos(yaw), np.sin(yaw)
+        pts = np.column_stack(
+            [px + uv[:, 0] * c - uv[:, 1] * sn, py + uv[:, 0] * sn + uv[:, 1] * c]
+        )
+    else:
+        road_pts = []
+        for c in obj.findall("outline/cornerRoad"):
+            cx, cy, ch = smp.at(_f(c, "s"))
+            ct = _f(c, "t")
+            road_pts.append((cx - ct * np.sin(ch), cy + ct * np.cos(ch)))
+        if road_pts:
+            pts = np.array(road_pts)
+        else:
+            hl, hw = _f(obj, "length") / 2, _f(obj, "width") / 2
+            if hl <= 0 or hw <= 0:
+                return None
+            c, sn = np.cos(yaw), np.sin(yaw)
+            uv = np.array([[hl, -hw], [hl, hw], [-hl, hw], [-hl, -hw]])
+            pts = np.column_stack(
+                [px + uv[:, 0] * c - uv[:, 1] * sn, py + uv[:, 0] * sn + uv[:, 1] * c]
+            )
+    if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
+        pts = pts[:-1]
+    return ccw(pts) if len(pts) >= 3 else None
+
+
+def _link_lanes(
+    roads: dict[str, _Road], junctions: dict[str, list[_Connection]], built: _Built
+) -> list[LaneCenterline]:
+    """Fill successors/predecessors (in the direction of traffic) from OpenDRIVE links."""
+
+    def end_section(road_id: str, contact: str) -> int:
+        return 0 if contact != "end" else len(roads[road_id].sections) - 1
+
+    def along(road: _Road, k: int, lane: _Lane, forward: bool) -> list[tuple[str, int, int]]:
+        ids = lane.successors if forward else lane.predecessors
+        last = len(road.sections) - 1
+        if (forward and k < last) or (not forward and k > 0):
+            return [(road.id, k + (1 if forward else -1), j) for j in ids]
+        link = road.successor if forward else road.predecessor
+        if link is None:
+            return []
+        if link.kind == "road" and link.id in roads:
+            return [(link.id, end_section(link.id, link.contact), j) for j in ids]
+        if link.kind == "junction":
+            return [
+                (c.connecting, end_section(c.connecting, c.contact), to)
+                for c in junctions.get(link.id, [])
+                if c.incoming == road.id and c.connecting in roads
+                for frm, to in c.lane_links
+                if frm == lane.id
+            ]
+        return []
+
+    succ: dict[str, set[str]] = {cl.id: set() for cl in built.centerlines.values()}
+    pred: dict[str, set[str]] = {cl.id: set() for cl in built.centerlines.values()}
+    for (rid, k, lid), cl in built.centerlines.items():
+        road = roads[rid]
+        sec = road.sections[k]
+        lane = next(ln for ln in (*sec.left, *sec.right) if ln.id == lid)
+        ahead, behind = (
+            {cl2.id for key in along(road, k, lane, fwd) if (cl2 := built.centerlines.get(key))}
+            for fwd in (True, False)
+        )
+        s_, p_ = (ahead, behind) if cl.direction > 0 else (behind, ahead)
+        succ[cl.id] |= s_
+        pred[cl.id] |= p_
+    # links are often given on one side only (junction connections): make them mutual
+    for a in list(succ):
+        for b in succ[a]:
+            pred[b].add(a)
+        for b in pred[a]:
+            succ[b].add(a)
+    return [
+        dataclasses.replace(
+            cl, successors=tuple(sorted(succ[cl.id])), predecessors=tuple(sorted(pred[cl.id]))
+        )
+        for cl in built.centerlines.values()
+    ]
+
+
+def _read(source: str | os.PathLike) -> tuple[str, str, str]:
+    """The XML text, a display name and the source description of ``source``."""
+    if isinstance(source, str) and source.lstrip().startswith("<"):
+        return source, "opendrive", "<xodr text>"
+    path = Path(source)
+    try:
+        return path.read_text(encoding="utf-8", errors="replace"), path.stem, str(path)
+    except OSError as exc:
+        raise OpenDriveError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+
+
+def parse_opendrive(
+    source: str | os.PathLike,
+    *,
+    name: str | None = None,
+    margin: float = BORDER_MARGIN,
+) -> Town:
+    """Build an undressed :class:`Town` from an ``.xodr`` path or XML text.
+
+    ``margin`` (m) is added around the road surfaces in :attr:`Town.bounds`, room for
+    the building band :func:`~agc_env.town.city.dress_town` puts outside the outer
+    roads. Raises :class:`OpenDriveError` (a ``ValueError``) naming the file and the
+    problem if the document is unreadable or malformed.
+    """
+    text, stem, where = _read(source)
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise OpenDriveError(f"{where}: not well-formed XML ({exc})") from exc
+    if root.tag != "OpenDRIVE":
+        raise OpenDriveError(f"{where}: root element is <{root.tag}>, not <OpenDRIVE>")
+    try:
+        roads = {r.id: r for r in map(_parse_road, root.findall("road"))}
+        junctions = _parse_junctions(root)
+        if not roads:
+            raise OpenDriveError("no roads")
+        built = _Built()
+        for road in roads.values():
+            if road.length <= 0:
+                continue
+            smp = _sample_road(road)
+            _build_road(road, smp, built)
+            for obj in road.objects:
+                if (obj.get("type") or "").lower() == "crosswalk":
+                    poly = _crosswalk(smp, obj)
+                    if poly is not None:
+                        built.crosswalks.append(poly)
+        centerlines = _link_lanes(roads, junctions, built)
+    except (ValueError, IndexError, KeyError) as exc:  # OpenDriveError is a ValueError
+        raise OpenDriveError(f"{where}: {exc}") from exc
+    if not built.lanes["driving"]:
+        raise OpenDriveError(f"{where}: no driving lanes")
+
+    junction_polys, arms = [], []
+    for jid, pts in built.junction_points.items():
+        junction_polys.append(convex_hull(np.concatenate(pts)))
+        arms.append(len({c.incoming for c in junctions.get(jid, [])}))
+    all_pts = np.concatenate([p for polys in built.lanes.values() for p in polys])
+    lo, hi = all_pts.min(axis=0), all_pts.max(axis=0)
+    return Town(
+        name=name or stem,
+        lanes=built.lanes,
+        centerlines=centerlines,
+        graph=build_road_graph(centerlines),
+        junctions=junction_polys,
+        crosswalks=built.crosswalks,
+        markings=built.markings,
+        landmarks=describe_junctions(junction_polys, arms, (lo + hi) / 2),
+        bounds=(
+            float(lo[0] - margin),
+            float(lo[1] - margin),
+            float(hi[0] + margin),
+            float(hi[1] + margin),
+        ),
+        source=where,
+    )
