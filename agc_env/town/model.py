@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 LANE_TYPES = ("driving", "shoulder", "sidewalk", "median")
-"""Surface types a town's lane polygons are grouped by, drawn in this order."""
+"""Surface types a town's lane polygons are grouped by."""
 
 RGB = tuple[int, int, int]
 

@@ -1,0 +1,181 @@
+"""The UAV's downward RGB camera: a nadir pinhole at the drone.
+
+Image axes: the top of the image is the drone's heading, the right of the image is the
+drone's right (body right ``(sin yaw, -cos yaw)``). Square pixels, focal length
+``f = (W/2) / tan(hfov/2)``, principal point ``(W/2, H/2)``, continuous pixel
+coordinates (pixel ``(i, j)`` covers ``[i, i+1) x [j, j+1)``).
+
+The ground is an affine warp of the town raster (for a nadir camera, ground to image
+is a similarity), taken from the pyramid level matching the ground sampling distance;
+buildings, trees and vehicles are then painted in perspective (tall buildings lean out
+from the image centre and show their walls, as a real downward camera sees).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+
+from agc_env.config import DownwardCameraConfig
+from agc_env.sensors import palette
+from agc_env.sensors.draw import (
+    FrameMemo,
+    Scene,
+    View,
+    darken_polygons,
+    paint_objects,
+    vehicle_shadow,
+    vehicles_batch,
+)
+from agc_env.sensors.raster import TownRaster
+from agc_env.town.model import Town, Vehicle
+
+MIN_ALTITUDE = 0.2  # metres; the camera never renders from below this height
+
+
+def add_noise(img: np.ndarray, std: float, rng: np.random.Generator | None) -> np.ndarray:
+    """Add gaussian sensor noise of ``std`` grey levels (a generator seeded 0 if ``rng``
+    is None, so that results stay deterministic)."""
+    if std <= 0:
+        return img
+    rng = rng if rng is not None else np.random.default_rng(0)
+    noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(std)
+    return np.clip(img.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+
+
+class DownwardCamera:
+    """A nadir pinhole camera at the drone (see module docstring for conventions)."""
+
+    def __init__(self, config: DownwardCameraConfig | None = None):
+        self.config = config if config is not None else DownwardCameraConfig()
+        self.width = int(self.config.width)
+        self.height = int(self.config.height)
+        self.fov = math.radians(self.config.fov_deg)
+        self.f = (self.width / 2) / math.tan(self.fov / 2)
+        self._memo = FrameMemo()
+
+    # -- geometry ---------------------------------------------------------------------------
+
+    @staticmethod
+    def rotation(yaw: float) -> np.ndarray:
+        """World -> camera rotation: rows are image right, image down, optical axis."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([[s, -c, 0.0], [-c, -s, 0.0], [0.0, 0.0, -1.0]])
+
+    def view(self, pose) -> View:
+        x, y, z, yaw = (float(a) for a in pose[:4])
+        return View(
+            C=np.array([x, y, max(z, MIN_ALTITUDE)]),
+            R=self.rotation(yaw),
+            f=self.f,
+            width=self.width,
+            height=self.height,
+            near=0.3,
+            trunks=False,
+            min_face_px=2.0,
+        )
+
+    def world_to_pixel(self, pose, points) -> np.ndarray:
+        """Pixel coordinates ``(u, v)`` (N, 2) of world points (N, 2) at z = 0 or (N, 3).
+
+        Points at or above the camera get non-finite coordinates.
+        """
+        x, y, z, yaw = (float(a) for a in pose[:4])
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        pz = p[:, 2] if p.shape[1] > 2 else np.zeros(len(p))
+        dx, dy = p[:, 0] - x, p[:, 1] - y
+        c, s = math.cos(yaw), math.sin(yaw)
+        fwd = dx * c + dy * s
+        right = dx * s - dy * c
+        depth = z - pz
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = np.where(depth > 0, self.f / depth, np.nan)
+        return np.column_stack([self.width / 2 + right * scale, self.height / 2 - fwd * scale])
+
+    def pixel_to_world(self, pose, uv, z: float = 0.0) -> np.ndarray:
+        """World points (N, 2) at height ``z`` seen at pixels ``uv`` (N, 2)."""
+        x, y, zc, yaw = (float(a) for a in pose[:4])
+        uv = np.atleast_2d(np.asarray(uv, dtype=float))
+        k = (zc - z) / self.f
+        right = (uv[:, 0] - self.width / 2) * k
+        fwd = -(uv[:, 1] - self.height / 2) * k
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.column_stack([x + fwd * c + right * s, y + fwd * s - right * c])
+
+    def footprint(self, pose) -> np.ndarray:
+        """The ground (z = 0) seen by the camera: image corners top-left, top-right,
+        bottom-right, bottom-left, as world points (4, 2)."""
+        w, h = self.width, self.height
+        return self.pixel_to_world(pose, [[0, 0], [w, 0], [w, h], [0, h]])
+
+    def gsd(self, altitude: float) -> float:
+        """Ground sampling distance (m/px) of ground seen from ``altitude`` m."""
+        return max(float(altitude), MIN_ALTITUDE) / self.f
+
+    def ground_affine(self, raster: TownRaster, pose, level_res: float) -> np.ndarray:
+        """The 2x3 map from output pixel indices to pixel indices of the raster level
+        with resolution ``level_res`` (for ``cv2.warpAffine`` with WARP_INVERSE_MAP)."""
+        x, y, z, yaw = (float(a) for a in pose[:4])
+        z = max(z, MIN_ALTITUDE)
+        c, s = math.cos(yaw), math.sin(yaw)
+        k = z / self.f / level_res  # level pixels per image pixel
+        x0, y1 = raster.origin
+        a = np.array([[k * s, -k * c], [k * c, k * s]])  # d(col, row) / d(u, v)
+        base = np.array([(x - x0) / level_res, (y1 - y) / level_res])
+        # index coords: u = i + 0.5 on the output, col = index + 0.5 on the raster
+        centre = np.array([0.5 - self.width / 2, 0.5 - self.height / 2])
+        off = base + a @ centre - 0.5
+        return np.column_stack([a, off])
+
+    # -- rendering -------------------------------------------------------------------------
+
+    def render(
+        self,
+        raster: TownRaster,
+        town: Town,
+        vehicles: Sequence[Vehicle],
+        pose,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
+        """The camera image (H, W, 3) uint8 RGB seen from ``pose = (x, y, z, yaw)``.
+
+        ``vehicles`` are the dynamic ones (scenario trucks, the UGV); the town's parked
+        vehicles are drawn from the town itself.
+        """
+        vehicles = list(vehicles)
+        img = self._memo.get(raster, town, vehicles, pose)
+        if img is None:
+            img = self._draw(raster, town, vehicles, pose)
+            self._memo.put(raster, town, vehicles, pose, img)
+        return add_noise(img, self.config.noise_std, rng)
+
+    def _draw(self, raster: TownRaster, town: Town, vehicles: list[Vehicle], pose) -> np.ndarray:
+        view = self.view(pose)
+        z = float(view.C[2])
+        res, level = raster.level(self.gsd(z))
+        m = self.ground_affine(raster, pose, res)
+        ground = cv2.warpAffine(
+            level,
+            m,
+            (self.width, self.height),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=(*palette.GROUND, 255),
+        )
+        img = cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
+        for v in self._in_view(pose, vehicles):
+            polys = vehicle_shadow(v)
+            uv = self.world_to_pixel(pose, np.concatenate(polys))
+            darken_polygons(
+                img, np.split(uv, np.cumsum([len(p) for p in polys])[:-1]), palette.SHADOW_DARKEN
+            )
+        paint_objects(img, view, Scene.for_town(town), vehicles_batch(vehicles))
+        return img
+
+    def _in_view(self, pose, vehicles: list[Vehicle]) -> list[Vehicle]:
+        fp = self.footprint(pose)
+        lo, hi = fp.min(axis=0) - 12.0, fp.max(axis=0) + 12.0
+        return [v for v in vehicles if lo[0] <= v.x <= hi[0] and lo[1] <= v.y <= hi[1]]

@@ -1,0 +1,238 @@
+"""The UGV's hood camera: a pinhole looking along the car's heading, pitch 0.
+
+Mounted ``mount_forward`` m ahead of the car centre and ``mount_up`` m above the ground;
+image right = the car's right, the horizon is the image row ``H/2``. Sky is a vertical
+gradient; the ground is the town raster seen through a homography, in distance bands
+that sample coarser pyramid levels further out (so that the far field does not alias),
+fading into haze up to :data:`GROUND_RANGE`. Buildings, trees and vehicles are painted
+as extruded shapes, far to near, clipped at the near plane and fogged with distance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+
+from agc_env.config import ForwardCameraConfig
+from agc_env.sensors import palette
+from agc_env.sensors.downward import add_noise
+from agc_env.sensors.draw import FrameMemo, Scene, View, paint_objects, vehicles_batch
+from agc_env.sensors.raster import TownRaster
+from agc_env.town.model import Town, Vehicle
+
+GROUND_RANGE = 110.0  # metres of ground drawn before the haze takes over
+FOG_START = 25.0
+FOG_FULL = 260.0  # objects are fully hazed (and culled) at this distance
+NEAR = 0.3
+
+
+def fog_factor(d):
+    """Haze blend factor in [0, 0.9] at horizontal distance ``d`` metres."""
+    x = np.clip((np.asarray(d, dtype=float) - FOG_START) / (FOG_FULL - FOG_START), 0.0, 1.0)
+    return 0.9 * np.sqrt(x)
+
+
+class ForwardCamera:
+    """The car's forward camera (see module docstring)."""
+
+    def __init__(self, config: ForwardCameraConfig | None = None):
+        self.config = config if config is not None else ForwardCameraConfig()
+        self.width = int(self.config.width)
+        self.height = int(self.config.height)
+        self.fov = math.radians(self.config.fov_deg)
+        self.f = (self.width / 2) / math.tan(self.fov / 2)
+        self.mount_forward = float(self.config.mount_forward)
+        self.mount_up = float(self.config.mount_up)
+        self._sky_img: np.ndarray | None = None
+        self._memo = FrameMemo()
+        self._ground: tuple | None = None  # row bands and per-row haze, built on first use
+
+    # -- geometry ---------------------------------------------------------------------------
+
+    @staticmethod
+    def rotation(yaw: float) -> np.ndarray:
+        """World -> camera rotation: rows are image right, image down, optical axis."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([[s, -c, 0.0], [0.0, 0.0, -1.0], [c, s, 0.0]])
+
+    def position(self, car_pose) -> np.ndarray:
+        """The camera centre (3,) in the world for ``car_pose = (x, y, yaw)``."""
+        x, y, yaw = (float(a) for a in car_pose[:3])
+        return np.array(
+            [
+                x + self.mount_forward * math.cos(yaw),
+                y + self.mount_forward * math.sin(yaw),
+                self.mount_up,
+            ]
+        )
+
+    def view(self, car_pose) -> View:
+        return View(
+            C=self.position(car_pose),
+            R=self.rotation(float(car_pose[2])),
+            f=self.f,
+            width=self.width,
+            height=self.height,
+            near=NEAR,
+            far=FOG_FULL,
+            fog=fog_factor,
+            details=False,
+            trunks=True,
+            min_decal_face_px=40.0,
+        )
+
+    def world_to_pixel(self, car_pose, points_xyz) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (N, 2) of world points (N, 3) (or (N, 2) at z = 0), and a
+        mask of the points in front of the camera (depth > near plane); behind-camera
+        points get non-finite coordinates."""
+        p = np.atleast_2d(np.asarray(points_xyz, dtype=float))
+        if p.shape[1] == 2:
+            p = np.column_stack([p, np.zeros(len(p))])
+        pc = (p - self.position(car_pose)) @ self.rotation(float(car_pose[2])).T
+        front = pc[:, 2] > NEAR
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(front, pc[:, 2], np.nan)
+            uv = np.column_stack(
+                [self.width / 2 + self.f * pc[:, 0] / z, self.height / 2 + self.f * pc[:, 1] / z]
+            )
+        return uv, front
+
+    def ground_distance(self, v) -> np.ndarray:
+        """Forward distance (m) of the flat ground seen at image row(s) ``v`` (continuous
+        coordinate; rows at or above the horizon give inf)."""
+        dv = np.asarray(v, dtype=float) - self.height / 2
+        with np.errstate(divide="ignore"):
+            return np.where(dv > 0, self.f * self.mount_up / dv, np.inf)
+
+    def ground_homography(self, raster: TownRaster, car_pose, level_res: float) -> np.ndarray:
+        """3x3 map from output pixel indices (below the horizon) to pixel indices of the
+        raster level with resolution ``level_res`` (for WARP_INVERSE_MAP)."""
+        C = self.position(car_pose)
+        yaw = float(car_pose[2])
+        c, s = math.cos(yaw), math.sin(yaw)
+        f, h = self.f, self.mount_up
+        cx, cy = self.width / 2, self.height / 2
+        x0, y1 = raster.origin
+        # ray through continuous pixel (u, v): ground distance Z = f*h/(v-cy), right
+        # X = (u-cx)*h/(v-cy); world = C + Z*F + X*R, F = (c, s), R = (s, -c).
+        # In homogeneous form with w = (v - cy)/(f*h) ... all linear in (u, v, 1):
+        #   world_x * w' = C_x * (v-cy) + f*h*c + h*s*(u-cx)  with w' = (v - cy)
+        a = np.array(
+            [
+                [h * s, C[0], f * h * c - h * s * cx - C[0] * cy],
+                [-h * c, C[1], f * h * s + h * c * cx - C[1] * cy],
+                [0.0, 1.0, -cy],
+            ]
+        )
+        # world -> raster continuous -> raster index; output index -> continuous (+0.5)
+        to_raster = np.array(
+            [
+                [1 / level_res, 0, -x0 / level_res - 0.5],
+                [0, -1 / level_res, y1 / level_res - 0.5],
+                [0, 0, 1],
+            ]
+        )
+        from_index = np.array([[1, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])
+        return to_raster @ a @ from_index
+
+    # -- rendering -------------------------------------------------------------------------
+
+    def render(
+        self,
+        raster: TownRaster,
+        town: Town,
+        vehicles: Sequence[Vehicle],
+        car_pose,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
+        """The camera image (H, W, 3) uint8 RGB for ``car_pose = (x, y, yaw)``.
+
+        ``vehicles`` are the dynamic ones; a vehicle whose box holds the car's centre
+        (the UGV itself) is not drawn.
+        """
+        x, y = float(car_pose[0]), float(car_pose[1])
+        others = [v for v in vehicles if not _contains(v, x, y)]
+        img = self._memo.get(raster, town, others, car_pose)
+        if img is None:
+            img = self._sky().copy()
+            self._draw_ground(img, raster, car_pose)
+            paint_objects(img, self.view(car_pose), Scene.for_town(town), vehicles_batch(others))
+            self._memo.put(raster, town, others, car_pose, img)
+        return add_noise(img, self.config.noise_std, rng)
+
+    def _sky(self) -> np.ndarray:
+        """Sky gradient above the horizon, haze below (built once per camera)."""
+        if self._sky_img is None:
+            h, w = self.height, self.width
+            rows = np.arange(h, dtype=np.float32) + 0.5
+            t = np.clip(1.0 - rows / (h / 2), 0.0, 1.0)[:, None] ** 0.7
+            top = np.asarray(palette.SKY_TOP, np.float32)
+            hor = np.asarray(palette.SKY_HORIZON, np.float32)
+            col = hor + (top - hor) * t
+            col[rows >= h / 2] = np.asarray(palette.HAZE, np.float32)
+            self._sky_img = np.repeat(np.rint(col).astype(np.uint8)[:, None, :], w, axis=1)
+        return self._sky_img
+
+    def _bands(self) -> list[tuple[int, int, float]]:
+        """Row bands ``(r0, r1, distance)`` below the horizon, split where the ground's
+        distance passes each pyramid threshold; distance is the band's nearest."""
+        h = self.height
+        cy = h / 2
+        r_far = int(math.floor(cy + self.f * self.mount_up / GROUND_RANGE))
+        rows = np.arange(r_far, h)
+        dist = self.ground_distance(rows + 0.5)
+        # the vertical footprint of a row (m) grows as d^2 / (f h): pick the level by it
+        foot = dist**2 / (self.f * self.mount_up)
+        horiz = dist / self.f
+        gsd = np.sqrt(foot * horiz)
+        bands = []
+        start = 0
+        key = np.floor(np.log2(np.maximum(gsd, 1e-6)))
+        for i in range(1, len(rows) + 1):
+            if i == len(rows) or key[i] != key[start]:
+                bands.append((int(rows[start]), int(rows[i - 1]) + 1, float(gsd[i - 1])))
+                start = i
+        return bands
+
+    def _ground_setup(self) -> tuple:
+        bands = self._bands()
+        rows = np.arange(self.height) + 0.5
+        k = fog_factor(self.ground_distance(rows))
+        k[rows < self.height / 2] = 0.0
+        keep = np.repeat(np.rint(255 * (1 - k)).astype(np.uint8)[:, None], self.width, axis=1)
+        haze = np.rint(np.asarray(palette.HAZE, float)[None] * k[:, None]).astype(np.uint8)
+        add = np.repeat(haze[:, None, :], self.width, axis=1)
+        return bands, cv2.cvtColor(keep, cv2.COLOR_GRAY2RGB), add
+
+    def _draw_ground(self, img: np.ndarray, raster: TownRaster, car_pose) -> None:
+        if self._ground is None:
+            self._ground = self._ground_setup()
+        bands, keep, add = self._ground
+        r_far = bands[0][0]
+        buf = np.empty((self.height - r_far, self.width, 4), np.uint8)
+        for r0, r1, gsd in bands:
+            res, level = raster.level(gsd)
+            hm = self.ground_homography(raster, car_pose, res)
+            shift = np.array([[1, 0, 0], [0, 1, r0], [0, 0, 1]], float)
+            cv2.warpPerspective(
+                level,
+                hm @ shift,
+                (self.width, r1 - r0),
+                dst=buf[r0 - r_far : r1 - r_far],
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=(*palette.GROUND, 255),
+            )
+        part = img[r_far:]
+        cv2.cvtColor(buf, cv2.COLOR_RGBA2RGB, dst=part)
+        cv2.multiply(part, keep[r_far:], part, scale=1 / 255.0)
+        cv2.add(part, add[r_far:], part)
+
+
+def _contains(v: Vehicle, x: float, y: float) -> bool:
+    c, s = math.cos(v.yaw), math.sin(v.yaw)
+    dx, dy = x - v.x, y - v.y
+    return abs(dx * c + dy * s) <= v.length / 2 and abs(-dx * s + dy * c) <= v.width / 2

@@ -1,0 +1,127 @@
+"""The static town raster: geometry, surface colours, markings, cache and pyramid."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from sensors_town import synthetic_town
+
+from agc_env.sensors import TownRaster, palette
+from agc_env.sensors.raster import LABEL, town_key
+
+
+@pytest.fixture(scope="module")
+def town():
+    return synthetic_town()
+
+
+@pytest.fixture(scope="module")
+def raster(town):
+    return TownRaster.for_town(town, 0.1)
+
+
+def pixel(raster, x, y):
+    col, row = np.floor(raster.world_to_px([[x, y]])[0]).astype(int)
+    return raster.image[row, col].astype(int), raster.labels[row, col]
+
+
+def test_shape_origin_and_coordinates(town, raster):
+    x0, y0, x1, y1 = town.bounds
+    h, w = raster.shape
+    assert raster.image.dtype == np.uint8 and raster.image.shape == (h, w, 3)
+    assert w * 0.1 >= x1 - x0 and h * 0.1 >= y1 - y0 and w % 16 == 0 and h % 16 == 0
+    assert raster.origin == (x0, y1)
+    assert raster.world_to_px([[x0, y1]])[0] == pytest.approx([0, 0])
+    assert raster.world_to_px([[x0 + 1.0, y1 - 2.0]])[0] == pytest.approx([10, 20])
+    xy = np.random.default_rng(0).uniform(-100, 100, (50, 2))
+    assert np.allclose(raster.px_to_world(raster.world_to_px(xy)), xy)
+
+
+def test_surfaces_have_their_colours(raster):
+    asphalt, lab = pixel(raster, -60.0, -2.5)  # east-west road, between markings
+    assert lab == LABEL["driving"]
+    assert np.abs(asphalt - palette.DRIVING).max() < 25
+    walk, lab = pixel(raster, -60.0, 9.1)  # north sidewalk
+    assert lab == LABEL["sidewalk"] and walk.mean() > asphalt.mean() + 50
+    grass, lab = pixel(raster, -60.0, -60.0)  # the park
+    assert lab == LABEL["grass"] and grass[1] > grass[0] + 20 and grass[1] > grass[2] + 20
+    _, lab = pixel(raster, -60.0, -7.45)  # the road's rim next to the curb
+    assert lab in (LABEL["gutter"], LABEL["curb"])
+
+
+def test_driving_texture_is_subtle(town):
+    bare = dataclasses.replace(town, buildings=[], trees=[], parked=[], name="bare")
+    r = TownRaster.build(bare, 0.1)
+    c0, r0 = r.world_to_px([[-70.0, -2.0]])[0].astype(int)
+    patch = r.image[r0 - 3 : r0 + 3, c0 : c0 + 100].astype(float)  # 10 m of one lane
+    assert 1.0 < patch.std() < 10.0
+
+
+def test_markings_are_painted(raster):
+    yellow, _ = pixel(raster, -95.0, 0.14)  # double yellow centre line, y = +-0.14
+    assert yellow[0] > 150 and yellow[1] > 120 and yellow[2] < 110
+    # a dashed white lane line at y = 3.5: paint and gaps along it
+    xs = np.arange(-95.0, -15.0, 0.1)
+    px = raster.world_to_px(np.column_stack([xs, np.full_like(xs, 3.5)])).astype(int)
+    lum = raster.image[px[:, 1], px[:, 0]].astype(float).mean(axis=1)
+    painted = lum > 150
+    assert 0.25 < painted.mean() < 0.5  # 3 m dashes, 5 m gaps
+
+
+def test_zebra_stripes_run_along_the_traffic(raster):
+    """On the east crosswalk (across the east-west road) the stripes are parallel to
+    the road: along y the luminance alternates, along x it does not."""
+    ys = np.arange(-6.5, 6.5, 0.05)
+    px = raster.world_to_px(np.column_stack([np.full_like(ys, 6.35), ys])).astype(int)
+    across = raster.image[px[:, 1], px[:, 0]].astype(float).mean(axis=1)
+    assert 0.3 < (across > 180).mean() < 0.6
+    assert np.sum(np.abs(np.diff(across > 180))) >= 16  # ~11 stripes: many edges
+    xs = np.arange(4.9, 7.8, 0.05)
+    y_stripe = ys[np.argmax(across)]
+    px = raster.world_to_px(np.column_stack([xs, np.full_like(xs, y_stripe)])).astype(int)
+    along = raster.image[px[:, 1], px[:, 0]].astype(float).mean(axis=1)
+    assert (along > 180).mean() > 0.85
+
+
+def test_building_shadow_darkens_the_ground(raster, town):
+    """Sun in the south-south-east: the ground just north-north-west of a building is
+    darker than the same surface just south of it."""
+    b = town.buildings[0]
+    x0, y0 = b.footprint.min(0)
+    x1, y1 = b.footprint.max(0)
+    cx = (x0 + x1) / 2
+    shade, la = pixel(raster, cx, y1 + 1.0)
+    sun, lb = pixel(raster, cx, y0 - 1.0)
+    assert la == lb
+    assert shade.mean() < 0.8 * sun.mean()
+
+
+def test_cached_per_town_and_resolution(town, raster):
+    assert TownRaster.for_town(town, 0.1) is raster
+    coarse = TownRaster.for_town(town, 0.25)
+    assert coarse is not raster and coarse.res == 0.25
+    # an equal town (same content, another object) shares the raster
+    twin = synthetic_town()
+    assert twin is not town and town_key(twin) == town_key(town)
+    assert TownRaster.for_town(twin, 0.1) is raster
+    other = dataclasses.replace(town, buildings=town.buildings[:-1])
+    assert town_key(other) != town_key(town)
+
+
+def test_build_is_deterministic(town, raster):
+    again = TownRaster.build(town, 0.1)
+    assert np.array_equal(again.image, raster.image)
+
+
+def test_pyramid_levels_are_exact_halvings(raster):
+    assert np.array_equal(raster.levels[0][1][..., :3], raster.image)
+    for (r0, a), (r1, b) in zip(raster.levels, raster.levels[1:]):
+        assert r1 == pytest.approx(2 * r0)
+        assert b.shape[0] * 2 == a.shape[0] and b.shape[1] * 2 == a.shape[1]
+        # a 2x2 box average, aligned at the origin
+        mean = a[:4, :4].reshape(2, 2, 2, 2, a.shape[2]).astype(float).mean(axis=(1, 3))
+        assert np.abs(b[:2, :2] - mean).max() <= 1
+    assert raster.level(0.05)[0] == pytest.approx(0.1)
+    assert raster.level(0.13)[0] == pytest.approx(0.1)
+    assert raster.level(0.26)[0] == pytest.approx(0.2)
+    assert raster.level(100.0)[0] == raster.levels[-1][0]
