@@ -85,6 +85,21 @@ AGENTS = ("uav", "ugv")
 POSE_DIM = 8
 
 
+def _clip(v: float, lo: float, hi: float) -> float:
+    v = float(v)
+    if v != v:  # NaN: no command rather than a poisoned physics state
+        return 0.0
+    return lo if v < lo else hi if v > hi else v
+
+
+def _four(action, n: int) -> list[float]:
+    """The ``n`` numbers of an action (array, list or tuple); a clear error otherwise."""
+    values = action.ravel().tolist() if isinstance(action, np.ndarray) else list(action)
+    if len(values) != n:
+        raise ValueError(f"expected an action of {n} numbers, got {len(values)}")
+    return values
+
+
 class AirGroundEnv(ParallelEnv, EzPickle):
     """The air-ground VLN environment; see the module docstring for the spaces."""
 
@@ -190,15 +205,15 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         goal = self.sim.goal
         return frames.world_to_carla(goal) if self.config.pose_frame == "carla_air" else goal
 
-    def _uav_command(self, action) -> np.ndarray:
-        a = np.clip(np.asarray(action, dtype=float).reshape(4), -1.0, 1.0)
+    def _uav_command(self, action) -> tuple[float, float, float, float]:
+        ax, ay, az, aw = (_clip(a, -1.0, 1.0) for a in _four(action, 4))
         cfg = self.config
-        v = a[:3] * np.array([cfg.uav_max_speed, cfg.uav_max_speed, cfg.uav_max_vz])
-        wz = a[3] * cfg.uav_max_yaw_rate
-        if cfg.pose_frame == "carla_air":
-            v = frames.vector_ned_to_world(v)
+        vx, vy, vz = ax * cfg.uav_max_speed, ay * cfg.uav_max_speed, az * cfg.uav_max_vz
+        wz = aw * cfg.uav_max_yaw_rate
+        if cfg.pose_frame == "carla_air":  # NED (north = CARLA x = world x, east = -world y)
+            vx, vy, vz = frames.vector_ned_to_world((vx, vy, vz))
             wz = -wz
-        return np.array([v[0], v[1], v[2], wz])
+        return float(vx), float(vy), float(vz), wz
 
     # -- API ------------------------------------------------------------------------------
 
@@ -240,10 +255,10 @@ class AirGroundEnv(ParallelEnv, EzPickle):
             raise RuntimeError("step() called on a finished episode; call reset() first")
         uav = actions.get("uav")
         ugv = actions.get("ugv")
-        uav_cmd = self._uav_command(uav) if uav is not None else np.zeros(4)
+        uav_cmd = self._uav_command(uav) if uav is not None else (0.0, 0.0, 0.0, 0.0)
         if ugv is not None:
-            u = np.asarray(ugv, dtype=float).reshape(3)
-            ugv_ctl = (np.clip(u[0], -1, 1), np.clip(u[1], -1, 1), np.clip(u[2], 0, 1))
+            t, st, b = _four(ugv, 3)
+            ugv_ctl = (_clip(t, -1.0, 1.0), _clip(st, -1.0, 1.0), _clip(b, 0.0, 1.0))
         else:
             ugv_ctl = (0.0, 0.0, 1.0)
         self.sim.step(uav_cmd, ugv_ctl)

@@ -129,10 +129,10 @@ class Simulation:
     def step(self, uav_velocity, ugv_control) -> None:
         """Advance ``dt``: UAV velocity command (vx, vy, vz, yaw_rate) in m/s and rad/s,
         world frame; UGV pedals (throttle in [-1, 1], steer in [-1, 1], brake in [0, 1])."""
-        vx, vy, vz, wz = (float(v) for v in uav_velocity)
-        self.drone.command(vx, vy, vz, wz)
-        throttle, steer, brake = (float(v) for v in ugv_control)
-        self.car.control(throttle, steer, brake)
+        vx, vy, vz, wz = uav_velocity
+        self.drone.command(float(vx), float(vy), float(vz), float(wz))
+        throttle, steer, brake = ugv_control
+        self.car.control(float(throttle), float(steer), float(brake))
         self.world.step()
         self.drone.step(self.config.dt)
         self.step_count += 1
@@ -140,10 +140,20 @@ class Simulation:
         self._after_step()
 
     def _after_step(self) -> None:
+        # Poses and distances are computed once per step in plain floats: every query
+        # below reads these, and numpy on 3-vectors would cost more than the physics.
+        dx, dy, dz = self.drone.position
+        cx, cy, cyaw = self.car.pose
+        gx, gy, gz = self.scenario.goal
+        self._positions = {"uav": (dx, dy, dz), "ugv": (cx, cy, 0.0)}
+        self._distances = {
+            "uav": math.sqrt((dx - gx) ** 2 + (dy - gy) ** 2 + (dz - gz) ** 2),
+            "ugv": math.hypot(cx - gx, cy - gy),
+        }
         for agent in self.AGENTS:
             rec = self.records[agent]
-            rec.trajectory.append(tuple(self.position(agent)))
-            if rec.arrival_time is None and self.distance(agent) <= self.success_radius:
+            rec.trajectory.append(self._positions[agent])
+            if rec.arrival_time is None and self._distances[agent] <= self.success_radius:
                 rec.arrival_time = self.time
             if self.clocks[agent].due(self.step_count):
                 self.frames[agent] = self.render_camera(agent)
@@ -152,27 +162,22 @@ class Simulation:
     # -- ground truth ---------------------------------------------------------------------
 
     def position(self, agent: str) -> np.ndarray:
-        if agent == "uav":
-            return np.asarray(self.drone.position, dtype=float)
-        x, y, _ = self.car.pose
-        return np.array([x, y, 0.0])
+        """World position ``(x, y, z)``; the UGV's z is 0."""
+        return np.array(self._positions[agent])
 
     def pose(self, agent: str) -> np.ndarray:
         """World pose ``(x, y, z, yaw, vx, vy, vz, yaw_rate)``."""
         if agent == "uav":
-            x, y, z = self.drone.position
             vx, vy, vz = self.drone.velocity
-            return np.array([x, y, z, self.drone.yaw, vx, vy, vz, self.drone.yaw_rate])
-        x, y, yaw = self.car.pose
-        vx, vy = self.car.velocity
-        return np.array([x, y, 0.0, yaw, vx, vy, 0.0, self.car.yaw_rate])
+            yaw, rate = self.drone.yaw, self.drone.yaw_rate
+        else:
+            (vx, vy), vz = self.car.velocity, 0.0
+            yaw, rate = self.car.pose[2], self.car.yaw_rate
+        return np.array([*self._positions[agent], yaw, vx, vy, vz, rate])
 
     def distance(self, agent: str) -> float:
         """Distance to the goal: the UAV's in 3D, the UGV's in the plane (as released)."""
-        p = self.position(agent)
-        if agent == "uav":
-            return float(np.linalg.norm(p - self.goal))
-        return float(np.hypot(p[0] - self.goal[0], p[1] - self.goal[1]))
+        return self._distances[agent]
 
     def arrived(self, agent: str) -> bool:
         return self.distance(agent) <= self.success_radius
@@ -189,8 +194,8 @@ class Simulation:
 
     def speed(self, agent: str) -> float:
         if agent == "uav":
-            return float(np.linalg.norm(self.drone.velocity))
-        return float(abs(self.car.speed))
+            return math.hypot(*self.drone.velocity)
+        return abs(float(self.car.speed))
 
     # -- rendering ------------------------------------------------------------------------
 
