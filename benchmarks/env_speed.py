@@ -102,19 +102,23 @@ def main(argv=None) -> int:
     rows.append(("env steps/s, both cameras every step (target >= 200)", f"{sps_every:,.0f}"))
 
     sim = decision.sim
-    for alt in (30, 60, 120):
+    vehicles = [*sim.static_vehicles, sim.ugv_vehicle()]
+    moves = iter(range(10**9))  # a new pose per frame: cameras reuse a frame for a still pose
+
+    def down(alt: float):
         x, y, _, yaw = sim.scenario.uav_start
-        pose = (x, y, float(alt), yaw)
-        vehicles = [*sim.static_vehicles, sim.ugv_vehicle()]
-        ms = timed(lambda p=pose, v=vehicles: sim.down_cam.render(sim.raster, sim.town, v, p), 30)
-        ms *= 1e3
+        k = next(moves) * 0.01
+        return sim.down_cam.render(sim.raster, sim.town, vehicles, (x + k, y, alt, yaw + k / 50))
+
+    def fwd():
+        x, y, yaw = sim.car.pose
+        k = next(moves) * 0.01
+        return sim.fwd_cam.render(sim.raster, sim.town, sim.static_vehicles, (x + k, y, yaw))
+
+    for alt in (30, 60, 120):
+        ms = timed(lambda a=alt: down(a), 30) * 1e3
         rows.append((f"downward view 1280x960 at {alt} m (target <= 5 ms)", f"{ms:.1f} ms"))
-    ms = (
-        timed(
-            lambda: sim.fwd_cam.render(sim.raster, sim.town, sim.static_vehicles, sim.car.pose), 30
-        )
-        * 1e3
-    )
+    ms = timed(fwd, 30) * 1e3
     rows.append(("forward view 960x540 (target <= 8 ms)", f"{ms:.1f} ms"))
     step_ms = timed(lambda: sim.step((0, 0, 0, 0), (0.3, 0, 0)), 2000) * 1e6
     rows.append(("Simulation.step without captures", f"{step_ms:.1f} us"))
