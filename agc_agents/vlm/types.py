@@ -17,8 +17,15 @@ TASKS = ("locate", "locate_planar", "plan_path", "drive_fpv")
 ``{"point": [u, v]}``; ``plan_path``: ``{"waypoints": [[u, v], ...]}`` (10 points);
 ``drive_fpv``: ``{"action": one of DRIVE_ACTIONS}``."""
 
-DRIVE_ACTIONS = ("forward", "forward_left", "forward_right", "reverse", "reverse_left",
-                 "reverse_right", "stop")
+DRIVE_ACTIONS = (
+    "forward",
+    "forward_left",
+    "forward_right",
+    "reverse",
+    "reverse_left",
+    "reverse_right",
+    "stop",
+)
 
 
 class VLMError(Exception):
@@ -77,6 +84,40 @@ class ReplayMiss(VLMError):
     """Replay-only cache mode had no stored reply for this request."""
 
     kind = "replay_miss"
+
+
+class BadRequest(VLMError):
+    """The provider refused the request (4xx other than 429: bad key, unknown model,
+    invalid parameters). Not retried."""
+
+    kind = "bad_request"
+
+
+ERROR_TYPES: dict[str, type[VLMError]] = {
+    cls.kind: cls
+    for cls in (
+        VLMError,
+        EmptyReply,
+        NoJSON,
+        BadSchema,
+        OutOfImage,
+        WrongCount,
+        Timeout,
+        RateLimited,
+        ConnectionFailed,
+        ServerError,
+        ReplayMiss,
+        BadRequest,
+    )
+}
+"""Error class by ``kind`` (used to rebuild errors stored in the cache)."""
+
+TRANSIENT_KINDS = frozenset({"timeout", "rate_limited", "connection", "server"})
+"""Failure kinds of the transport, not of the model's answer: retried, and re-queried
+(not served) by a read-write cache."""
+
+PARSE_KINDS = frozenset({"empty", "no_json", "bad_schema", "out_of_image", "wrong_count"})
+"""Failure kinds of the model's answer (the raw text is kept)."""
 
 
 @dataclass
