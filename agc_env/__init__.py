@@ -64,7 +64,8 @@ def __dir__():
 
 def _register() -> None:
     """Register with PettingZoo's registry (1.27+): ``pettingzoo.make("parallel",
-    "agc_vln/air_ground_v0")``. Entry points are strings, so nothing heavy is imported."""
+    "agc_vln/air_ground_v0")``, and the Gymnasium views (``agc_env:UGVNav-v0``,
+    ``agc_env:UAVSearch-v0``)."""
     try:
         from pettingzoo import register
     except ImportError:  # older PettingZoo has no registry
@@ -73,6 +74,9 @@ def _register() -> None:
         # Already registered (a re-import) is not an error.
         with contextlib.suppress(Exception):
             register(kind, "agc_vln/air_ground_v0", entry_point=f"agc_env.env:{entry}")
+    from agc_env.gym import register_envs
+
+    register_envs()
 
 
 _register()
