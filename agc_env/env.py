@@ -239,7 +239,17 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         self._rewarded_arrival = set()
         observations = {a: self._observe(a) for a in self.agents}
         infos = {a: self._info(a) for a in self.agents}
-        facts = self.sim.scenario.facts()
+        # The episode as run: config overrides of the budget and radius included.
+        facts = {
+            **self.sim.scenario.facts(),
+            "time_budget": self.sim.time_budget,
+            "success_radius": self.sim.success_radius,
+        }
+        cfg = self.config
+        scales = {
+            "uav": [cfg.uav_max_speed, cfg.uav_max_speed, cfg.uav_max_vz, cfg.uav_max_yaw_rate],
+            "ugv": [1.0, 1.0, 1.0],
+        }
         for agent in self.agents:
             cam = self.config.uav_camera if agent == "uav" else self.config.ugv_camera
             infos[agent].update(
@@ -247,6 +257,7 @@ class AirGroundEnv(ParallelEnv, EzPickle):
                 episode=facts,
                 camera={"width": cam.width, "height": cam.height, "fov_deg": cam.fov_deg},
                 pose_frame=self.config.pose_frame,
+                action_scale=scales[agent],
             )
         return observations, infos
 
@@ -264,43 +275,56 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         self.sim.step(uav_cmd, ugv_ctl)
 
         cfg = self.config
+        sim = self.sim
+        # per-agent facts read once per step (they are pure reads of the new state)
+        success = {a: sim.success(a) for a in AGENTS}
+        collisions = {a: sim.collisions(a) for a in self.agents}
         rewards = {}
         for agent in self.agents:
-            dist = self.sim.distance(agent)
+            dist = sim.distance(agent)
             r = cfg.reward_progress * (self._prev_distance[agent] - dist)
             self._prev_distance[agent] = dist
-            if self.sim.success(agent) and agent not in self._rewarded_arrival:
+            if success[agent] and agent not in self._rewarded_arrival:
                 self._rewarded_arrival.add(agent)
                 r += cfg.reward_arrival
-            n, _ = self.sim.collisions(agent)
+            n = collisions[agent][0]
             r += cfg.reward_collision * (n - self._prev_collisions[agent])
             self._prev_collisions[agent] = n
             rewards[agent] = float(r)
 
-        done_flags = [self.sim.success(a) for a in AGENTS]
+        done_flags = [success[a] for a in AGENTS]
         finished = all(done_flags) if cfg.termination == "both" else any(done_flags)
-        out_of_time = self.sim.time >= self.sim.time_budget - 1e-9
+        out_of_time = sim.time >= sim.time_budget - 1e-9
         terminations = {a: bool(finished) for a in self.agents}
         truncations = {a: bool(out_of_time and not finished) for a in self.agents}
-        observations = {a: self._observe(a) for a in self.agents}
-        infos = {a: self._info(a) for a in self.agents}
+        observations = self._observations(self.agents)
+        infos = {a: self._info(a, collisions[a]) for a in self.agents}
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
         return observations, rewards, terminations, truncations, infos
 
-    def _observe(self, agent: str) -> dict[str, np.ndarray]:
-        other = "ugv" if agent == "uav" else "uav"
-        obs = {
-            "image": self.sim.frames[agent],
-            "image_time": np.array([self.sim.frame_times[agent]], np.float32),
-            "pose": self._reported_pose(agent).astype(np.float32),
-            "teammate": self._reported_pose(other).astype(np.float32),
-        }
-        if self.config.observe_goal:
-            obs["goal"] = self._reported_goal().astype(np.float32)
-        return obs
+    def _observations(self, agents: list[str]) -> dict[str, dict[str, np.ndarray]]:
+        """:meth:`_observe` of several agents, each pose and the goal computed once."""
+        poses = {a: self._reported_pose(a).astype(np.float32) for a in AGENTS}
+        goal = self._reported_goal().astype(np.float32) if self.config.observe_goal else None
+        out = {}
+        for agent in agents:
+            other = "ugv" if agent == "uav" else "uav"
+            obs = {
+                "image": self.sim.frames[agent],
+                "image_time": np.array([self.sim.frame_times[agent]], np.float32),
+                "pose": poses[agent],
+                "teammate": poses[other].copy(),
+            }
+            if goal is not None:
+                obs["goal"] = goal.copy()
+            out[agent] = obs
+        return out
 
-    def _info(self, agent: str) -> dict[str, Any]:
-        n, by_kind = self.sim.collisions(agent)
+    def _observe(self, agent: str) -> dict[str, np.ndarray]:
+        return self._observations([agent])[agent]
+
+    def _info(self, agent: str, collisions: tuple[int, dict] | None = None) -> dict[str, Any]:
+        n, by_kind = collisions if collisions is not None else self.sim.collisions(agent)
         return {
             "time": self.sim.time,
             "distance": self.sim.distance(agent),

@@ -122,6 +122,7 @@ class Scenario:
             "suite": self.suite,
             "town": self.town,
             "goal": list(self.goal),
+            "target": f"{self.target.color_name} {self.target.kind}",
             "ugv_start": list(self.ugv_start),
             "uav_start": list(self.uav_start),
             "uav_start_carla": list(self.uav_start_carla),

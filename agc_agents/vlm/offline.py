@@ -13,8 +13,10 @@ answers with classical vision; it never reads simulator state. Each task:
   Height rule (``locate`` only): 3D-SPF succeeds only when the drone gets within a few
   metres of the target in 3D, so it must descend onto a target it has found. Nothing
   found: ``+1`` (climb to see more). Found: ``-1`` (descend) until the target's length
-  reaches :attr:`OfflineConfig.hold_fraction` of the image width (about 8 m above a
-  5.3 m truck with a 108 deg lens), then ``0`` (hold). A small target gives ``-1`` even
+  reaches :attr:`OfflineConfig.hold_fraction` of the image width (about 4 m above a
+  5.3 m truck with a 108 deg lens, below the drone's altitude floor, so in practice
+  "always descend when the truck is visible", as the released prompt asked), then
+  ``0`` (hold). A small target gives ``-1`` even
   when other candidates look alike: coming closer resolves them.
 - ``plan_path``: CAR (blue ring and dot) and GOAL (red ring) from the image, or from the
   pixels the prompt states; a road mask from asphalt colours (dark, unsaturated, not
@@ -65,7 +67,7 @@ class OfflineConfig:
 
     locate_width: int = 640
     plan_width: int = 256
-    hold_fraction: float = 0.25
+    hold_fraction: float = 0.5
     clearance_gain: float = 4.0
     offroad_cost: float = 60.0
     diagonal: bool = False

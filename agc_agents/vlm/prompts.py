@@ -67,14 +67,21 @@ def _instruction_line(instruction: str | None) -> str:
     return f'Instruction: "{text}"\n'
 
 
-def locate(instruction: str | None, image_size: tuple[int, int]) -> str:
+def _target_phrase(instruction: str | None, target: str | None) -> str:
+    if instruction:
+        return "the vehicle the instruction describes"
+    return f"the {target}" if target else "the target truck"
+
+
+def locate(instruction: str | None, image_size: tuple[int, int], target: str | None = None) -> str:
     """The 3D-SPF prompt: the target's pixel and a height command.
 
     ``instruction=None`` is the original protocol: the instruction is not sent and the
-    prompt asks for "the target truck".
+    prompt names the target only by ``target`` (e.g. ``"blue truck"``, as the released
+    prompt named its colour), or as "the target truck" when that is None too.
     """
     w, h = _size(image_size)
-    target = "the vehicle the instruction describes" if instruction else "the target truck"
+    target = _target_phrase(instruction, target)
     return (
         "TASK: locate\n"
         "You are the eyes of a drone whose camera looks straight down at a town.\n"
@@ -89,10 +96,12 @@ def locate(instruction: str | None, image_size: tuple[int, int]) -> str:
     )
 
 
-def locate_planar(instruction: str | None, image_size: tuple[int, int]) -> str:
-    """The SPF prompt: the target's pixel only (fixed altitude)."""
+def locate_planar(
+    instruction: str | None, image_size: tuple[int, int], target: str | None = None
+) -> str:
+    """The SPF prompt: the target's pixel only (fixed altitude); see :func:`locate`."""
     w, h = _size(image_size)
-    target = "the vehicle the instruction describes" if instruction else "the target truck"
+    target = _target_phrase(instruction, target)
     return (
         "TASK: locate_planar\n"
         "You are the eyes of a drone whose camera looks straight down at a town.\n"

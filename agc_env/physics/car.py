@@ -29,6 +29,42 @@ import pymunk
 
 from agc_env.config import ConfigError
 
+try:  # chipmunk's own accessors: the same calls pymunk's properties make, without them
+    from pymunk._chipmunk import lib as _cp
+
+    def _handle(body: pymunk.Body):
+        return body._body
+
+    _get_angle = _cp.cpBodyGetAngle
+    _get_position = _cp.cpBodyGetPosition
+    _get_velocity = _cp.cpBodyGetVelocity
+    _get_angular_velocity = _cp.cpBodyGetAngularVelocity
+    _set_velocity = _cp.cpBodySetVelocity
+    _set_angular_velocity = _cp.cpBodySetAngularVelocity
+except (ImportError, AttributeError):  # another pymunk: its public properties
+
+    def _handle(body: pymunk.Body):
+        return body
+
+    def _get_angle(body):
+        return body.angle
+
+    def _get_position(body):
+        return body.position
+
+    def _get_velocity(body):
+        return body.velocity
+
+    def _get_angular_velocity(body):
+        return body.angular_velocity
+
+    def _set_velocity(body, v):
+        body.velocity = v
+
+    def _set_angular_velocity(body, w):
+        body.angular_velocity = w
+
+
 GRAVITY = 9.81
 COLLISION_KINDS = ("building", "tree", "vehicle", "target", "border")
 """What a car can hit; the keys of :attr:`Car.collisions_by_kind`."""
@@ -68,7 +104,7 @@ class CarParams:
     rolling_resistance: float = 0.015
     wheelbase: float = 2.5
     cg_to_front: float = 1.25
-    max_steer: float = math.radians(35.0)
+    max_steer: float = math.radians(70.0)  # CARLA's default front wheel angle
     front_grip: float = 0.9
     rear_grip: float = 1.0
     wall_friction: float = 0.3
@@ -168,6 +204,7 @@ class Car:
         self._shape.elasticity = 0.0
         self._shape.collision_type = collision_type
         space.add(self._body, self._shape)
+        self._ptr = _handle(self._body)
 
         self._collisions = 0
         self._by_kind = dict.fromkeys(COLLISION_KINDS, 0)
@@ -250,21 +287,84 @@ class Car:
                 jr = max(-lim_r, min(lim_r, -(slip_r + self._kfr * jf) * self._inv_krr))
         u -= jf * sd * self._inv_m
         lat += (jf * cd + jr) * self._inv_m
-        body = self._body
-        body.velocity = (u * c - lat * s, u * s + lat * c)
-        body.angular_velocity = w + (a * cd * jf - b * jr) * self._inv_i
+        ptr = self._ptr
+        _set_velocity(ptr, (u * c - lat * s, u * s + lat * c))
+        _set_angular_velocity(ptr, w + (a * cd * jf - b * jr) * self._inv_i)
+
+    def _substeps(self, n: int, h: float, t0: float, world, space_step) -> None:
+        """``n`` substeps of ``h`` for a car alone in its world: :meth:`_apply`, the
+        space step (``world._now`` set first, for the contact callbacks), :meth:`_read`,
+        with the car's constants and state in local variables. The arithmetic is
+        exactly that of :meth:`_apply` and :meth:`_read` (same operations, same order),
+        so trajectories are bit-identical to the per-car loop."""
+        ptr = self._ptr
+        inv_m, inv_i = self._inv_m, self._inv_i
+        hm = h * inv_m
+        reverse, drive, resist, cdrag, rev_speed = (
+            self._reverse,
+            self._drive,
+            self._resist,
+            self._cd,
+            self._rev_speed,
+        )
+        a, b, sd, cd = self._a, self._b, self._sd, self._cdelta
+        k0, k1, k2 = self._kinv
+        kfr, inv_kff, inv_krr = self._kfr, self._inv_kff, self._inv_krr
+        lim_f, lim_r = self._fmax_f * h, self._fmax_r * h
+        ramp = 1.0 / _REV_LIMITER_RAMP
+        vx, vy, w, c, s, yaw = self._vx, self._vy, self._w, self._c, self._s, self._yaw
+        cos, sin = math.cos, math.sin
+        for i in range(1, n + 1):
+            u = vx * c + vy * s
+            lat = vy * c - vx * s
+            if reverse:
+                cut = (rev_speed + (u if u < 0.0 else 0.0)) * ramp
+                u += drive * (1.0 if cut > 1.0 else (cut if cut > 0.0 else 0.0)) * hm
+            else:
+                u += drive * hm
+            loss = (resist + cdrag * u * u) * hm
+            if u > loss:
+                u -= loss
+            elif u < -loss:
+                u += loss
+            else:
+                u = 0.0
+            slip_f = (lat + w * a) * cd - u * sd
+            slip_r = lat - w * b
+            jf = -(k0 * slip_f + k1 * slip_r)
+            jr = -(k1 * slip_f + k2 * slip_r)
+            if jf > lim_f or jf < -lim_f or jr > lim_r or jr < -lim_r:
+                jr = max(-lim_r, min(lim_r, jr))
+                for _ in range(3):
+                    jf = max(-lim_f, min(lim_f, -(slip_f + kfr * jr) * inv_kff))
+                    jr = max(-lim_r, min(lim_r, -(slip_r + kfr * jf) * inv_krr))
+            u -= jf * sd * inv_m
+            lat += (jf * cd + jr) * inv_m
+            _set_velocity(ptr, (u * c - lat * s, u * s + lat * c))
+            _set_angular_velocity(ptr, w + (a * cd * jf - b * jr) * inv_i)
+            world._now = t0 + i * h
+            space_step(h)
+            yaw = _get_angle(ptr)
+            c, s = cos(yaw), sin(yaw)
+            v = _get_velocity(ptr)
+            vx, vy = v.x, v.y
+            w = _get_angular_velocity(ptr)
+        self._yaw, self._c, self._s = yaw, c, s
+        self._vx, self._vy, self._w = vx, vy, w
 
     def _read(self) -> None:
         """Cache the body's heading and velocities (after a space step)."""
-        body = self._body
-        yaw = self._yaw = body.angle
+        ptr = self._ptr
+        yaw = self._yaw = _get_angle(ptr)
         self._c, self._s = math.cos(yaw), math.sin(yaw)
-        self._vx, self._vy = body.velocity
-        self._w = body.angular_velocity
+        v = _get_velocity(ptr)
+        self._vx, self._vy = v.x, v.y
+        self._w = _get_angular_velocity(ptr)
 
     def _end_step(self) -> None:
         x0, y0 = self._x, self._y
-        self._x, self._y = self._body.position
+        p = _get_position(self._ptr)
+        self._x, self._y = p.x, p.y
         self._odometer += math.hypot(self._x - x0, self._y - y0)
 
     # -- contact bookkeeping (called from the world's collision callbacks) --------------

@@ -54,7 +54,7 @@ def test_bad_params_raise_config_error(bad):
 def test_default_params_are_a_mini():
     p = CarParams()
     assert (p.length, p.width, p.mass, p.max_speed) == (3.9, 1.8, 1200.0, 12.0)
-    assert p.max_steer == pytest.approx(math.radians(35))
+    assert p.max_steer == pytest.approx(math.radians(70))  # CARLA's wheel angle
     # full throttle balances rolling resistance and drag exactly at max_speed
     assert p.engine_force == pytest.approx(p.rolling_force + p.drag_coefficient * 12.0**2)
 
@@ -213,7 +213,7 @@ def test_odometer_counts_path_length_on_a_circle():
     drive(world, car, 3.0, throttle=0.3)
     d0 = car.odometer
     speeds = []
-    car.control(0.3, 0.5, 0.0)
+    car.control(0.3, 0.25, 0.0)
     for _ in range(200):
         world.step()
         speeds.append(abs(car.speed))

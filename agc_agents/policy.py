@@ -1,0 +1,113 @@
+"""Policy interfaces: one agent's policy, a team's policy, and the combinator between them.
+
+A per-agent :class:`Policy` sees that agent's observation and info (as the env returns
+them) and returns its action. A :class:`TeamPolicy` does the same for all agents at once;
+:class:`Team` makes one from any per-agent policies, so a user's own UAV or UGV policy
+plugs in beside ours::
+
+    team = Team({"uav": MyDronePolicy(), "ugv": Park()})
+    observations, infos = env.reset(seed=0)
+    team.reset(infos)
+    while env.agents:
+        observations, rewards, terms, truncs, infos = env.step(team.act(observations, infos))
+
+Policies keep their own clock from ``info["time"]``; the env has no notion of decisions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+Observation = Mapping[str, Any]
+Info = Mapping[str, Any]
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """One agent's policy. ``reset`` gets the agent's reset info (episode facts, camera,
+    pose frame); the first ``act`` gets the reset observation."""
+
+    def reset(self, info: Info) -> None: ...
+
+    def act(self, observation: Observation, info: Info) -> np.ndarray: ...
+
+
+@runtime_checkable
+class TeamPolicy(Protocol):
+    """A policy over all agents: dicts keyed by agent name in, a dict of actions out.
+
+    ``act`` returns actions only for the agents present in ``observations`` (finished
+    agents leave the env). ``episode_log`` returns a JSON-serialisable record of the
+    episode so far.
+    """
+
+    def reset(self, infos: Mapping[str, Info]) -> None: ...
+
+    def act(
+        self, observations: Mapping[str, Observation], infos: Mapping[str, Info]
+    ) -> dict[str, np.ndarray]: ...
+
+    def episode_log(self) -> dict[str, Any]: ...
+
+
+class Hover:
+    """A UAV that holds its position (zero velocity command)."""
+
+    def reset(self, info: Info) -> None:
+        pass
+
+    def act(self, observation: Observation, info: Info) -> np.ndarray:
+        return np.zeros(4, dtype=np.float32)
+
+
+class Park:
+    """A UGV that stands still with the brake on."""
+
+    def reset(self, info: Info) -> None:
+        pass
+
+    def act(self, observation: Observation, info: Info) -> np.ndarray:
+        return np.array([0.0, 0.0, 1.0], dtype=np.float32)
+
+
+class Team:
+    """A :class:`TeamPolicy` made of one :class:`Policy` per agent.
+
+    ``episode_log`` collects each policy's ``episode_log()`` (if it has one) under the
+    agent's name; ``extra_log`` adds fields of the team's own. ``active_agents`` are the
+    agents not left idle (:class:`Hover` / :class:`Park`): those whose arrival counts.
+    """
+
+    def __init__(self, policies: Mapping[str, Policy], name: str = "team"):
+        self.policies = dict(policies)
+        self.name = name
+        self.active_agents = tuple(
+            a for a, p in self.policies.items() if not isinstance(p, (Hover, Park))
+        )
+
+    def reset(self, infos: Mapping[str, Info]) -> None:
+        for agent, policy in self.policies.items():
+            policy.reset(infos.get(agent, {}))
+
+    def act(
+        self, observations: Mapping[str, Observation], infos: Mapping[str, Info]
+    ) -> dict[str, np.ndarray]:
+        return {
+            agent: np.asarray(self.policies[agent].act(obs, infos.get(agent, {})), np.float32)
+            for agent, obs in observations.items()
+            if agent in self.policies
+        }
+
+    def extra_log(self) -> dict[str, Any]:
+        return {}
+
+    def episode_log(self) -> dict[str, Any]:
+        log: dict[str, Any] = {"team": self.name}
+        for agent, policy in self.policies.items():
+            fn = getattr(policy, "episode_log", None)
+            log[agent] = fn() if callable(fn) else {"policy": type(policy).__name__}
+        log.update(self.extra_log())
+        return log
