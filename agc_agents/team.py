@@ -81,6 +81,15 @@ class UGVOnlyConfig:
     ugv: FPVConfig = field(default_factory=FPVConfig)
 
 
+def _first(*clients: VLMClient | None) -> VLMClient:
+    """The first client given, else the default one. (Not the first truthy one: an empty
+    cache has ``len`` 0.)"""
+    for client in clients:
+        if client is not None:
+            return client
+    return _default_vlm()
+
+
 def _default_vlm() -> VLMClient:
     from agc_agents.vlm.offline import OfflineVLM
 
@@ -116,9 +125,11 @@ class AGCVLN(_ConfiguredTeam):
             vlm = _default_vlm()
         self.board = MapBoard(keep_images=c.keep_maps)
         self.publisher = MapPublisher(self.board, c.annotation, c.goal_source, c.uav.projection)
-        uav = ThreeDSPF(uav_vlm or vlm, c.uav, c.latency, c.instruction_in_prompt, self.publisher)
+        uav = ThreeDSPF(
+            _first(uav_vlm, vlm), c.uav, c.latency, c.instruction_in_prompt, self.publisher
+        )
         ugv = MapRoadPlanner(
-            ugv_vlm or vlm,
+            _first(ugv_vlm, vlm),
             self.board,
             c.ugv,
             c.latency,
@@ -155,7 +166,7 @@ class UAVOnly(_ConfiguredTeam):
     ):
         self.config = config or UAVOnlyConfig()
         c = self.config
-        vlm = uav_vlm or vlm or _default_vlm()
+        vlm = _first(uav_vlm, vlm)
         uav = self.policy_type(vlm, c.uav, c.latency, c.instruction_in_prompt)
         super().__init__({"uav": uav, "ugv": Park()}, name=self.team_name)
 
@@ -179,7 +190,7 @@ class UGVOnly(_ConfiguredTeam):
     ):
         self.config = config or UGVOnlyConfig()
         c = self.config
-        vlm = ugv_vlm or vlm or _default_vlm()
+        vlm = _first(ugv_vlm, vlm)
         ugv = FirstPersonDriver(vlm, c.ugv, c.latency, c.instruction_in_prompt)
         super().__init__({"uav": Hover(), "ugv": ugv}, name="ugv-fpv")
 

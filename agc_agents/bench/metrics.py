@@ -1,0 +1,245 @@
+"""The results table's metrics, computed from episode records alone.
+
+Definitions (docs/metrics.md has the long form):
+
+- ``SR_UAV``, ``SR_UGV``: fraction of episodes in which that agent was ever within the
+  success radius (UAV distance in 3D, UGV in the plane); ``None`` for an agent the method
+  does not control.
+- ``SR_joint``: fraction in which any controlled agent arrived (the union).
+- ``SPL``: mean over episodes of ``S * l / max(p, l)`` for the agent that arrived first,
+  with ``l`` its reference length (UGV: shortest drivable path from its start to the
+  goal; UAV: the straight 3D line from its start to the goal) and ``p`` the path it
+  travelled until it arrived; 0 for failed episodes. Arrival ties go to the agent with
+  the higher ratio.
+- ``NE``: the nearer controlled agent's final distance to the goal, mean +- std.
+- ``CG = SR_joint - min(SR_UAV, SR_UGV)``; 0 for single-agent methods.
+- ``time``: the first arrival's sim time, over jointly successful episodes, mean +- std.
+- ``vlm_calls``: VLM queries per episode over all controlled agents, mean +- std.
+- ``path_uav``, ``path_ugv``: distance travelled per episode, mean +- std; ``None``
+  for an agent the method does not control.
+
+Standard deviations are sample standard deviations (``ddof=1``), as the paper's scripts
+compute them; ``None`` with fewer than two values. Error records count for nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from agc_agents.bench.records import AGENTS, EpisodeRecord
+
+SUMMARY_KEYS = (
+    "episodes",
+    "SR_UGV",
+    "SR_UAV",
+    "SR_joint",
+    "SPL",
+    "NE",
+    "CG",
+    "time",
+    "vlm_calls",
+    "path_uav",
+    "path_ugv",
+)
+"""The keys of each method's entry in ``summary.json``, exactly these."""
+
+
+@dataclass(frozen=True)
+class Stat:
+    """Mean and sample standard deviation of ``n`` values (``None`` where undefined)."""
+
+    mean: float | None
+    std: float | None
+    n: int
+
+    @classmethod
+    def of(cls, values: Iterable[float]) -> Stat:
+        xs = [float(v) for v in values if v is not None and math.isfinite(v)]
+        n = len(xs)
+        if n == 0:
+            return cls(None, None, 0)
+        m = sum(xs) / n
+        s = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1)) if n > 1 else None
+        return cls(m, s, n)
+
+
+@dataclass
+class MethodSummary:
+    """One row of the results table (rates are fractions in [0, 1])."""
+
+    method: str
+    team: str
+    variant: dict[str, Any]
+    episodes: int
+    errors: int
+    agents: tuple[str, ...]
+    SR_UGV: float | None
+    SR_UAV: float | None
+    SR_joint: float | None
+    SPL: float | None
+    SPL_UAV: float | None
+    SPL_UGV: float | None
+    NE: Stat
+    CG: float | None
+    time: Stat
+    vlm_calls: Stat
+    vlm_failures: Stat
+    path_uav: Stat | None
+    path_ugv: Stat | None
+    collisions_ugv: Stat | None
+    cost_usd: float
+    tokens: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def summary_row(self) -> dict[str, Any]:
+        """The ``summary.json`` entry: exactly :data:`SUMMARY_KEYS`, plain numbers (means)."""
+        row: dict[str, Any] = {}
+        for k in SUMMARY_KEYS:
+            v = getattr(self, k)
+            row[k] = v.mean if isinstance(v, Stat) else v
+        return row
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["agents"] = list(self.agents)
+        return d
+
+
+def agent_spl(record: EpisodeRecord, agent: str) -> float:
+    """``S * l / max(p, l)`` for one agent of one record (0 if it never arrived)."""
+    a = record.agents[agent]
+    if not a.success:
+        return 0.0
+    ref = a.shortest_path
+    travelled = a.path_length_at_arrival if a.path_length_at_arrival is not None else a.path_length
+    if ref is None or not math.isfinite(ref):
+        return 0.0
+    if ref <= 0.0:
+        return 1.0
+    return ref / max(travelled, ref)
+
+
+def first_arrival(record: EpisodeRecord) -> tuple[str | None, float | None]:
+    """The controlled agent that arrived first and when (ties: the higher SPL term)."""
+    arrived = [
+        (a, record.agents[a].arrival_time)
+        for a in record.active_agents()
+        if record.agents[a].success and record.agents[a].arrival_time is not None
+    ]
+    if not arrived:
+        return None, None
+    agent, t = min(arrived, key=lambda at: (at[1], -agent_spl(record, at[0])))
+    return agent, t
+
+
+def joint_success(record: EpisodeRecord) -> bool:
+    return any(record.agents[a].success for a in record.active_agents())
+
+
+def episode_spl(record: EpisodeRecord) -> float:
+    """The joint SPL term of one record: the first-arriving agent's, 0 if none arrived."""
+    agent, _ = first_arrival(record)
+    return 0.0 if agent is None else agent_spl(record, agent)
+
+
+def episode_ne(record: EpisodeRecord) -> float | None:
+    """The nearer controlled agent's final distance to the goal."""
+    ds = [record.agents[a].final_distance for a in record.active_agents()]
+    ds = [d for d in ds if d is not None and math.isfinite(d)]
+    return min(ds) if ds else None
+
+
+def episode_vlm_calls(record: EpisodeRecord) -> int:
+    return int(sum(record.agents[a].vlm.get("calls", 0) for a in record.active_agents()))
+
+
+def vlm_failed(stats: dict[str, Any]) -> int:
+    """Failed calls in an agent's VLM stats (``failed``, or the ``failures`` count/dict)."""
+    if "failed" in stats:
+        return int(stats["failed"])
+    f = stats.get("failures", 0)
+    return int(sum(f.values())) if isinstance(f, dict) else int(f)
+
+
+def _rate(flags: list[bool]) -> float | None:
+    return sum(flags) / len(flags) if flags else None
+
+
+def summarize_method(records: list[EpisodeRecord]) -> MethodSummary:
+    """The table row of one method's records (all with the same ``method`` label)."""
+    if not records:
+        raise ValueError("no records")
+    ok = [r for r in records if r.ok]
+    errors = len(records) - len(ok)
+    agents: tuple[str, ...] = tuple(a for a in AGENTS if any(a in r.active_agents() for r in ok))
+    first = records[0]
+
+    def sr(agent: str) -> float | None:
+        if agent not in agents:
+            return None
+        return _rate([r.agents[agent].success for r in ok])
+
+    def spl(agent: str) -> float | None:
+        if agent not in agents or not ok:
+            return None
+        return sum(agent_spl(r, agent) for r in ok) / len(ok)
+
+    def path(agent: str) -> Stat | None:
+        if agent not in agents:
+            return None
+        return Stat.of(r.agents[agent].path_length for r in ok)
+
+    sr_uav, sr_ugv = sr("uav"), sr("ugv")
+    sr_joint = _rate([joint_success(r) for r in ok])
+    if sr_joint is None:
+        cg = None
+    elif sr_uav is not None and sr_ugv is not None:
+        cg = sr_joint - min(sr_uav, sr_ugv)
+    else:
+        cg = 0.0
+    return MethodSummary(
+        method=first.method,
+        team=first.team,
+        variant=dict(first.variant),
+        episodes=len(ok),
+        errors=errors,
+        agents=agents,
+        SR_UGV=sr_ugv,
+        SR_UAV=sr_uav,
+        SR_joint=sr_joint,
+        SPL=(sum(episode_spl(r) for r in ok) / len(ok)) if ok else None,
+        SPL_UAV=spl("uav"),
+        SPL_UGV=spl("ugv"),
+        NE=Stat.of(episode_ne(r) for r in ok),
+        CG=cg,
+        time=Stat.of(first_arrival(r)[1] for r in ok if joint_success(r)),
+        vlm_calls=Stat.of(episode_vlm_calls(r) for r in ok),
+        vlm_failures=Stat.of(
+            sum(vlm_failed(r.agents[a].vlm) for a in r.active_agents()) for r in ok
+        ),
+        path_uav=path("uav"),
+        path_ugv=path("ugv"),
+        collisions_ugv=(
+            Stat.of(r.agents["ugv"].collisions for r in ok) if "ugv" in agents else None
+        ),
+        cost_usd=float(sum(r.agents[a].vlm.get("cost_usd", 0.0) for r in ok for a in agents)),
+        tokens=int(
+            sum(
+                r.agents[a].vlm.get("prompt_tokens", 0)
+                + r.agents[a].vlm.get("completion_tokens", 0)
+                for r in ok
+                for a in agents
+            )
+        ),
+    )
+
+
+def summarize(records: Iterable[EpisodeRecord]) -> dict[str, MethodSummary]:
+    """Rows by method label, in order of first appearance."""
+    groups: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        groups.setdefault(r.method, []).append(r)
+    return {m: summarize_method(rs) for m, rs in groups.items()}

@@ -1,0 +1,312 @@
+"""Summaries of a run directory: ``summary.md``, ``summary.csv``, ``summary.json``,
+``details.json`` and figures, rebuilt from the episode records alone.
+
+``summary.json`` maps each method label to exactly
+:data:`~agc_agents.bench.metrics.SUMMARY_KEYS`
+(rates as fractions, means for the mean +- std columns, ``null`` where not applicable);
+``details.json`` adds standard deviations, counts, per-agent SPL, errors, the failure
+attribution and the published rows. ``summary.md`` shows our row of each method beside
+the paper's row, labelled ``published (paper)``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agc_agents.bench import published
+from agc_agents.bench.attribution import STAGES, attribution_table
+from agc_agents.bench.metrics import MethodSummary, Stat, summarize
+from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
+
+TABLE_COLUMNS = (
+    ("SR_UGV", "SR_UGV"),
+    ("SR_UAV", "SR_UAV"),
+    ("SR_joint", "SR_joint"),
+    ("SPL", "SPL"),
+    ("NE", "NE (m)"),
+    ("CG", "CG"),
+    ("time", "Time (s)"),
+    ("vlm_calls", "VLM calls"),
+    ("path_uav", "Path_UAV (m)"),
+    ("path_ugv", "Path_UGV (m)"),
+)
+RATE_COLUMNS = {"SR_UGV", "SR_UAV", "SR_joint", "SPL", "CG"}
+DASH = "—"
+
+
+def _fmt_rate(v: float | None, signed: bool = False) -> str:
+    if v is None:
+        return DASH
+    s = f"{100 * v:+.1f}%" if signed and v > 0 else f"{100 * v:.1f}%"
+    return s
+
+
+def _fmt_stat(v: Any) -> str:
+    if v is None:
+        return DASH
+    if isinstance(v, Stat):
+        if v.mean is None:
+            return DASH
+        return f"{v.mean:.1f}" if v.std is None else f"{v.mean:.1f}±{v.std:.1f}"
+    if isinstance(v, (tuple, list)):
+        return f"{v[0]:.1f}±{v[1]:.1f}"
+    return f"{float(v):.1f}"
+
+
+def format_cell(column: str, value: Any) -> str:
+    """One table cell: rates in percent (CG signed), mean±std, ``—`` where not applicable."""
+    if column in RATE_COLUMNS:
+        return _fmt_rate(value, signed=column == "CG")
+    return _fmt_stat(value)
+
+
+def markdown_table(summaries: dict[str, MethodSummary], with_published: bool = True) -> str:
+    """The results table, each method followed by its published row where there is one."""
+    head = ["Method", "Episodes"] + [label for _, label in TABLE_COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, s in summaries.items():
+        cells = [name, str(s.episodes)] + [format_cell(k, getattr(s, k)) for k, _ in TABLE_COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+        pub = published.published_row(s.team) if with_published and not s.variant else None
+        if pub is not None:
+            label = f"{published.PAPER_NAMES.get(s.team, s.team)}, {published.LABEL}"
+            cells = [label, str(published.EPISODES)] + [
+                format_cell(k, pub[k]) for k, _ in TABLE_COLUMNS
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def attribution_markdown(table: dict[str, dict[str, Any]]) -> str:
+    head = ["Method", "Jointly failed"] + [s.replace("_", " ") for s in STAGES] + ["Details"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for method, row in table.items():
+        n = row["failed"]
+        cells = [method, str(n)]
+        for s in STAGES:
+            c = row["stages"][s]
+            cells.append(f"{c} ({100 * c / n:.0f}%)" if n else "0")
+        details = ", ".join(f"{k.split('/', 1)[1]}: {v}" for k, v in sorted(row["details"].items()))
+        cells.append(details or DASH)
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _csv_rows(summaries: dict[str, MethodSummary]) -> list[dict[str, Any]]:
+    rows = []
+    for name, s in summaries.items():
+        row: dict[str, Any] = {"method": name, "source": "ours", "episodes": s.episodes}
+        for k, _ in TABLE_COLUMNS:
+            v = getattr(s, k)
+            if isinstance(v, Stat):
+                row[k], row[f"{k}_std"] = v.mean, v.std
+            else:
+                row[k], row[f"{k}_std"] = v, None
+        rows.append(row)
+        pub = published.published_row(s.team) if not s.variant else None
+        if pub is not None:
+            prow: dict[str, Any] = {
+                "method": name,
+                "source": published.LABEL,
+                "episodes": published.EPISODES,
+            }
+            for k, _ in TABLE_COLUMNS:
+                v = pub[k]
+                if isinstance(v, tuple):
+                    prow[k], prow[f"{k}_std"] = v
+                else:
+                    prow[k], prow[f"{k}_std"] = v, None
+            rows.append(prow)
+    return rows
+
+
+def ablation_groups(
+    summaries: dict[str, MethodSummary],
+) -> dict[str, dict[str, list[MethodSummary]]]:
+    """Variant rows grouped by ablation axis, then by team, in order of appearance."""
+    out: dict[str, dict[str, list[MethodSummary]]] = {}
+    for s in summaries.values():
+        axis = s.variant.get("axis")
+        if axis:
+            out.setdefault(axis, {}).setdefault(s.team, []).append(s)
+    return out
+
+
+@dataclass
+class Report:
+    """What :func:`build_report` wrote."""
+
+    summaries: dict[str, MethodSummary]
+    attribution: dict[str, dict[str, Any]]
+    table: str
+    files: list[Path] = field(default_factory=list)
+    errors: list[EpisodeRecord] = field(default_factory=list)
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def build_report(
+    run_dir: str | os.PathLike,
+    records: Sequence[EpisodeRecord] | None = None,
+    figures: bool = True,
+    trajectories: Sequence[int] | None = None,
+) -> Report:
+    """Write the summary files (and figures, if matplotlib is installed) of a run directory.
+
+    ``records`` defaults to the directory's own; ``trajectories`` lists the episode
+    indices whose run-0 trajectories are plotted over the town (default: the first
+    episode of each method).
+    """
+    rd = RunDir(run_dir)
+    records = list(records) if records is not None else rd.records()
+    config = rd.read_config() or {}
+    summaries = summarize(records)
+    attr = attribution_table(records)
+    errors = [r for r in records if not r.ok]
+    table = markdown_table(summaries)
+    files: list[Path] = []
+
+    summary_json = {m: s.summary_row() for m, s in summaries.items()}
+    p = rd.path / "summary.json"
+    _write(p, json.dumps(jsonable(summary_json), indent=2, allow_nan=False) + "\n")
+    files.append(p)
+
+    details = {
+        "methods": {m: s.to_dict() for m, s in summaries.items()},
+        "attribution": attr,
+        "errors": [{"key": list(r.key), "error": (r.error or "")[-2000:]} for r in errors],
+        "published": {
+            "label": published.LABEL,
+            "source": published.SOURCE,
+            "rows": {k: v for k, v in published.PUBLISHED.items()},
+            "other": published.PUBLISHED_OTHER,
+        },
+        "config": config,
+    }
+    p = rd.path / "details.json"
+    _write(p, json.dumps(jsonable(details), indent=2, allow_nan=False) + "\n")
+    files.append(p)
+
+    rows = _csv_rows(summaries)
+    p = rd.path / "summary.csv"
+    fields = ["method", "source", "episodes"] + [
+        c for k, _ in TABLE_COLUMNS for c in (k, f"{k}_std")
+    ]
+    with p.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: ("" if row.get(k) is None else row[k]) for k in fields})
+    files.append(p)
+
+    figure_files: list[Path] = []
+    if figures:
+        from agc_agents.bench import plots
+
+        if plots.available():
+            for axis, teams in ablation_groups(summaries).items():
+                for team, rows_ in teams.items():
+                    fp = rd.path / "figures" / f"ablation_{axis}_{team}.png"
+                    plots.plot_ablation(rows_, axis, fp, title=f"{team}: {axis}")
+                    figure_files.append(fp)
+            chosen = _chosen_trajectories(records, trajectories)
+            for r in chosen:
+                fp = (
+                    rd.path
+                    / "figures"
+                    / f"trajectory_{_safe(r.method)}_{r.episode:03d}_r{r.run}.png"
+                )
+                if plots.plot_trajectory(r, fp):
+                    figure_files.append(fp)
+    files += figure_files
+
+    md = [
+        "# agc-vln benchmark summary",
+        "",
+        _config_line(config, records),
+        "",
+        "Rates in percent of episodes; NE, time and path lengths in metres / sim seconds as "
+        "mean±std (sample std). Rows labelled "
+        f"*{published.LABEL}* are the paper's numbers ({published.SOURCE}), not ours. "
+        "Definitions: docs/metrics.md.",
+        "",
+        table,
+        "",
+        "## Failure attribution (jointly failed episodes, first deviating stage)",
+        "",
+        attribution_markdown(attr),
+        "",
+        "## Per-agent SPL and VLM use",
+        "",
+        "| Method | SPL_UAV | SPL_UGV | VLM failures / ep | tokens | cost (USD) "
+        "| UGV collisions / ep | errors |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for m, s in summaries.items():
+        md.append(
+            f"| {m} | {_fmt_rate(s.SPL_UAV)} | {_fmt_rate(s.SPL_UGV)} | "
+            f"{_fmt_stat(s.vlm_failures)} | {s.tokens} | {s.cost_usd:.4f} | "
+            f"{_fmt_stat(s.collisions_ugv)} | {s.errors} |"
+        )
+    groups = ablation_groups(summaries)
+    if groups:
+        md += ["", "## Ablations", ""]
+        for axis, teams in groups.items():
+            for team, rows_ in teams.items():
+                md += [f"### {team}: {axis}", "", "| value | SR_UAV | SR_UGV | SR_joint | SPL |"]
+                md.append("|---|---|---|---|---|")
+                for s in rows_:
+                    md.append(
+                        f"| {s.variant.get('value')} | {_fmt_rate(s.SR_UAV)} | "
+                        f"{_fmt_rate(s.SR_UGV)} | {_fmt_rate(s.SR_joint)} | {_fmt_rate(s.SPL)} |"
+                    )
+                md.append("")
+    if errors:
+        md += ["", f"## Errors ({len(errors)} episodes, not counted)", ""]
+        for r in errors[:20]:
+            last = (r.error or "").strip().splitlines()[-1:] or [""]
+            md.append(f"- {r.method} / {r.suite} / episode {r.episode} / run {r.run}: `{last[0]}`")
+    if figure_files:
+        md += ["", "## Figures", ""]
+        md += [f"![{fp.stem}](figures/{fp.name})" for fp in figure_files]
+    p = rd.path / "summary.md"
+    _write(p, "\n".join(md) + "\n")
+    files.insert(0, p)
+    return Report(summaries, attr, table, files, errors)
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def _chosen_trajectories(
+    records: Sequence[EpisodeRecord], episodes: Sequence[int] | None
+) -> list[EpisodeRecord]:
+    ok = [r for r in records if r.ok and r.run == min((x.run for x in records), default=0)]
+    if episodes is None:
+        seen: dict[str, EpisodeRecord] = {}
+        for r in sorted(ok, key=lambda r: r.episode):
+            seen.setdefault(r.method, r)
+        return list(seen.values())
+    want = set(episodes)
+    return [r for r in ok if r.episode in want]
+
+
+def _config_line(config: dict[str, Any], records: Sequence[EpisodeRecord]) -> str:
+    suites = sorted({r.suite for r in records})
+    vlm = config.get("vlm", {})
+    model = vlm.get("model", "?") if isinstance(vlm, dict) else vlm
+    return (
+        f"Suite: {', '.join(suites) or '?'} · VLM: {model} · seed: {config.get('seed', '?')} · "
+        f"records: {len(records)}"
+    )

@@ -1,0 +1,368 @@
+"""The ``agc-vln`` command: ``bench``, ``ablate``, ``report``, ``episodes``, ``serve``.
+
+``--set key=value`` routing (repeatable):
+
+- ``env.KEY=VALUE``: an :class:`agc_env.config.EnvConfig` field, dotted for nested
+  cameras (``env.uav_camera.rate_hz=2``, ``env.time_budget=60``);
+- ``team.KEY=VALUE``: a keyword argument of :func:`agc_agents.make_team`
+  (``team.annotation=goal``);
+- ``vlm.KEY=VALUE``: a keyword argument of the VLM client (``vlm.temperature=0``,
+  ``vlm.timeout=30``);
+- a bare ``KEY=VALUE`` whose first part is an EnvConfig field goes to the env.
+
+Values are parsed as JSON where they parse (numbers, ``true``, ``null``, lists), else
+kept as strings; env values are then coerced to the config field's type.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+SET_PREFIXES = ("env", "team", "vlm")
+
+
+class UsageError(ValueError):
+    """A bad command-line value (exit code 2, message without a traceback)."""
+
+
+def parse_episodes(text: str | None) -> tuple[int, ...] | None:
+    """``"0-9"``, ``"3,7,12"`` or ``"0-4,10"`` to sorted unique indices; None for all."""
+    if text is None or text.strip().lower() in ("", "all"):
+        return None
+    out: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if "-" in part:
+            a, b = part.split("-", 1)
+            lo, hi = int(a), int(b)
+            if hi < lo:
+                raise ValueError(f"bad episode range {part!r}")
+            out.update(range(lo, hi + 1))
+        else:
+            out.add(int(part))
+    if any(i < 0 for i in out):
+        raise ValueError("episode indices must be >= 0")
+    return tuple(sorted(out))
+
+
+def parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def route_settings(items: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """``--set`` items to ``{"env": {...}, "team": {...}, "vlm": {...}}`` (see module doc)."""
+    from agc_env.config import EnvConfig
+
+    env_fields = {f.name for f in dataclasses.fields(EnvConfig)}
+    out: dict[str, dict[str, Any]] = {p: {} for p in SET_PREFIXES}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set wants key=value, got {item!r}")
+        head, dot, rest = key.partition(".")
+        if head in SET_PREFIXES and dot and rest:
+            out[head][rest] = parse_value(value)
+        elif head in env_fields:
+            out["env"][key] = parse_value(value)
+        else:
+            raise ValueError(
+                f"--set {key}: unknown key; use env.<EnvConfig field>, team.<make_team "
+                f"option> or vlm.<client option> (env fields: {', '.join(sorted(env_fields))})"
+            )
+    if out["env"]:
+        EnvConfig.from_dict(out["env"])  # fail here, not in every worker
+    return out
+
+
+def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
+    p.add_argument(
+        "--suite",
+        default="town10hd",
+        help="town10hd, procedural:SEED, an .xodr path or a suite .json",
+    )
+    p.add_argument(
+        "--methods",
+        default=default_methods,
+        help=f"comma-separated method names (default: {default_methods})",
+    )
+    p.add_argument("--runs", type=int, default=2, help="runs per episode (default 2)")
+    p.add_argument("--episodes", default=None, help='indices: "0-9", "3,7,12" (default: all)')
+    p.add_argument(
+        "--vlm",
+        default="offline",
+        help="offline (default) or a litellm model string, e.g. gemini/gemini-2.0-flash",
+    )
+    p.add_argument("--api-base", default=None, help="server URL for self-hosted models")
+    p.add_argument(
+        "--cache", default=None, metavar="PATH", help="read-through VLM reply cache (SQLite file)"
+    )
+    p.add_argument(
+        "--replay",
+        default=None,
+        metavar="PATH",
+        help="answer only from this cache (no model calls; a miss fails the query)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="parallel episodes (default: all cores; threads for a remote VLM)",
+    )
+    p.add_argument(
+        "--executor",
+        default="local",
+        choices=("local", "processes", "threads", "serial", "ray"),
+        help="local (default): processes, or threads for a remote VLM",
+    )
+    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")
+    p.add_argument(
+        "--max-in-flight", type=int, default=4, help="remote VLM: most requests at once (default 4)"
+    )
+    p.add_argument(
+        "--rpm",
+        type=float,
+        default=None,
+        help="remote VLM: most requests per minute (default: unlimited)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    p.add_argument(
+        "--video",
+        type=int,
+        default=0,
+        metavar="N",
+        help="MP4s of the first N episodes of each method (needs imageio)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="run directory (default results/<timestamp>); rerun with the same --out to resume",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env.KEY=V, team.KEY=V or vlm.KEY=V (repeatable)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true", help="skip matplotlib figures")
+
+
+def _config_from_args(args: argparse.Namespace, variants=()) -> Any:
+    try:
+        return _build_config(args, variants)
+    except UsageError:
+        raise
+    except ValueError as e:  # includes agc_env.config.ConfigError
+        raise UsageError(str(e)) from None
+
+
+def _build_config(args: argparse.Namespace, variants=()) -> Any:
+    from agc_agents.bench.batch import BenchConfig, default_out
+    from agc_agents.bench.runner import VLMSpec
+
+    if args.runs < 1:
+        raise ValueError("--runs must be >= 1")
+    if args.video < 0:
+        raise ValueError("--video must be >= 0")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError("--workers must be >= 1")
+    if args.cache and args.replay:
+        raise ValueError("--cache and --replay are exclusive")
+    settings = route_settings(args.set)
+    suite = args.suite
+    if os.path.exists(suite):
+        suite = str(Path(suite).resolve())
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if not methods:
+        raise ValueError("--methods is empty")
+    from agc_agents.bench.runner import METHOD_AGENTS
+
+    known = _team_names() or tuple(METHOD_AGENTS)
+    unknown = [m for m in methods if m not in known]
+    if unknown:
+        raise ValueError(f"unknown methods {unknown}; known: {', '.join(known)}")
+    vlm = VLMSpec(
+        model=args.vlm,
+        api_base=args.api_base,
+        cache=str(Path(args.cache).resolve()) if args.cache else None,
+        replay=str(Path(args.replay).resolve()) if args.replay else None,
+        options=settings["vlm"],
+    )
+    return BenchConfig(
+        out=args.out or default_out(),
+        suite=suite,
+        methods=methods,
+        runs=args.runs,
+        episodes=parse_episodes(args.episodes),
+        vlm=vlm,
+        workers=args.workers,
+        executor=args.executor,
+        seed=args.seed,
+        video=args.video,
+        env_options=settings["env"],
+        team_options=settings["team"],
+        variants=tuple(variants),
+        max_in_flight=args.max_in_flight,
+        rpm=args.rpm,
+        progress=not args.no_progress,
+        ray_address=args.ray_address,
+        figures=not args.no_figures,
+    )
+
+
+def _team_names() -> tuple[str, ...]:
+    try:
+        from agc_agents import list_teams
+    except ImportError:
+        return ()
+    return tuple(list_teams())
+
+
+def _print_result(report: Any, out: str) -> None:
+    print()
+    print(report.table)
+    n_failed = sum(r["failed"] for r in report.attribution.values())
+    if n_failed:
+        from agc_agents.bench.report import attribution_markdown
+
+        print()
+        print("Failure attribution (jointly failed episodes):")
+        print(attribution_markdown(report.attribution))
+    if report.errors:
+        print(f"\n{len(report.errors)} episode(s) raised; see {out}/summary.md", file=sys.stderr)
+    print(f"\nresults: {out}/summary.md, summary.csv, summary.json, episodes.jsonl")
+
+
+def cmd_bench(args: argparse.Namespace, variants=()) -> int:
+    from agc_agents.bench.batch import run_benchmark
+    from agc_agents.bench.records import ProtocolMismatch
+
+    config = _config_from_args(args, variants)
+    print(f"agc-vln bench -> {config.out}", file=sys.stderr)
+    try:
+        report = run_benchmark(config)
+    except ProtocolMismatch as e:
+        raise UsageError(str(e)) from None
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; rerun with --out {config.out} to resume", file=sys.stderr)
+        return 130
+    _print_result(report, config.out)
+    if report.errors and not any(s.episodes for s in report.summaries.values()):
+        return 1
+    return 0
+
+
+def cmd_ablate(args: argparse.Namespace) -> int:
+    from agc_agents.bench.batch import ablation_variants
+
+    values: list[Any] | None = None
+    if args.axis == "backbone":
+        values = [m.strip() for m in (args.models or "").split(",") if m.strip()]
+    elif args.values:
+        values = [v.strip() for v in args.values.split(",") if v.strip()]
+    try:
+        variants = ablation_variants(args.axis, values)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    return cmd_bench(args, variants)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from agc_agents.bench.records import RunDir
+    from agc_agents.bench.report import build_report
+
+    rd = RunDir(args.dir)
+    if not rd.records_path.exists():
+        print(f"agc-vln report: no {rd.records_path}", file=sys.stderr)
+        return 1
+    try:
+        chosen = parse_episodes(args.trajectories) if args.trajectories else None
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    report = build_report(rd.path, figures=not args.no_figures, trajectories=chosen)
+    _print_result(report, str(rd.path))
+    return 0
+
+
+def cmd_episodes(args: argparse.Namespace) -> int:
+    from agc_env.scenario import load_suite
+
+    suite = load_suite(args.suite)
+    for i, s in enumerate(suite):
+        d = ((s.goal[0] - s.ugv_start[0]) ** 2 + (s.goal[1] - s.ugv_start[1]) ** 2) ** 0.5
+        print(f"{i:3d}  {s.id:<16} {d:6.1f} m  {s.instruction}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from agc_agents.bench.batch import ABLATIONS, DEFAULT_METHODS
+
+    ap = argparse.ArgumentParser(
+        prog="agc-vln",
+        description="Air-ground collaborative VLN: benchmark, ablations, reports.",
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("bench", help="run methods x episodes x runs and print the table")
+    _add_run_options(p, ",".join(DEFAULT_METHODS))
+    p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("ablate", help="the paper's sweeps: altitude, annotation, backbone")
+    p.add_argument("axis", choices=ABLATIONS)
+    p.add_argument(
+        "--values",
+        default=None,
+        help="override the sweep's values (altitude: metres; annotation: levels)",
+    )
+    p.add_argument(
+        "--models", default=None, help="backbone: comma-separated model strings (offline allowed)"
+    )
+    _add_run_options(p, "agc-vln")
+    p.set_defaults(func=cmd_ablate)
+    p = sub.add_parser("report", help="rebuild summary, tables and figures from records")
+    p.add_argument("dir")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument(
+        "--trajectories",
+        default=None,
+        help="episode indices to plot over the town (default: first of each method)",
+    )
+    p.set_defaults(func=cmd_report)
+    p = sub.add_parser("episodes", help="list a suite's episodes")
+    p.add_argument("--suite", default="town10hd")
+    p.set_defaults(func=cmd_episodes)
+    sub.add_parser(
+        "serve", help="OpenAI-compatible offline VLM server (agc-vln serve -h)", add_help=False
+    )
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "serve":
+        from agc_agents.vlm.server import main as serve_main
+
+        return int(serve_main(argv[1:]) or 0)
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as e:
+        print(f"agc-vln {args.command}: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,229 @@
+"""`agc-vln bench` end to end on 3 episodes, and the CLI's argument handling."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from agc_agents.bench.metrics import SUMMARY_KEYS
+from agc_agents.bench.runner import derive_seed
+from agc_agents.cli import main, parse_episodes, route_settings
+
+
+def bench(out, *extra):
+    cmd = [
+        sys.executable,
+        "-m",
+        "agc_agents.cli",
+        "bench",
+        "--episodes",
+        "0-2",
+        "--runs",
+        "1",
+        "--methods",
+        "agc-vln",
+        "--set",
+        "env.time_budget=20",
+        "--no-progress",
+        "--out",
+        str(out),
+        *extra,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+
+
+def lines(out):
+    return sorted((out / "episodes.jsonl").read_text().splitlines())
+
+
+def test_bench_three_episodes(tmp_path):
+    out = tmp_path / "run"
+    proc = bench(out, "--workers", "2")
+    assert proc.returncode == 0, proc.stderr
+    assert "| agc-vln | 3 |" in proc.stdout and "AGC-VLN, published (paper)" in proc.stdout
+    records = [json.loads(x) for x in lines(out)]
+    assert sorted(r["episode"] for r in records) == [0, 1, 2]
+    for r in records:
+        assert r["status"] == "ok", r.get("error")
+        assert r["seed"] == derive_seed(0, "agc-vln", r["episode"], 0)
+        assert r["config"]["env"]["time_budget"] == 20.0
+    summary = json.loads((out / "summary.json").read_text())
+    assert tuple(summary["agc-vln"]) == SUMMARY_KEYS and summary["agc-vln"]["episodes"] == 3
+    for name in ("summary.md", "summary.csv", "details.json", "config.json"):
+        assert (out / name).is_file()
+
+    # the same command, serially, into another directory: the same records
+    other = tmp_path / "serial"
+    proc = bench(other, "--executor", "serial", "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    assert lines(other) == lines(out)
+
+    # rerun into the first directory: nothing to do, nothing duplicated
+    before = lines(out)
+    proc = bench(out, "--workers", "2", "--no-figures")
+    assert proc.returncode == 0 and lines(out) == before
+
+    # another protocol into the same directory is refused
+    proc = bench(out, "--seed", "1", "--no-figures")
+    assert proc.returncode == 2 and "another protocol" in proc.stderr
+
+
+def test_parse_episodes():
+    assert parse_episodes("0-3") == (0, 1, 2, 3)
+    assert parse_episodes("3,7,12") == (3, 7, 12)
+    assert parse_episodes("5,0-1,5") == (0, 1, 5)
+    assert parse_episodes(None) is None and parse_episodes("all") is None
+    with pytest.raises(ValueError):
+        parse_episodes("4-2")
+
+
+def test_route_settings():
+    r = route_settings(
+        [
+            "env.uav_camera.rate_hz=2",
+            "team.annotation=goal",
+            "vlm.temperature=0",
+            "time_budget=60",
+            "team.uav.k_p=1.5",
+        ]
+    )
+    assert r["env"] == {"uav_camera.rate_hz": 2, "time_budget": 60}
+    assert r["team"] == {"annotation": "goal", "uav.k_p": 1.5}
+    assert r["vlm"] == {"temperature": 0}
+
+
+@pytest.mark.parametrize(
+    "args,msg",
+    [
+        (["--set", "nonsense=1"], "unknown key"),
+        (["--set", "env.dt=5"], "dt"),
+        (["--methods", "agc-vlnx"], "unknown methods"),
+        (["--episodes", "x"], "invalid literal"),
+    ],
+)
+def test_bad_arguments_exit_2(tmp_path, capsys, args, msg):
+    assert main(["bench", "--out", str(tmp_path / "r"), *args]) == 2
+    assert msg in capsys.readouterr().err
+
+
+def test_ablate_altitude(tmp_path):
+    out = tmp_path / "abl"
+    rc = main(
+        [
+            "ablate",
+            "altitude",
+            "--values",
+            "30,90",
+            "--episodes",
+            "0",
+            "--runs",
+            "1",
+            "--set",
+            "env.time_budget=6",
+            "--executor",
+            "serial",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary) == ["agc-vln@altitude=30", "agc-vln@altitude=90"]
+    records = [json.loads(x) for x in lines(out)]
+    alts = sorted(r["config"]["env"]["uav_altitude"] for r in records)
+    assert alts == [30.0, 90.0]
+    assert {r["variant"]["value"] for r in records} == {30, 90}
+    # variants of one method share the episode's seed (paired comparison)
+    assert len({r["seed"] for r in records}) == 1
+    assert "### agc-vln: altitude" in (out / "summary.md").read_text()
+    pytest.importorskip("matplotlib")
+    assert (out / "figures" / "ablation_altitude_agc-vln.png").is_file()
+
+
+def test_ablate_backbone_needs_models(tmp_path, capsys):
+    assert main(["ablate", "backbone", "--out", str(tmp_path / "b")]) == 2
+    assert "--models" in capsys.readouterr().err
+
+
+def test_video_of_first_episode(tmp_path):
+    imageio = pytest.importorskip("imageio.v2")
+    out = tmp_path / "vid"
+    rc = main(
+        [
+            "bench",
+            "--methods",
+            "uav-3dspf",
+            "--episodes",
+            "0-1",
+            "--runs",
+            "1",
+            "--video",
+            "1",
+            "--set",
+            "env.time_budget=4",
+            "--executor",
+            "serial",
+            "--no-progress",
+            "--no-figures",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    videos = sorted((out / "videos").glob("*.mp4"))
+    assert [v.name for v in videos] == ["uav-3dspf_000_r0.mp4"]
+    frames = imageio.mimread(videos[0])
+    assert len(frames) == 5  # t = 0, 1, 2, 3 s and the final state at 4 s
+    assert frames[0].ndim == 3 and frames[0].std() > 5
+
+
+def test_cache_then_replay(tmp_path):
+    cache = tmp_path / "vlm.sqlite"
+    common = [
+        "bench",
+        "--methods",
+        "uav-3dspf",
+        "--episodes",
+        "0",
+        "--runs",
+        "1",
+        "--set",
+        "env.time_budget=8",
+        "--executor",
+        "serial",
+        "--no-progress",
+        "--no-figures",
+    ]
+    assert main([*common, "--cache", str(cache), "--out", str(tmp_path / "a")]) == 0
+    assert main([*common, "--replay", str(cache), "--out", str(tmp_path / "b")]) == 0
+    a = json.loads(lines(tmp_path / "a")[0])
+    b = json.loads(lines(tmp_path / "b")[0])
+    va, vb = a["agents"]["uav"].pop("vlm"), b["agents"]["uav"].pop("vlm")
+    assert va["calls"] == vb["calls"] >= 1
+    assert vb["cached"] == vb["calls"] and va["cached"] == 0  # every reply replayed
+    assert a["agents"] == b["agents"] and a["localisations"] == b["localisations"]
+
+
+def test_episodes_lists_the_suite(capsys):
+    assert main(["episodes"]) == 0
+    rows = capsys.readouterr().out.strip().splitlines()
+    assert len(rows) == 50 and rows[0].split()[:2] == ["0", "town10hd_001"]
+
+
+def test_serve_is_wired():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "agc_agents.cli", "serve", "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    assert "http://127.0.0.1:" in line and "/v1" in line

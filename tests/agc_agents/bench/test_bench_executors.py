@@ -1,0 +1,156 @@
+"""Executors with a trivial episode function: records come back, raising and crashing
+episodes become error records, the batch goes on; the bounded VLM client."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import threading
+import time
+
+import pytest
+
+from agc_agents.bench.executors import LimitedClient, run_batch, scrub
+from agc_agents.bench.records import AgentOutcome
+from agc_agents.bench.runner import EpisodeSpec, derive_seed
+from agc_agents.vlm.types import RateLimited, VLMReply
+
+
+def trivial_episode(spec: EpisodeSpec):
+    """Succeeds on even episodes; episode 3 raises; episode 5 kills its process."""
+    if spec.episode == 3:
+        raise RuntimeError("episode 3 is broken, key sk-abcdefghijklmnopqrstuv")
+    if spec.episode == 5 and spec.team_options.get("crash"):
+        os._exit(17)
+    win = spec.episode % 2 == 0
+    return spec.base_record(
+        agents={
+            "uav": AgentOutcome(
+                success=win,
+                arrival_time=10.0 if win else None,
+                final_distance=2.0 if win else 30.0,
+                shortest_path=50.0,
+                path_length=50.0,
+                path_length_at_arrival=50.0,
+            ),
+            "ugv": AgentOutcome(active=False),
+        },
+        success=win,
+        config={"pid": os.getpid()},
+    )
+
+
+def specs(n, **team_options):
+    return [
+        EpisodeSpec(
+            method="m",
+            team="m",
+            suite="s",
+            episode=i,
+            run=0,
+            seed=derive_seed(0, "m", i, 0),
+            team_options=team_options,
+        )
+        for i in range(n)
+    ]
+
+
+@pytest.mark.parametrize("executor", ["serial", "threads", "processes"])
+def test_batch_goes_on_after_an_error(executor):
+    got = []
+    n = run_batch(specs(6), trivial_episode, got.append, executor=executor, workers=2)
+    assert n == 6
+    by_ep = {r.episode: r for r in got}
+    assert sorted(by_ep) == list(range(6))
+    assert by_ep[3].status == "error"
+    assert "RuntimeError: episode 3 is broken" in by_ep[3].error
+    assert "sk-abc" not in by_ep[3].error  # scrubbed
+    assert all(by_ep[i].ok for i in (0, 1, 2, 4, 5))
+    assert by_ep[4].success and not by_ep[1].success
+    if executor == "processes":
+        assert {r.config["pid"] for r in got if r.ok} - {os.getpid()}
+
+
+def test_dead_worker_is_recorded_and_pool_rebuilt():
+    got = []
+    n = run_batch(
+        specs(8, crash=True), trivial_episode, got.append, executor="processes", workers=2
+    )
+    assert n == 8
+    by_ep = {r.episode: r for r in got}
+    assert sorted(by_ep) == list(range(8))
+    assert by_ep[5].status == "error" and "worker process died" in by_ep[5].error
+    assert all(by_ep[i].ok for i in (0, 1, 2, 4, 6, 7))
+
+
+def test_seed_derivation_is_stable():
+    assert derive_seed(0, "agc-vln", 3, 1) == derive_seed(0, "agc-vln", 3, 1)
+    seeds = {derive_seed(0, m, e, r) for m in ("a", "b") for e in range(20) for r in range(2)}
+    assert len(seeds) == 80
+    # the documented recipe, so seeds stay the same across versions and machines
+    digest = hashlib.sha256(b"0|agc-vln|0|0").digest()
+    assert derive_seed(0, "agc-vln", 0, 0) == int.from_bytes(digest[:4], "big") & 0x7FFFFFFF
+
+
+def test_scrub(monkeypatch):
+    monkeypatch.setenv("MY_API_KEY", "supersecretvalue123")
+    text = "failed with supersecretvalue123 and Bearer abcdefghijklmnop1234 api_key=xyz12345678"
+    out = scrub(text)
+    assert "supersecret" not in out and "abcdefghijklmnop1234" not in out
+    assert "xyz12345678" not in out and "<MY_API_KEY>" in out
+
+
+class SlowClient:
+    model = "slow"
+
+    def __init__(self, rate_limit_first: int = 0):
+        self.active = 0
+        self.peak = 0
+        self.calls = 0
+        self.lock = threading.Lock()
+        self.rate_limit_first = rate_limit_first
+
+    def query(self, task, prompt, images):
+        with self.lock:
+            self.active += 1
+            self.calls += 1
+            self.peak = max(self.peak, self.active)
+            limited = self.calls <= self.rate_limit_first
+        time.sleep(0.02)
+        with self.lock:
+            self.active -= 1
+        if limited:
+            return VLMReply(task, error=RateLimited("429"), extra={"retry_after": 0.01})
+        return VLMReply(task, parsed={"point": [1, 2]})
+
+
+def test_limited_client_bounds_in_flight():
+    inner = SlowClient()
+    client = LimitedClient(inner, max_in_flight=2)
+    threads = [threading.Thread(target=client.query, args=("locate", "p", [])) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert inner.calls == 8
+    assert inner.peak <= 2 and client.peak_in_flight == inner.peak
+
+
+def test_limited_client_retries_rate_limits():
+    waits = []
+    inner = SlowClient(rate_limit_first=2)
+    client = LimitedClient(inner, max_in_flight=1, sleep=waits.append)
+    reply = client.query("locate", "p", [])
+    assert reply.ok and inner.calls == 3 and client.rate_limited == 2
+    assert waits == [0.01, 0.01]  # the server's retry_after, honoured
+
+
+def test_limited_client_paces_requests():
+    waits = []
+    client = LimitedClient(SlowClient(), max_in_flight=4, rpm=600, sleep=waits.append)
+    for _ in range(3):
+        client.query("locate", "p", [])
+    # 600 rpm = one slot per 0.1 s: the 2nd and 3rd calls wait for slots 0.1 and 0.2 s
+    # after the first (the fake sleep does not advance the clock)
+    assert len(waits) == 2
+    assert 0 < waits[0] <= 0.1 and waits[0] < waits[1] <= 0.2

@@ -1,0 +1,135 @@
+"""Reports: summary files from records, and `agc-vln report` rebuilding them."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from agc_agents.bench import published
+from agc_agents.bench.metrics import SUMMARY_KEYS
+from agc_agents.bench.records import RecordWriter, RunDir
+from agc_agents.bench.report import build_report, format_cell, markdown_table
+from agc_agents.cli import main
+
+
+@pytest.fixture
+def run_dir(tmp_path, paper_like_records, make_record, make_agent):
+    rd = RunDir(tmp_path / "run")
+    rd.open({"protocol": {"seed": 0}, "methods": ["agc-vln", "uav-3dspf"], "seed": 0})
+    extra = [
+        make_record(
+            "uav-3dspf",
+            episode=i,
+            uav=make_agent(
+                i == 0,
+                60.0 if i == 0 else None,
+                3.0 if i == 0 else 40.0,
+                80.0,
+                80.0 if i == 0 else None,
+                60.0,
+                calls=13,
+            ),
+            ugv=make_agent(active=False),
+        )
+        for i in range(2)
+    ]
+    err = make_record("uav-3dspf", episode=5, status="error", error="Traceback\nValueError: x")
+    with RecordWriter(rd.records_path) as w:
+        for r in [*paper_like_records, *extra, err]:
+            w.write(r)
+    return rd
+
+
+def test_summary_files(run_dir):
+    report = build_report(run_dir.path, figures=False)
+    summary = json.loads((run_dir.path / "summary.json").read_text())
+    assert list(summary) == ["agc-vln", "uav-3dspf"]
+    for row in summary.values():
+        assert tuple(row) == SUMMARY_KEYS
+    agc = summary["agc-vln"]
+    assert agc["episodes"] == 4
+    assert agc["SR_joint"] == pytest.approx(0.75) and agc["CG"] == pytest.approx(0.25)
+    assert agc["NE"] == pytest.approx(6.5)
+    spf = summary["uav-3dspf"]
+    assert spf["episodes"] == 2  # the error record is not counted
+    assert spf["SR_UGV"] is None and spf["path_ugv"] is None and spf["CG"] == 0.0
+    assert spf["SR_UAV"] == pytest.approx(0.5)
+
+    md = (run_dir.path / "summary.md").read_text()
+    assert f"AGC-VLN, {published.LABEL}" in md
+    assert "| 75.0% | 50.0% | 77.0% | 62.0% | 10.9±16.2 | +27.0% | 82.2±27.0 |" in md
+    assert "Failure attribution" in md and "Errors (1 episodes" in md
+    with (run_dir.path / "summary.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    sources = [(r["method"], r["source"]) for r in rows]
+    assert ("agc-vln", "ours") in sources and ("agc-vln", published.LABEL) in sources
+    ours = next(r for r in rows if r["method"] == "agc-vln" and r["source"] == "ours")
+    assert float(ours["SR_joint"]) == pytest.approx(0.75)
+    details = json.loads((run_dir.path / "details.json").read_text())
+    assert details["attribution"]["agc-vln"]["failed"] == 1
+    assert len(details["errors"]) == 1
+    assert report.summaries["agc-vln"].time.n == 3
+
+
+def test_cli_report_reproduces_summary(run_dir, capsys):
+    build_report(run_dir.path, figures=False)
+    first = (run_dir.path / "summary.json").read_text()
+    (run_dir.path / "summary.json").unlink()
+    (run_dir.path / "summary.md").unlink()
+    assert main(["report", str(run_dir.path), "--no-figures"]) == 0
+    assert (run_dir.path / "summary.json").read_text() == first
+    out = capsys.readouterr().out
+    assert "| agc-vln | 4 | 50.0% | 50.0% | 75.0% |" in out
+
+
+def test_console_script_report(run_dir):
+    proc = subprocess.run(
+        [sys.executable, "-m", "agc_agents.cli", "report", str(run_dir.path), "--no-figures"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "published (paper)" in proc.stdout
+
+
+def test_report_missing_dir(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "nope")]) == 1
+
+
+def test_cells():
+    assert format_cell("CG", 0.27) == "+27.0%"
+    assert format_cell("CG", 0.0) == "0.0%"
+    assert format_cell("SR_UGV", None) == "—"
+    assert format_cell("NE", (10.9, 16.2)) == "10.9±16.2"
+
+
+def test_variants_have_no_published_row(make_record):
+    from agc_agents.bench.metrics import summarize
+
+    r = make_record("agc-vln@altitude=30", variant={"axis": "altitude", "value": 30})
+    table = markdown_table(summarize([r]))
+    assert published.LABEL not in table
+
+
+def test_figures(run_dir, make_record, make_agent):
+    pytest.importorskip("matplotlib")
+    from agc_agents.bench.records import RecordWriter
+
+    with RecordWriter(run_dir.records_path) as w:
+        for alt, succ in ((30, False), (60, True), (90, True)):
+            w.write(
+                make_record(
+                    f"agc-vln@altitude={alt}",
+                    variant={"axis": "altitude", "value": alt},
+                    uav=make_agent(succ, 50.0 if succ else None, 3.0, 60.0, 60.0, 60.0),
+                )
+            )
+    report = build_report(run_dir.path, figures=True, trajectories=[])
+    fig = run_dir.path / "figures" / "ablation_altitude_agc-vln.png"
+    assert fig in report.files and fig.stat().st_size > 5000
+    assert "### agc-vln: altitude" in (run_dir.path / "summary.md").read_text()

@@ -1,0 +1,92 @@
+"""A benchmark killed midway resumes into the same --out without duplicates or losses."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+from agc_agents.bench.records import RunDir, iter_records
+
+SCRIPT = textwrap.dedent(
+    """
+    import sys, time
+    from agc_agents.bench.batch import BenchConfig, run_benchmark
+    from agc_agents.bench.records import AgentOutcome
+
+    def fake(spec, vlm=None):
+        time.sleep(float(sys.argv[2]))
+        win = (spec.episode + spec.run) % 3 != 0
+        uav = AgentOutcome(success=win, arrival_time=20.0 + spec.episode if win else None,
+                           final_distance=2.0 if win else 40.0, path_length=60.0,
+                           path_length_at_arrival=60.0 if win else None, shortest_path=55.0)
+        return spec.base_record(agents={"uav": uav, "ugv": AgentOutcome(active=False)},
+                                success=win, config={"seed": spec.seed})
+
+    if __name__ == "__main__":
+        cfg = BenchConfig(out=sys.argv[1], methods=("uav-3dspf", "uav-spf"), runs=2,
+                          episodes=tuple(range(5)), executor=sys.argv[3], workers=2,
+                          progress=False, figures=False)
+        run_benchmark(cfg, episode_fn=fake)
+    """
+)
+
+
+def _lines(path):
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def test_kill_and_resume(tmp_path):
+    script = tmp_path / "fake_bench.py"
+    script.write_text(SCRIPT)
+    out = tmp_path / "run"
+    records = out / "episodes.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(out), "0.4", "processes"],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while len(_lines(records)) < 6 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read().decode()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the runner and its workers, mid-batch
+        proc.wait()
+    before = _lines(records)
+    assert 6 <= len(before) < 20
+
+    done = subprocess.run(
+        [sys.executable, str(script), str(out), "0", "serial"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    after = _lines(records)
+    assert after[: len(before)] == before  # nothing rewritten
+    keys = [
+        tuple(json.loads(line)[k] for k in ("method", "suite", "episode", "run")) for line in after
+    ]
+    assert len(keys) == len(set(keys)) == 20  # every episode once, no duplicates
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["uav-3dspf"]["episodes"] == summary["uav-spf"]["episodes"] == 10
+    # 7 of the 10 (episode, run) pairs have (episode + run) % 3 != 0
+    assert summary["uav-spf"]["SR_joint"] == 0.7
+
+    again = subprocess.run(
+        [sys.executable, str(script), str(out), "0", "serial"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert again.returncode == 0
+    assert _lines(records) == after  # a complete run is not rerun
+    assert len(list(iter_records(records))) == 20
+    assert RunDir(out).read_config()["methods"] == ["uav-3dspf", "uav-spf"]
