@@ -240,8 +240,7 @@ def test_registration():
 
 def test_import_agc_env_registers_the_ids():
     code = (
-        "import gymnasium, agc_env; "
-        f"assert all(i in gymnasium.registry for i in {list(ENV_IDS)!r})"
+        f"import gymnasium, agc_env; assert all(i in gymnasium.registry for i in {list(ENV_IDS)!r})"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
