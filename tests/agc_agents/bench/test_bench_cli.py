@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -69,6 +70,15 @@ def test_bench_three_episodes(tmp_path):
     # another protocol into the same directory is refused
     proc = bench(out, "--seed", "1", "--no-figures")
     assert proc.returncode == 2 and "another protocol" in proc.stderr
+
+    # the report publishes the summary (and its figures) as a docs page
+    doc = tmp_path / "docs" / "results.md"
+    assert main(["report", str(out), "--docs", str(doc)]) == 0
+    text = doc.read_text()
+    assert text.startswith("# Results") and "| agc-vln | 3 |" in text
+    assert "not copied from the paper" in text
+    for link in re.findall(r"\]\((images/results/[^)]+)\)", text):
+        assert (doc.parent / link).is_file()
 
 
 def test_parse_episodes():
