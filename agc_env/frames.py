@@ -13,10 +13,30 @@ dimensions. Velocities convert like positions without the offset.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _FLIP_Y = np.array([1.0, -1.0, 1.0])
 _FLIP_Z = np.array([1.0, 1.0, -1.0])
+
+
+COMPASS_WORDS = (
+    "east",
+    "north-east",
+    "north",
+    "north-west",
+    "west",
+    "south-west",
+    "south",
+    "south-east",
+)
+"""The eight compass directions, counter-clockwise from east (world +x)."""
+
+
+def compass(dx: float, dy: float) -> str:
+    """The compass word for the world-frame direction (dx, dy)."""
+    return COMPASS_WORDS[int(((math.degrees(math.atan2(dy, dx)) + 22.5) % 360) // 45)]
 
 
 def wrap_angle(a):

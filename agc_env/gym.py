@@ -27,6 +27,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from agc_env.config import EnvConfig, apply_changes
+from agc_env.frames import COMPASS_WORDS
 
 if TYPE_CHECKING:
     from agc_env.env import AirGroundEnv
@@ -81,19 +82,7 @@ def ugv_primitive(index: int, throttle: float = 0.5) -> np.ndarray:
     return np.array([throttle, steer, 0.0])
 
 
-UAV_MOVES: tuple[str, ...] = (
-    "east",
-    "north-east",
-    "north",
-    "north-west",
-    "west",
-    "south-west",
-    "south",
-    "south-east",
-    "hover",
-    "up",
-    "down",
-)
+UAV_MOVES: tuple[str, ...] = (*COMPASS_WORDS, "hover", "up", "down")
 """``Discrete(11)`` UAV actions: eight horizontal world-frame directions at full speed,
 hover, and the height command (climb / descend at full vertical speed)."""
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from agc_env.frames import world_to_carla, wrap_angle
+from agc_env.frames import compass, world_to_carla, wrap_angle
 from agc_env.town import Town, Vehicle
 
 TRUCK_COLORS: dict[str, tuple[int, int, int]] = {
@@ -326,17 +326,6 @@ def dress_scene(
 
 # -- instructions ---------------------------------------------------------------------------
 
-_COMPASS = (
-    "east",
-    "north-east",
-    "north",
-    "north-west",
-    "west",
-    "south-west",
-    "south",
-    "south-east",
-)
-
 _TEMPLATES = (
     "Find the {color} {kind} parked {where}.",
     "Go to the {color} {kind}; it is parked {where}.",
@@ -344,12 +333,6 @@ _TEMPLATES = (
     "Navigate to the {color} {kind} {where}.",
     "Locate the {color} {kind} that is parked {where} and get close to it.",
 )
-
-
-def compass(dx: float, dy: float) -> str:
-    """The compass word for the direction (dx, dy) in the world frame."""
-    sector = int(((math.degrees(math.atan2(dy, dx)) + 22.5) % 360) // 45)
-    return _COMPASS[sector]
 
 
 def write_instruction(town: Town, target: Vehicle, kind_name: str, rng) -> str:

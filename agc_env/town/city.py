@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from agc_env.frames import compass
 from agc_env.town.model import (
     LANE_TYPES,
     Building,
@@ -86,16 +87,6 @@ CAR_COLORS: dict[str, tuple[int, int, int]] = {
     "dark green": (30, 80, 50),
     "beige": (200, 184, 150),
 }
-_COMPASS = (
-    "east",
-    "north-east",
-    "north",
-    "north-west",
-    "west",
-    "south-west",
-    "south",
-    "south-east",
-)
 
 
 # -- raster helpers -------------------------------------------------------------------------
@@ -175,10 +166,6 @@ def _centroid(p: np.ndarray) -> np.ndarray:
     return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6 * a)
 
 
-def _compass(dx: float, dy: float) -> str:
-    return _COMPASS[int(((math.degrees(math.atan2(dy, dx)) + 22.5) % 360) // 45)]
-
-
 # -- landmarks ------------------------------------------------------------------------------
 
 _ARMS = {3: "T-junction", 4: "four-way junction", 5: "five-way junction", 6: "six-way junction"}
@@ -218,7 +205,7 @@ def _disambiguate(items: list, key, cx: float, cy: float, use_compass: bool) -> 
         if use_compass:
             for it in group:
                 dx, dy = it[0] - cx, it[1] - cy
-                it[3].insert(0, "central" if math.hypot(dx, dy) < 15.0 else _compass(dx, dy))
+                it[3].insert(0, "central" if math.hypot(dx, dy) < 15.0 else compass(dx, dy))
             _disambiguate(group, key, cx, cy, use_compass=False)
             continue
         r = np.array([math.hypot(it[0] - cx, it[1] - cy) for it in group])
@@ -567,7 +554,7 @@ def _make_park(
     r, c = rows[i], cols[i]
     px, py = grid.to_world(np.array([[c, r]]))[0]
     keep_out = np.zeros_like(park)
-    name = "the park" if n_parks == 1 else f"the {_compass(px - center[0], py - center[1])} park"
+    name = "the park" if n_parks == 1 else f"the {compass(px - center[0], py - center[1])} park"
     landmarks.append(Landmark("park", float(px), float(py), name))
     if inner[r, c] >= 8.0:
         rp = min(8.0, 0.45 * float(inner[r, c]))

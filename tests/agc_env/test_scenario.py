@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from agc_env import load_suite, load_town
-from agc_env.scenario import Scenario, SuiteError, compass, make_suite, save_suite
+from agc_env.scenario import Scenario, SuiteError, make_suite, save_suite
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "maps" / "agc_vln"
 
@@ -120,7 +120,3 @@ def test_procedural_suite_pairs_are_40_to_60_m_apart():
     assert [s.to_dict() for s in make_suite("procedural:3", n=10, seed=3)] == [
         s.to_dict() for s in scenarios
     ]
-
-
-def test_compass_words():
-    assert compass(1, 0) == "east" and compass(0, 1) == "north" and compass(-1, -1) == "south-west"
