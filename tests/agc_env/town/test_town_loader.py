@@ -8,7 +8,7 @@ import pytest
 
 from agc_env.town import Town, TownLoadError, load_town
 
-TOWN01 = Path("/work/shared/maps/carla_xodr/Town01.xodr")
+TOWN01 = Path(__file__).resolve().parents[4] / "shared" / "maps" / "carla_xodr" / "Town01.xodr"
 
 
 def test_packaged_town10hd_by_any_case_is_one_cached_town():

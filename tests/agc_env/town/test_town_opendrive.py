@@ -14,7 +14,9 @@ from agc_env.town.model import rasterize_polygons
 from agc_env.town.opendrive import OpenDriveError, parse_opendrive
 
 DATA = Path(agc_env.town.__file__).resolve().parents[1] / "data"
-DERIVED = Path("/work/shared/maps/derived/town10hd_roads_mask.png")
+DERIVED = (
+    Path(__file__).resolve().parents[4] / "shared" / "maps" / "derived" / "town10hd_roads_mask.png"
+)
 
 
 def _xodr(geometry: str, length: float, lanes: str | None = None, extra: str = "") -> str:
