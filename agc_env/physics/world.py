@@ -20,6 +20,7 @@ callbacks (see :attr:`Car.collisions`).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -30,6 +31,14 @@ from pymunk.autogeometry import convex_decomposition
 from agc_env.config import ConfigError
 from agc_env.physics.car import COLLISION_KINDS, Car, CarParams
 from agc_env.town.model import Town, Vehicle
+
+try:  # chipmunk's step itself, for substeps where pymunk's wrapper has nothing to do
+    from pymunk._chipmunk import lib as _cp
+
+    _cp_space_step = _cp.cpSpaceStep
+except (ImportError, AttributeError):
+    _cp_space_step = None
+_PENDING = ("_bodies_to_check", "_add_later", "_remove_later", "_post_step_callbacks")
 
 MAX_SUBSTEP = 0.0125
 """Longest physics substep, seconds."""
@@ -127,6 +136,12 @@ class PhysicsWorld:
                 CAR_TYPE, ctype, begin=self._begin_static, separate=self._separate_static
             )
         space.on_collision(CAR_TYPE, CAR_TYPE, begin=self._begin_cars, separate=self._separate_cars)
+        # chipmunk's step itself when pymunk's wrapper would have nothing else to do: no
+        # bodies to validate, nothing queued to add or remove, no post-step callbacks
+        # (the collision callbacks here never change the space)
+        direct = _cp_space_step is not None and all(hasattr(space, n) for n in _PENDING)
+        ptr = getattr(space, "_space", None)
+        self._fast_step = functools.partial(_cp_space_step, ptr) if direct and ptr else None
 
     # -- construction ---------------------------------------------------------------------
 
@@ -184,15 +199,18 @@ class PhysicsWorld:
         """Advance the world by ``dt`` (in :attr:`substeps` equal substeps)."""
         h = self._h
         cars = self.cars
-        space_step = self.space.step
+        space = self.space
+        space_step = self._fast_step
+        if space_step is None or (
+            space._bodies_to_check
+            or space._add_later
+            or space._remove_later
+            or space._post_step_callbacks
+        ):
+            space_step = space.step
         t0 = self.time
         if len(cars) == 1:  # the common case, without the per-car loops
-            apply, read = cars[0]._apply, cars[0]._read
-            for i in range(1, self.substeps + 1):
-                apply(h)
-                self._now = t0 + i * h
-                space_step(h)
-                read()
+            cars[0]._substeps(self.substeps, h, t0, self, space_step)
         else:
             for i in range(1, self.substeps + 1):
                 for car in cars:

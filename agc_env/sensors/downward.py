@@ -25,10 +25,9 @@ from agc_env.sensors.draw import (
     FrameMemo,
     Scene,
     View,
-    darken_polygons,
-    paint_objects,
-    vehicle_shadow,
-    vehicles_batch,
+    darken_convex,
+    paint_scene,
+    shadow_outline,
 )
 from agc_env.sensors.raster import TownRaster
 from agc_env.town.model import Town, Vehicle
@@ -166,13 +165,15 @@ class DownwardCamera:
             borderValue=(*palette.GROUND, 255),
         )
         img = cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
-        for v in self._in_view(pose, vehicles):
-            polys = vehicle_shadow(v)
-            uv = self.world_to_pixel(pose, np.concatenate(polys))
-            darken_polygons(
-                img, np.split(uv, np.cumsum([len(p) for p in polys])[:-1]), palette.SHADOW_DARKEN
-            )
-        paint_objects(img, view, Scene.for_town(town), vehicles_batch(vehicles))
+        seen = self._in_view(pose, vehicles)
+        if seen:
+            hulls = [shadow_outline(v) for v in seen]
+            uv = self.world_to_pixel(pose, np.concatenate(hulls))
+            k = 0
+            for h in hulls:
+                darken_convex(img, uv[k : k + len(h)], palette.SHADOW_DARKEN)
+                k += len(h)
+        paint_scene(img, view, Scene.for_town(town), vehicles)
         return img
 
     def _in_view(self, pose, vehicles: list[Vehicle]) -> list[Vehicle]:

@@ -9,14 +9,21 @@ the horizontal distance from the camera, back faces are culled, faces crossing t
 plane are clipped in camera coordinates.
 
 Shapes are compiled into flat numpy arrays (:class:`Batch`) so that one frame projects
-every vertex in a few vectorised operations; only visible faces reach cv2.
+every vertex in a few vectorised operations (on rows x, y, z: numpy is slow on many
+3-vectors). A frame is planned as a list of cv2 calls with painter's sort keys (object
+distance, solid, face, decal), sorted once and run in one loop; only visible faces reach
+cv2, a face's runs of same-coloured windows are one cv2.fillPoly call, and tree crowns
+are the polygons cv2.circle would draw. Vehicles are compiled once per shape and posed
+by a rotation; the scene plus the dynamic vehicles is one cached batch.
 """
 
 from __future__ import annotations
 
 import collections
+import dataclasses
 import functools
 import math
+import operator
 import threading
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -33,7 +40,6 @@ _SCALE = 1 << SHIFT
 _UP_LIGHT = palette.AMBIENT + palette.DIFFUSE * max(0.0, float(palette.SUN[2]))
 
 SMALL_FACE_PX = 30.0  # faces smaller than this (px^2) are drawn without anti-aliasing
-LINE = (cv2.LINE_8, cv2.LINE_AA)
 FLOOR = 3.4  # storey height of the window grid, m
 GROUND_FLOOR = 4.2
 
@@ -91,29 +97,74 @@ class Batch:
     decal_quad: np.ndarray  # (D, 4, 3)
     decal_color: np.ndarray  # (D, 3) uint8
     decal_face: np.ndarray  # (D,) the face (vertex index) each decal sits on, sorted
+    face_paint: np.ndarray | None = None  # (V, 3) unlit face colours (to re-light a posed copy)
+    decal_paint: np.ndarray | None = None  # (D, 3) unlit decal colours
 
     @property
     def n_groups(self) -> int:
         return len(self.gstart) - 1
 
     @functools.cached_property
-    def solid_info(self) -> list[tuple]:
-        """Per solid, as Python values: first and end vertex, convex, has a top, top
-        height, outline colour (or None), outline width, top colour."""
-        st = self.start.tolist()
-        return [
-            (
-                st[s],
-                st[s + 1],
-                bool(self.convex[s]),
-                bool(self.has_top[s]),
-                float(self.top[st[s], 2]) if st[s + 1] > st[s] else 0.0,
-                self.outline[s].tolist() if self.has_outline[s] else None,
-                float(self.outline_width[s]),
-                self.top_color[s].tolist(),
-            )
-            for s in range(len(st) - 1)
-        ]
+    def fixed(self) -> _Fixed:
+        """View-independent arrays the painter uses every frame."""
+        return _Fixed(self)
+
+
+class _Fixed:
+    """Index maps and per-face constants of a batch (see :attr:`Batch.fixed`); point
+    arrays as rows x, y, z."""
+
+    def __init__(self, b: Batch):
+        nv = len(b.bottom)
+        self.nv = nv
+        self.both_t = np.ascontiguousarray(np.concatenate([b.bottom, b.top]).T)
+        self.ax, self.ay = b.bottom[:, 0].copy(), b.bottom[:, 1].copy()
+        self.sx = b.bottom[b.nxt, 0] - self.ax
+        self.sy = b.bottom[b.nxt, 1] - self.ay
+        self.seg_len2 = np.maximum(self.sx * self.sx + self.sy * self.sy, 1e-12)
+        self.normal_t = np.ascontiguousarray(b.normal.T)
+        self.nb = (b.normal * b.bottom).sum(axis=1)
+        counts = np.diff(b.start)
+        self.counts = counts
+        self.solid_of = np.repeat(np.arange(len(counts)), counts)
+        self.group_of_solid = np.repeat(np.arange(b.n_groups), np.diff(b.gstart))
+        self.group_of = self.group_of_solid[self.solid_of]
+        self.vstart = b.start[b.gstart[:-1]]  # first vertex of each group
+        self.sstart = b.start[:-1]
+        self.top_z = b.top[np.minimum(self.sstart, max(nv - 1, 0)), 2] if nv else np.zeros(0)
+        self.convex_v = b.convex[self.solid_of]
+        self.vindex = np.arange(nv)
+        self.sindex = np.arange(len(counts))
+        self.decal_t = np.ascontiguousarray(b.decal_quad.transpose(2, 1, 0))  # (3, 4, D)
+
+    @classmethod
+    def concat(cls, parts: list[_Fixed], groups: list[int]) -> _Fixed:
+        """The arrays of a concatenation of batches, from theirs (``groups``: the number
+        of groups of each): the same values as computing them on the concatenation."""
+        out = cls.__new__(cls)
+        nvs = [f.nv for f in parts]
+        voff = np.cumsum([0, *nvs[:-1]])
+        soff = np.cumsum([0, *[len(f.counts) for f in parts[:-1]]])
+        goff = np.cumsum([0, *groups[:-1]])
+        out.nv = int(sum(nvs))
+        out.both_t = np.concatenate(
+            [f.both_t[:, : f.nv] for f in parts] + [f.both_t[:, f.nv :] for f in parts], axis=1
+        )
+        for name in ("ax", "ay", "sx", "sy", "seg_len2", "nb", "counts", "top_z", "convex_v"):
+            setattr(out, name, np.concatenate([getattr(f, name) for f in parts]))
+        out.normal_t = np.concatenate([f.normal_t for f in parts], axis=1)
+        out.decal_t = np.concatenate([f.decal_t for f in parts], axis=2)
+        for name, offs in (
+            ("solid_of", soff),
+            ("group_of_solid", goff),
+            ("group_of", goff),
+            ("vstart", voff),
+            ("sstart", voff),
+        ):
+            setattr(out, name, np.concatenate([getattr(f, name) + o for f, o in zip(parts, offs)]))
+        out.vindex = np.arange(out.nv)
+        out.sindex = np.arange(len(out.counts))
+        return out
 
 
 def _is_convex(poly: np.ndarray) -> bool:
@@ -130,7 +181,7 @@ def _ccw(poly: np.ndarray) -> np.ndarray:
 
 def compile_parts(groups: list[list[Part]]) -> Batch:
     """Flatten objects (each a list of parts) into a :class:`Batch`."""
-    bottoms, tops, nxts, normals, fcols = [], [], [], [], []
+    bottoms, tops, nxts, normals, fcols, fpaint = [], [], [], [], [], []
     start, top_c, has_top, outl, has_outl, detail, layer, convex = [0], [], [], [], [], [], [], []
     outl_w = []
     gstart = [0]
@@ -152,7 +203,9 @@ def compile_parts(groups: list[list[Part]]) -> Batch:
             nxts.append(v + (idx + 1) % n)
             normals.append(nrm)
             fc = np.asarray(p.face_colors, float)
-            fcols.append(lit(fc if fc.ndim == 2 else fc[None], nrm))
+            fc = np.broadcast_to(fc if fc.ndim == 2 else fc[None], (n, 3))
+            fpaint.append(fc)
+            fcols.append(lit(fc, nrm))
             top_c.append(p.top_color if p.top_color is not None else (0, 0, 0))
             has_top.append(p.top_color is not None)
             outl.append(p.outline if p.outline is not None else (0, 0, 0))
@@ -170,11 +223,13 @@ def compile_parts(groups: list[list[Part]]) -> Batch:
         decals.sort(key=lambda d: d[0])
         face_of = np.array([d[0] for d in decals])
         dquad = np.stack([d[1] for d in decals])
-        dcol = lit(np.array([d[2] for d in decals], float), np.concatenate(normals)[face_of])
+        dpaint = np.array([d[2] for d in decals], float)
+        dcol = lit(dpaint, np.concatenate(normals)[face_of])
     else:
         face_of = np.zeros(0, int)
         dquad = np.zeros((0, 4, 3))
         dcol = np.zeros((0, 3), np.uint8)
+        dpaint = np.zeros((0, 3))
 
     def cat(xs, shape, dtype=float):
         return np.concatenate(xs).astype(dtype) if xs else np.zeros(shape, dtype)
@@ -198,6 +253,8 @@ def compile_parts(groups: list[list[Part]]) -> Batch:
         decal_quad=dquad,
         decal_color=dcol,
         decal_face=np.asarray(face_of, np.int64),
+        face_paint=cat(fpaint, (0, 3)),
+        decal_paint=dpaint,
     )
 
 
@@ -555,9 +612,45 @@ def _slanted_decal(v, bot, top, face, z0, z1, f0, f1, inset) -> np.ndarray:
     return pts
 
 
-@functools.lru_cache(maxsize=1024)
-def _vehicle_batch(v: Vehicle) -> Batch:
+@functools.lru_cache(maxsize=64)
+def _shape_batch(kind: str, length: float, width: float, height: float, color: tuple) -> Batch:
+    """A vehicle's compiled shape at the origin, heading +x (posed by :func:`_posed`)."""
+    v = Vehicle(0.0, 0.0, 0.0, length, width, height, color, "", kind)
     return compile_parts([vehicle_parts(v)])
+
+
+def _posed(local: Batch, x: float, y: float, yaw: float) -> Batch:
+    """``local`` rotated by ``yaw`` and moved to ``(x, y)``, re-lit: the same arrays as
+    compiling the vehicle's parts at that pose (up to rounding), much faster."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, s], [-s, c]])
+    shift = np.array([x, y])
+
+    def place(p: np.ndarray) -> np.ndarray:
+        out = p.copy()
+        out[..., :2] = p[..., :2] @ rot + shift
+        return out
+
+    normal = local.normal.copy()
+    normal[:, :2] = local.normal[:, :2] @ rot
+    has_decals = len(local.decal_face) > 0
+    return dataclasses.replace(
+        local,
+        bottom=place(local.bottom),
+        top=place(local.top),
+        normal=normal,
+        face_color=lit(local.face_paint, normal),
+        decal_quad=place(local.decal_quad) if has_decals else local.decal_quad,
+        decal_color=(
+            lit(local.decal_paint, normal[local.decal_face]) if has_decals else local.decal_color
+        ),
+    )
+
+
+@functools.lru_cache(maxsize=256)
+def _vehicle_batch(v: Vehicle) -> Batch:
+    local = _shape_batch(v.kind, v.length, v.width, v.height, tuple(v.color))
+    return _posed(local, v.x, v.y, v.yaw)
 
 
 def concat_batches(batches: list[Batch]) -> Batch:
@@ -593,7 +686,19 @@ def concat_batches(batches: list[Batch]) -> Batch:
         decal_quad=cat("decal_quad"),
         decal_color=cat("decal_color"),
         decal_face=np.concatenate([b.decal_face + o for b, o in zip(batches, voff)]),
+        face_paint=None if any(b.face_paint is None for b in batches) else cat("face_paint"),
+        decal_paint=None if any(b.decal_paint is None for b in batches) else cat("decal_paint"),
     )
+
+
+def _concat_fixed(batches: list[Batch]) -> Batch:
+    """:func:`concat_batches`, with the painter's arrays (:attr:`Batch.fixed`) joined from
+    the parts' instead of recomputed."""
+    out = concat_batches(batches)
+    if len(batches) > 1:
+        groups = [b.n_groups for b in batches]
+        out.__dict__["fixed"] = _Fixed.concat([b.fixed for b in batches], groups)
+    return out
 
 
 def _batch_of(v: Vehicle) -> Batch:
@@ -621,6 +726,11 @@ class Trees:
     height: np.ndarray
     trunk: np.ndarray
 
+    @functools.cached_property
+    def crown_t(self) -> np.ndarray:
+        """Crown centres as rows x, y, z (3, N)."""
+        return np.stack([self.x, self.y, self.height - self.radius])
+
     @classmethod
     def of(cls, town: Town) -> Trees:
         t = town.trees
@@ -639,9 +749,58 @@ class Scene:
 
     batch: Batch
     trees: Trees
+    _combos: collections.OrderedDict = field(
+        default_factory=collections.OrderedDict, repr=False, compare=False
+    )
+    _last: frozenset = field(default=frozenset(), repr=False, compare=False)
 
     _cache: ClassVar[collections.OrderedDict] = collections.OrderedDict()
     _lock: ClassVar[threading.Lock] = threading.Lock()
+
+    def with_vehicles(self, vehicles: list[Vehicle]) -> Batch:
+        """One batch of the scene and ``vehicles``, cached. Consecutive frames usually
+        differ by a vehicle or two (the moving UGV): the unchanged ones keep one cached
+        batch with the scene and only the changed ones are appended to it. Entries are
+        keyed by the vehicles' hashes (computed once) and checked for equality."""
+        if not vehicles:
+            return self.batch
+        vs = tuple(vehicles)
+        try:
+            hs = tuple(map(hash, vs))
+        except TypeError:  # a vehicle with an unhashable field: no caching
+            return concat_batches([self.batch, *(_batch_of(v) for v in vs)])
+        with self._lock:
+            hit = self._combos.get(hs)
+            last = self._last
+        if hit is not None and hit[0] == vs:
+            return hit[1]
+        old = [h in last for h in hs]
+        stable = tuple(v for v, o in zip(vs, old) if o)
+        changed = [v for v, o in zip(vs, old) if not o]
+        base = None
+        if stable and changed:
+            skey = tuple(h for h, o in zip(hs, old) if o)
+            with self._lock:
+                got = self._combos.get(skey)
+            if got is not None and got[0] == stable:
+                base = got[1]
+            else:
+                base = _concat_fixed([self.batch, *(_batch_of(v) for v in stable)])
+                self._store(skey, stable, base)
+        if base is not None:
+            out = _concat_fixed([base, *(_batch_of(v) for v in changed)])
+        else:
+            out = _concat_fixed([self.batch, *(_batch_of(v) for v in vs)])
+        self._store(hs, vs, out)
+        self._last = frozenset(hs)
+        return out
+
+    def _store(self, key: tuple, vehicles: tuple, batch: Batch) -> None:
+        with self._lock:
+            self._combos[key] = (vehicles, batch)
+            self._combos.move_to_end(key)
+            while len(self._combos) > 8:
+                self._combos.popitem(last=False)
 
     @classmethod
     def for_town(cls, town: Town) -> Scene:
@@ -729,6 +888,14 @@ def _clip_quads_near(qc: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarra
     return pts, valid
 
 
+def _fog_color(color, k: np.ndarray | None, n: int) -> np.ndarray:
+    """One colour for ``n`` objects, blended towards the haze by factors ``k`` (n,)."""
+    c = np.array(color, np.uint8)
+    if k is None:
+        return np.broadcast_to(c, (n, 3))
+    return _fog_colors(np.broadcast_to(c, (n, 3)), k)
+
+
 def _fog_colors(colors: np.ndarray, k: np.ndarray | None) -> np.ndarray:
     """Colours (N, 3) blended towards the haze by factors ``k`` (N,), as uint8."""
     if k is None:
@@ -741,308 +908,415 @@ def _fog_colors(colors: np.ndarray, k: np.ndarray | None) -> np.ndarray:
 _LIMIT = 1e6  # clamp projected coordinates (px) so that fixed-point values fit in int32
 
 
-class _BatchFrame:
-    """Per-frame projections of one batch in one view."""
+_FCP, _FP, _PL = 0, 1, 2  # op kinds: cv2.fillConvexPoly, cv2.fillPoly, cv2.polylines
+_TOP_RANK = 1 << 30  # a solid's top (and its outline) come after all its faces
 
-    def __init__(self, view: View, b: Batch):
-        self.view = view
-        self.b = b
-        cb = view.to_camera(b.bottom)
-        ct = view.to_camera(b.top)
-        self.cb, self.ct = cb, ct
-        ub = np.clip(view.project(cb), -_LIMIT, _LIMIT)
-        ut = np.clip(view.project(ct), -_LIMIT, _LIMIT)
-        nx = b.nxt
-        fb, ft = _fx(ub), _fx(ut)
-        self.ft = ft
-        self.quads = np.stack([fb, fb[nx], ft[nx], ft], axis=1)
-        near = view.near
-        front_b = cb[:, 2] >= near
-        self.front_t = ct[:, 2] >= near
-        C = view.C
-        # front-facing test in 3D (robust also for faces crossing the near plane)
-        self.facing = np.einsum("ij,ij->i", b.normal, C - b.bottom) > 1e-9
-        # horizontal distance of the camera to each face's base segment
-        a2 = b.bottom[:, :2]
-        d = b.bottom[nx, :2] - a2
-        t = np.clip(np.einsum("ij,ij->i", C[:2] - a2, d) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
-        self.face_dist = np.linalg.norm(a2 + d * t[:, None] - C[:2], axis=1)
-        # projected face area (valid where all four corners are in front)
-        q = np.stack([ub, ub[nx], ut[nx], ut], axis=1)
-        x, y = q[..., 0], q[..., 1]
-        self.face_area = 0.5 * np.abs(
-            np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
-        )
-        self.face_front = front_b & front_b[nx] & self.front_t & self.front_t[nx]
-        fog = view.fog
-        self.fog_k = fog(self.face_dist) if fog is not None else None
-        self.face_col = _fog_colors(b.face_color, self.fog_k)
-        self.decals: dict[int, list[tuple[np.ndarray, list]]] = {}
-        self.solid_dist: list[float] | None = None
-        self.clipped: dict[int, np.ndarray] = {}
 
-    def visible_groups(self) -> list[tuple[float, int]]:
-        """``(distance, group)`` of the groups that may be in view; also projects the
-        decals of their visible faces."""
-        b, v = self.b, self.view
-        if len(b.bottom) == 0:
-            return []
-        tx = v.width / 2 / v.f * 1.02
-        ty = v.height / 2 / v.f * 1.02
-        allc = np.concatenate([self.cb, self.ct])
-        x, y, z = allc[:, 0], allc[:, 1], allc[:, 2]
-        pos = z > 0
-        flags = np.stack(
-            [
-                z < v.near,
-                pos & (x > tx * z),
-                pos & (x < -tx * z),
-                pos & (y > ty * z),
-                pos & (y < -ty * z),
-            ],
-            axis=1,
-        )
-        nv = len(b.bottom)
-        vstart = b.start[b.gstart[:-1]]
-        # a group is out if all its vertices (bottom and top) share one outside flag
-        out_b = np.logical_and.reduceat(flags[:nv], vstart, axis=0)
-        out_t = np.logical_and.reduceat(flags[nv:], vstart, axis=0)
-        out = np.any(out_b & out_t, axis=1)
-        gdist = np.minimum.reduceat(self.face_dist, vstart)
-        keep = ~out & (gdist <= v.far)
-        groups = np.nonzero(keep)[0]
-        if len(groups):
-            gcount = np.diff(b.start[b.gstart])
-            vis = np.repeat(keep, gcount)
-            self._clip_faces(vis)
-            self._prepare_faces(vis)
-            if len(b.decal_face):
-                self._project_decals(vis)
-        return list(zip(gdist[groups].tolist(), groups.tolist()))
+class _Ops:
+    """Drawing operations of one frame, in any order, with their painter's sort keys
+    ``(item, solid, face, sub)``: items are groups (objects) and trees; the items are
+    ordered far to near later, once all distances are known."""
 
-    def _clip_faces(self, vis: np.ndarray) -> None:
-        """Clip the visible faces that cross the near plane, all at once."""
-        b, v = self.b, self.view
-        faces = np.flatnonzero(vis & self.facing & ~self.face_front)
-        if not len(faces):
+    def __init__(self):
+        self.kind: list[int] = []
+        self.pts: list = []
+        self.col: list = []
+        self.arg: list = []
+        self.keys: list[np.ndarray] = []
+
+    def add(self, kind: int, pts: list, cols: list, args, keys: np.ndarray) -> None:
+        n = len(pts)
+        if not n:
             return
-        nx = b.nxt[faces]
-        qc = np.stack([self.cb[faces], self.cb[nx], self.ct[nx], self.ct[faces]], axis=1)
-        cp, valid = _clip_quads_near(qc, v.near)
-        cfx = _fx(np.clip(v.project(cp), -_LIMIT, _LIMIT))
-        self.clipped = {i: cfx[j][valid[j]] for j, i in enumerate(faces.tolist())}
+        self.kind.extend([kind] * n)
+        self.pts.extend(pts)
+        self.col.extend(cols)
+        self.arg.extend(args if isinstance(args, list) else [args] * n)
+        self.keys.append(keys.reshape(n, 4))
 
-    def _project_decals(self, vis: np.ndarray) -> None:
-        b, v = self.b, self.view
-        big = ~self.face_front | (self.face_area >= v.min_decal_face_px)
-        sel = vis & self.facing & big
-        dsel = np.nonzero(sel[b.decal_face])[0]
-        if not len(dsel):
+    def run(self, img: np.ndarray, item_rank: np.ndarray) -> None:
+        if not self.kind:
             return
-        qc = v.to_camera(b.decal_quad[dsel].reshape(-1, 3)).reshape(-1, 4, 3)
-        inside = qc[..., 2] >= v.near
-        whole = inside.all(axis=1)
-        part = inside.any(axis=1) & ~whole
-        keep = whole | part
-        dsel, qc, whole = dsel[keep], qc[keep], whole[keep]
-        if not len(dsel):
-            return
-        uv = np.clip(v.project(qc), -_LIMIT, _LIMIT)
-        # decals that would cover only a few pixels, or less than a pixel across, are
-        # noise: drop them
-        x, y = uv[..., 0], uv[..., 1]
-        area = 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, 1))
-        longest = np.linalg.norm(uv - np.roll(uv, -1, axis=1), axis=2).max(axis=1)
-        big = ~whole | ((area >= v.min_decal_px) & (area >= longest))
-        dsel, qc, whole, uv = dsel[big], qc[big], whole[big], uv[big]
-        if not len(dsel):
-            return
-        pts: list = list(_fx(uv))
-        cross = np.flatnonzero(~whole)
-        if len(cross):  # decals crossing the near plane, clipped all at once
-            cp, valid = _clip_quads_near(qc[cross], v.near)
-            cfx = _fx(np.clip(v.project(cp), -_LIMIT, _LIMIT))
-            for j, k in enumerate(cross.tolist()):
-                pts[k] = cfx[j][valid[j]]
-        faces = b.decal_face[dsel]
-        k = self.fog_k[faces] if self.fog_k is not None else None
-        cols = _fog_colors(b.decal_color[dsel], k)
-        # runs of one colour on one face share their colour tuple
-        change = (np.diff(faces) != 0) | np.any(np.diff(cols.astype(np.int16), axis=0) != 0, axis=1)
-        cuts = np.concatenate([[0], np.flatnonzero(change) + 1, [len(faces)]]).tolist()
-        decals = self.decals
-        for s0, s1 in zip(cuts[:-1], cuts[1:]):
-            decals.setdefault(int(faces[s0]), []).append((pts[s0:s1], cols[s0].tolist()))
+        k = np.concatenate(self.keys)
+        order = np.lexsort((k[:, 3], k[:, 2], k[:, 1], item_rank[k[:, 0]])).tolist()
+        if len(order) > 1:
+            get = operator.itemgetter(*order)
+        else:  # (an itemgetter of one index returns the item, not a tuple)
+            i0 = order[0]
 
-    def draw_group(self, img: np.ndarray, g: int) -> None:
-        b, v = self.b, self.view
-        s0, s1 = int(b.gstart[g]), int(b.gstart[g + 1])
-        if s1 - s0 == 1:
-            self._draw_solid(img, s0)
-            return
-        if self.solid_dist is None:
-            counts = np.diff(b.start)
-            self.solid_dist = (np.add.reduceat(self.face_dist, b.start[:-1]) / counts).tolist()
-        dist = self.solid_dist
-        order = [
-            (int(b.layer[s]), -dist[s], s) for s in range(s0, s1) if v.details or not b.detail[s]
-        ]
-        for _, _, s in sorted(order):
-            self._draw_solid(img, s)
+            def get(seq):
+                return (seq[i0],)
 
-    def _prepare_faces(self, vis: np.ndarray) -> None:
-        """Per-frame lists of the faces to draw (visible, facing, big enough), so that
-        the drawing loop touches only Python objects."""
-        b, v = self.b, self.view
-        ok = vis & self.facing & (~self.face_front | (self.face_area >= v.min_face_px))
-        fl = np.flatnonzero(ok)
-        self._fl = fl.tolist()
-        self._lo = np.searchsorted(fl, b.start).tolist()
-        self._front = self.face_front[fl].tolist()
-        self._aa = (self.face_area[fl] > SMALL_FACE_PX).tolist()
-        self._col = self.face_col[fl].tolist()
-
-    def _draw_solid(self, img: np.ndarray, s: int) -> None:
-        b, v = self.b, self.view
-        i0, i1, convex, has_top, top_z, outline, outline_w, top_col = b.solid_info[s]
-        js = range(self._lo[s], self._lo[s + 1])
-        fl = self._fl
-        if not convex and len(js) > 1:
-            js = sorted(js, key=lambda j: -self.face_dist[fl[j]])
-        quads, front, aa, cols, decals = self.quads, self._front, self._aa, self._col, self.decals
-        for j in js:
-            i = fl[j]
-            if front[j]:
-                # anti-aliasing costs most on small faces, where it shows least
-                cv2.fillConvexPoly(img, quads[i], cols[j], LINE[aa[j]], SHIFT)
+        fcp, fp, pl = cv2.fillConvexPoly, cv2.fillPoly, cv2.polylines
+        shift, line8 = SHIFT, cv2.LINE_8
+        for k, p, c, a in zip(get(self.kind), get(self.pts), get(self.col), get(self.arg)):
+            if k == 0:  # _FCP, _FP, _PL (literals: this loop runs ~1000 times a frame)
+                fcp(img, p, c, a, shift)
+            elif k == 1:
+                fp(img, p, c, a, shift)
             else:
-                poly = self.clipped.get(i)
-                if poly is None or len(poly) < 3:
-                    continue
-                cv2.fillConvexPoly(img, poly, cols[j], cv2.LINE_AA, SHIFT)
-            # (cv2.fillPoly is far slower per pixel than fillConvexPoly: one call per quad)
-            for pts, dcol in decals.get(i, ()):
-                line = cv2.LINE_AA if len(pts) == 1 else cv2.LINE_8
-                for q in pts:
-                    cv2.fillConvexPoly(img, q, dcol, line, SHIFT)
-        if has_top and v.C[2] > top_z:
-            if self.fog_k is not None:
-                k = self.fog_k[i0:i1].min(keepdims=True)
-                top_col = _fog_colors(b.top_color[s : s + 1], k)[0].tolist()
-            if self.front_t[i0:i1].all():
-                pts = self.ft[i0:i1]
-                if convex:
-                    cv2.fillConvexPoly(img, pts, top_col, cv2.LINE_AA, SHIFT)
-                else:
-                    cv2.fillPoly(img, [pts], top_col, cv2.LINE_AA, SHIFT)
-                if outline is not None and v.details:
-                    depth = max(float(self.ct[i0, 2]), 1e-3)
-                    th = max(1, int(round(outline_w * v.f / depth)))
-                    cv2.polylines(img, [pts], True, outline, th, cv2.LINE_8, SHIFT)
-            else:
-                poly = _clip_near(self.ct[i0:i1], v.near)
-                if len(poly) >= 3:
-                    pts = _fx(np.clip(v.project(poly), -_LIMIT, _LIMIT))
-                    cv2.fillPoly(img, [pts], top_col, cv2.LINE_AA, SHIFT)
+                pl(img, p, True, c, a, line8, shift)
 
 
-class _TreeFrame:
-    """Per-frame projections of the trees: crowns as shaded discs, trunks as quads."""
+def _keys(item, solid, face, sub) -> np.ndarray:
+    """Sort keys (n, 4) of n operations; scalars apply to all."""
+    sizes = [np.size(a) for a in (item, solid, face, sub) if np.ndim(a) > 0]
+    n = sizes[0] if sizes else 1
+    out = np.empty((n, 4), np.int64)
+    out[:, 0], out[:, 1], out[:, 2], out[:, 3] = item, solid, face, sub
+    return out
 
-    RINGS = (
-        (palette.TREE_DARK, 1.0, 0.0),
-        (palette.TREE_CROWN, 0.82, 0.14),
-        (palette.TREE_LIGHT, 0.42, 0.4),
+
+def _camera(view: View, pts_t: np.ndarray) -> np.ndarray:
+    """World points as rows x, y, z (3, N) -> camera coordinates (3, N)."""
+    return view.R @ (pts_t - view.C[:, None])
+
+
+def _image(view: View, pc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Camera coordinates (3, ...) -> continuous pixel coordinates u, v (clamped)."""
+    z = np.maximum(pc[2], 1e-6)
+    u = np.clip(view.width / 2 + view.f * pc[0] / z, -_LIMIT, _LIMIT)
+    v = np.clip(view.height / 2 + view.f * pc[1] / z, -_LIMIT, _LIMIT)
+    return u, v
+
+
+def _fixed_pts(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Continuous pixel coords -> cv2 fixed-point coords, shape ``u.shape + (2,)``."""
+    out = np.empty((*u.shape, 2), np.int32)
+    out[..., 0] = np.rint((u - 0.5) * _SCALE)
+    out[..., 1] = np.rint((v - 0.5) * _SCALE)
+    return out
+
+
+def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray]:
+    """Add the operations of the batch's visible objects to ``ops``; returns each
+    group's distance (inf for groups out of view) and the visible groups. Arrays are
+    laid out as rows (x, y, z), which numpy handles much faster than (N, 3)."""
+    fx = b.fixed
+    nv = fx.nv
+    if nv == 0:
+        return np.zeros(0), np.zeros(0, np.int64)
+    C, near = view.C, view.near
+    pc = _camera(view, fx.both_t)
+    x, y, z = pc
+    # cull: an object is out if all its corners are beyond one side of the frustum
+    tx = view.width / 2 / view.f * 1.02
+    ty = view.height / 2 / view.f * 1.02
+    pos = z > 0
+    flags = np.stack(
+        [z < near, pos & (x > tx * z), pos & (x < -tx * z), pos & (y > ty * z), pos & (y < -ty * z)]
+    )
+    out_b = np.logical_and.reduceat(flags[:, :nv], fx.vstart, axis=1)
+    out_t = np.logical_and.reduceat(flags[:, nv:], fx.vstart, axis=1)
+    out = np.any(out_b & out_t, axis=0)
+    # horizontal distance of the camera to each face's base segment
+    ex, ey = C[0] - fx.ax, C[1] - fx.ay
+    t = np.clip((ex * fx.sx + ey * fx.sy) / fx.seg_len2, 0, 1)
+    dx, dy = fx.sx * t - ex, fx.sy * t - ey
+    face_dist = np.sqrt(dx * dx + dy * dy)
+    gdist = np.minimum.reduceat(face_dist, fx.vstart)
+    keep = ~out & (gdist <= view.far)
+    groups = np.flatnonzero(keep)
+    gdist = np.where(keep, gdist, np.inf)
+    if not len(groups):
+        return gdist, groups
+    vis_solid = keep[fx.group_of_solid]
+    if not view.details:
+        vis_solid &= ~b.detail
+    vis = vis_solid[fx.solid_of]
+
+    nx = b.nxt
+    facing = C @ fx.normal_t - fx.nb > 1e-9
+    cand = vis & facing
+    front_v = z >= near
+    front_t = front_v[nv:]
+    front = front_v[:nv] & front_v[nx] & front_t & front_t[nx]
+    u, v = _image(view, pc)
+    ub, vb, ut, vt = u[:nv], v[:nv], u[nv:], v[nv:]
+    ub1, vb1, ut1, vt1 = ub[nx], vb[nx], ut[nx], vt[nx]
+    # projected face area (valid where all four corners are in front)
+    area = 0.5 * np.abs(
+        ub * vb1 - ub1 * vb + ub1 * vt1 - ut1 * vb1 + ut1 * vt - ut * vt1 + ut * vb - ub * vt
+    )
+    fog_k = view.fog(face_dist) if view.fog is not None else None
+    fxy = _fixed_pts(u, v)
+    fb, ft = fxy[:nv], fxy[nv:]
+
+    # painter's order inside an object: solids by layer, then far to near; faces of a
+    # non-convex solid far to near, of a convex one in order; a face's decals after it
+    solid_dist = np.add.reduceat(face_dist, fx.sstart) / fx.counts
+    srank = np.empty(len(solid_dist), np.int64)
+    srank[np.lexsort((fx.sindex, -solid_dist, b.layer))] = fx.sindex
+    face_key = fx.vindex.copy()
+    nc = np.flatnonzero(cand & ~fx.convex_v)
+    face_key[nc[np.argsort(-face_dist[nc], kind="stable")]] = np.arange(len(nc))
+
+    ok = cand & (~front | (area >= view.min_face_px))
+    whole = np.flatnonzero(ok & front)
+    drawn = np.zeros(nv, bool)
+    drawn[whole] = True
+    fcol = _fog_colors(b.face_color, fog_k)
+    nw = nx[whole]
+    ops.add(
+        _FCP,
+        list(np.stack([fb[whole], fb[nw], ft[nw], ft[whole]], axis=1)),
+        fcol[whole].tolist(),
+        np.where(area[whole] > SMALL_FACE_PX, cv2.LINE_AA, cv2.LINE_8).tolist(),
+        _keys(fx.group_of[whole], srank[fx.solid_of[whole]], face_key[whole], 0),
+    )
+    pcb, pct = pc[:, :nv], pc[:, nv:]
+    crossing = np.flatnonzero(ok & ~front)
+    if len(crossing):  # faces crossing the near plane, clipped all at once
+        nxc = nx[crossing]
+        qc = np.stack([pcb[:, crossing], pcb[:, nxc], pct[:, nxc], pct[:, crossing]], axis=2)
+        cp, valid = _clip_quads_near(qc.transpose(1, 2, 0), near)
+        cfx = _fx(np.clip(view.project(cp), -_LIMIT, _LIMIT))
+        good = valid.sum(axis=1) >= 3
+        crossing, cfx, valid = crossing[good], cfx[good], valid[good]
+        drawn[crossing] = True
+        ops.add(
+            _FCP,
+            [p[m] for p, m in zip(cfx, valid)],
+            fcol[crossing].tolist(),
+            cv2.LINE_AA,
+            _keys(fx.group_of[crossing], srank[fx.solid_of[crossing]], face_key[crossing], 0),
+        )
+    if len(b.decal_face):
+        dsel = drawn & (~front | (area >= view.min_decal_face_px))
+        _plan_decals(view, b, ops, dsel, fog_k, srank, face_key)
+
+    # tops (the camera is above them), with the roof rims
+    sel = np.flatnonzero(vis_solid & b.has_top & (C[2] > fx.top_z))
+    if len(sel):
+        tcol = b.top_color[sel]
+        if fog_k is not None:
+            tcol = _fog_colors(tcol, np.minimum.reduceat(fog_k, fx.sstart)[sel])
+        i0s = b.start[sel]
+        i1s = b.start[sel + 1]
+        tops_whole = np.logical_and.reduceat(front_t, fx.sstart)[sel]
+        keys = _keys(fx.group_of_solid[sel], srank[sel], _TOP_RANK, 0)
+        convex = b.convex[sel]
+        for kind, m in ((_FCP, tops_whole & convex), (_FP, tops_whole & ~convex)):
+            j = np.flatnonzero(m)
+            if len(j):
+                pts = [ft[i0:i1] for i0, i1 in zip(i0s[j].tolist(), i1s[j].tolist())]
+                ops.add(
+                    kind,
+                    pts if kind == _FCP else [[p] for p in pts],
+                    tcol[j].tolist(),
+                    cv2.LINE_AA,
+                    keys[j],
+                )
+        j = np.flatnonzero(tops_whole & b.has_outline[sel]) if view.details else []
+        if len(j):
+            s_out = sel[j]
+            depth = np.maximum(pct[2, i0s[j]], 1e-3)
+            th = np.maximum(1, np.rint(b.outline_width[s_out] * view.f / depth)).astype(int)
+            ops.add(
+                _PL,
+                [[ft[i0:i1]] for i0, i1 in zip(i0s[j].tolist(), i1s[j].tolist())],
+                b.outline[s_out].tolist(),
+                th.tolist(),
+                keys[j] + (0, 0, 0, 1),
+            )
+        pts, cols, kk = [], [], []
+        some = np.logical_or.reduceat(front_t, fx.sstart)[sel]
+        for j in np.flatnonzero(some & ~tops_whole).tolist():  # tops crossing the near plane
+            poly = _clip_near(pct[:, i0s[j] : i1s[j]].T, near)
+            if len(poly) >= 3:
+                pts.append([_fx(np.clip(view.project(poly), -_LIMIT, _LIMIT))])
+                cols.append(tcol[j].tolist())
+                kk.append(keys[j])
+        ops.add(_FP, pts, cols, cv2.LINE_AA, np.array(kk, np.int64))
+    return gdist, groups
+
+
+def _plan_decals(view, b, ops, sel, fog_k, srank, face_key) -> None:
+    """Decals of the faces in ``sel``: runs of one colour on one face (windows of a
+    storey, a column) are one cv2.fillPoly call."""
+    fx = b.fixed
+    dsel = np.flatnonzero(sel[b.decal_face])
+    if not len(dsel):
+        return
+    n = len(dsel)
+    pc = _camera(view, fx.decal_t[:, :, dsel].reshape(3, -1)).reshape(3, 4, n)
+    inside = pc[2] >= view.near  # (4, n)
+    whole = inside.all(axis=0)
+    keep = np.flatnonzero(whole | inside.any(axis=0))
+    if not len(keep):
+        return
+    if len(keep) < n:
+        dsel, pc, whole = dsel[keep], pc[:, :, keep], whole[keep]
+    u, v = _image(view, pc)  # (4, n) each
+    # decals that would cover only a few pixels, or less than a pixel across, are noise
+    u1, v1 = u[[1, 2, 3, 0]], v[[1, 2, 3, 0]]
+    area = 0.5 * np.abs((u * v1 - u1 * v).sum(axis=0))
+    longest = np.sqrt(((u1 - u) ** 2 + (v1 - v) ** 2).max(axis=0))
+    big = np.flatnonzero(~whole | ((area >= view.min_decal_px) & (area >= longest)))
+    if not len(big):
+        return
+    dsel, whole = dsel[big], whole[big]
+    fpts = _fixed_pts(u[:, big].T, v[:, big].T)  # (n, 4, 2)
+    pts: list = list(fpts)
+    cross = np.flatnonzero(~whole)
+    if len(cross):  # decals crossing the near plane, clipped all at once
+        qc = pc[:, :, big[cross]].transpose(2, 1, 0)
+        cp, valid = _clip_quads_near(qc, view.near)
+        cfx = _fx(np.clip(view.project(cp), -_LIMIT, _LIMIT))
+        for j, k in enumerate(cross.tolist()):
+            pts[k] = cfx[j][valid[j]]
+    faces = b.decal_face[dsel]
+    cols = _fog_colors(b.decal_color[dsel], fog_k[faces] if fog_k is not None else None)
+    change = (faces[1:] != faces[:-1]) | np.any(cols[1:] != cols[:-1], axis=1)
+    starts = np.concatenate([[0], np.flatnonzero(change) + 1])
+    ends = np.append(starts[1:], len(faces))
+    rf = faces[starts]
+    sub = 1 + np.arange(len(starts)) - np.searchsorted(rf, rf)
+    keys = _keys(fx.group_of[rf], srank[fx.solid_of[rf]], face_key[rf], sub)
+    single = (ends - starts) == 1
+    rcols = cols[starts].tolist()
+    s_list, e_list = starts.tolist(), ends.tolist()
+    one = np.flatnonzero(single).tolist()
+    many = np.flatnonzero(~single).tolist()
+    ops.add(_FCP, [pts[s_list[r]] for r in one], [rcols[r] for r in one], cv2.LINE_AA, keys[one])
+    ops.add(
+        _FP,
+        [pts[s_list[r] : e_list[r]] for r in many],
+        [rcols[r] for r in many],
+        cv2.LINE_8,
+        keys[many],
     )
 
-    MIN_RADIUS = (_SCALE // 2, 2 * _SCALE, 2 * _SCALE)  # per ring, fixed-point px
 
-    def __init__(self, view: View, trees: Trees):
-        self.items: list[tuple[float, int]] = []
-        if len(trees.x) == 0:
-            return
-        v = view
-        r = trees.radius
-        crown = np.column_stack([trees.x, trees.y, trees.height - r])
-        cc = v.to_camera(crown)
-        dist = np.hypot(trees.x - v.C[0], trees.y - v.C[1])
-        tx = v.width / 2 / v.f
-        ty = v.height / 2 / v.f
-        z = cc[:, 2]
-        ok = z > v.near + 0.5 * r
-        ok &= np.abs(cc[:, 0]) - r < tx * z + r
-        ok &= cc[:, 1] - r < ty * z + r
-        ok &= -cc[:, 1] - r < ty * z + (trees.height if v.trunks else r)
-        ok &= dist - r <= v.far
-        idx = np.flatnonzero(ok)
-        if not len(idx):
-            return
-        cc, r = cc[idx], r[idx]
-        uv = v.project(cc)
-        rad = v.f * r / cc[:, 2]
-        # the lit side of a crown faces the sun: its direction in the image
-        sun_uv = v.project(v.to_camera(crown[idx] + palette.SUN * (0.5 * r[:, None])))
-        d = sun_uv - uv
-        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        k = v.fog(dist[idx]) if v.fog is not None else None
-        self.discs = []
-        for col, fr, off in self.RINGS:
-            c = _fx(np.clip(uv + d * (off * rad)[:, None], -_LIMIT, _LIMIT))
-            rr = np.rint(rad * fr * _SCALE).astype(np.int64)
-            cols = _fog_colors(np.tile(np.array(col, np.uint8), (len(idx), 1)), k)
-            self.discs.append((c.tolist(), rr.tolist(), cols.tolist()))
-        self.trunks = None
-        if v.trunks:
-            side = v.R[0, :2] / max(np.linalg.norm(v.R[0, :2]), 1e-9)
-            base = np.column_stack([trees.x[idx], trees.y[idx]])
-            tr = trees.trunk[idx][:, None]
-            zt = (trees.height[idx] - r)[:, None]
-            lo, hi = base - side * tr, base + side * tr
-            zero = np.zeros_like(zt)
-            pts = np.stack(
-                [
-                    np.hstack([lo, zero]),
-                    np.hstack([hi, zero]),
-                    np.hstack([hi, zt]),
-                    np.hstack([lo, zt]),
-                ],
-                axis=1,
-            )
-            pc = v.to_camera(pts.reshape(-1, 3)).reshape(-1, 4, 3)
-            tok = (pc[..., 2] >= v.near).all(axis=1) & (v.C[2] < trees.height[idx])
-            tq = _fx(np.clip(v.project(pc), -_LIMIT, _LIMIT))
-            tcols = _fog_colors(np.tile(np.array(palette.TRUNK, np.uint8), (len(idx), 1)), k)
-            self.trunks = (tok.tolist(), tq, tcols.tolist())
-        self.items = list(zip((dist[idx] - r).tolist(), range(len(idx))))
+_RINGS = (
+    (palette.TREE_DARK, 1.0, 0.0),
+    (palette.TREE_CROWN, 0.82, 0.14),
+    (palette.TREE_LIGHT, 0.42, 0.4),
+)
+_RING_MIN = (_SCALE // 2, 2 * _SCALE, 2 * _SCALE)  # per ring, fixed-point px
 
-    def draw(self, img: np.ndarray, j: int) -> None:
-        if self.trunks is not None and self.trunks[0][j]:
-            cv2.fillConvexPoly(img, self.trunks[1][j], self.trunks[2][j], cv2.LINE_AA, SHIFT)
-        # the rim is anti-aliased, the inner discs need not be; small crowns get fewer
-        line = cv2.LINE_AA
-        for (centres, radii, cols), min_r in zip(self.discs, self.MIN_RADIUS):
-            if radii[j] >= min_r:
-                cv2.circle(img, centres[j], radii[j], cols[j], cv2.FILLED, line, SHIFT)
-            line = cv2.LINE_8
+
+@functools.lru_cache(maxsize=8)
+def _unit_circle(step_deg: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos, sin (K,) of the vertices of the polygon cv2 uses for a circle, every
+    ``step_deg`` degrees (from its float sine table)."""
+    a = np.radians(np.arange(0, 360, step_deg))
+    return np.cos(a).astype(np.float32).astype(float), np.sin(a).astype(np.float32).astype(float)
+
+
+_DISC_STEP = np.select(
+    [np.arange(41) < 3, np.arange(41) < 10, np.arange(41) < 15, np.arange(41) < 40],
+    [90, 30, 18, 10],
+    5,
+)  # degrees between a disc's vertices, by radius in whole pixels
+
+
+def _add_discs(ops: _Ops, cu, cv, radii, cols, line: int, keys: np.ndarray) -> None:
+    """Filled discs as convex polygons, like cv2.circle draws them (a polygon with a
+    vertex every 90, 30 or 18 degrees below 3, 10 or 15 px radius) but with a vertex
+    every 10 degrees up to 40 px (5 above, as cv2), which looks the same and is cheaper.
+    Centres ``cu, cv`` and ``radii`` in fixed point."""
+    step = _DISC_STEP[np.minimum((radii + _SCALE // 2) >> SHIFT, len(_DISC_STEP) - 1)]
+    steps = np.unique(step).tolist()
+    for d in steps:
+        cos, sin = _unit_circle(d)
+        if len(steps) == 1:
+            cu_, cv_, r_, c_, k_ = cu, cv, radii, cols, keys
+        else:
+            idx = np.flatnonzero(step == d)
+            cu_, cv_, r_, c_, k_ = cu[idx], cv[idx], radii[idx], cols[idx], keys[idx]
+        poly = np.empty((len(r_), len(cos), 2), np.int32)
+        rr = r_[:, None].astype(float)
+        poly[..., 0] = np.rint(cu_[:, None] + rr * cos)
+        poly[..., 1] = np.rint(cv_[:, None] + rr * sin)
+        ops.add(_FCP, list(poly), c_.tolist(), line, k_)
+
+
+def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
+    """Add the trees' crowns (three shaded discs) and trunks; returns the distance of
+    each tree in view, whose item ids are ``item0 + i``."""
+    if len(trees.x) == 0:
+        return np.zeros(0)
+    v = view
+    r = trees.radius
+    crown = trees.crown_t
+    cc = _camera(v, crown)
+    dx, dy = trees.x - v.C[0], trees.y - v.C[1]
+    dist = np.sqrt(dx * dx + dy * dy)
+    tx = v.width / 2 / v.f
+    ty = v.height / 2 / v.f
+    z = cc[2]
+    ok = z > v.near + 0.5 * r
+    ok &= np.abs(cc[0]) - r < tx * z + r
+    ok &= cc[1] - r < ty * z + r
+    ok &= -cc[1] - r < ty * z + (trees.height if v.trunks else r)
+    ok &= dist - r <= v.far
+    idx = np.flatnonzero(ok)
+    n = len(idx)
+    if not n:
+        return np.zeros(0)
+    cc, r = cc[:, idx], r[idx]
+    u, w = _image(v, cc)
+    rad = v.f * r / cc[2]
+    # the lit side of a crown faces the sun: its direction in the image
+    su, sw = _image(v, _camera(v, crown[:, idx] + palette.SUN[:, None] * (0.5 * r)))
+    du, dw = su - u, sw - w
+    norm = np.maximum(np.sqrt(du * du + dw * dw), 1e-9)
+    du /= norm
+    dw /= norm
+    k = v.fog(dist[idx]) if v.fog is not None else None
+    items = item0 + np.arange(n)
+    for ring, ((col, fr, off), min_r) in enumerate(zip(_RINGS, _RING_MIN)):
+        o = off * rad
+        cu = np.rint((np.clip(u + du * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
+        cv = np.rint((np.clip(w + dw * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
+        rr = np.rint(rad * fr * _SCALE).astype(np.int64)
+        big = np.flatnonzero(rr >= min_r)
+        cols = _fog_color(col, k, n)[big]
+        line = cv2.LINE_AA if ring == 0 else cv2.LINE_8
+        keys = _keys(items[big], 0, 0, ring + 1)
+        _add_discs(ops, cu[big], cv[big], rr[big], cols, line, keys)
+    if v.trunks:
+        side = v.R[0, :2] / max(np.linalg.norm(v.R[0, :2]), 1e-9)
+        base = np.column_stack([trees.x[idx], trees.y[idx]])
+        tr = trees.trunk[idx][:, None]
+        zt = (trees.height[idx] - r)[:, None]
+        lo, hi = base - side * tr, base + side * tr
+        zero = np.zeros_like(zt)
+        corners = [np.hstack([lo, zero]), np.hstack([hi, zero]), np.hstack([hi, zt])]
+        pts = np.stack([*corners, np.hstack([lo, zt])], axis=1)
+        pc = v.to_camera(pts.reshape(-1, 3)).reshape(-1, 4, 3)
+        tok = np.flatnonzero((pc[..., 2] >= v.near).all(axis=1) & (v.C[2] < trees.height[idx]))
+        tq = _fx(np.clip(v.project(pc[tok]), -_LIMIT, _LIMIT))
+        tcols = _fog_color(palette.TRUNK, k, n)[tok].tolist()
+        ops.add(_FCP, list(tq), tcols, cv2.LINE_AA, _keys(items[tok], 0, 0, 0))
+    return dist[idx] - r
+
+
+def paint_batch(img: np.ndarray, view: View, batch: Batch, trees: Trees) -> None:
+    """Draw a batch's objects and the trees into ``img`` (in place), far to near."""
+    ops = _Ops()
+    gdist, groups = _plan_batch(view, batch, ops)
+    tdist = _plan_trees(view, trees, ops, len(gdist))
+    if not ops.kind:
+        return
+    # items far to near; ties keep the order objects, then trees
+    d = np.concatenate([gdist, tdist])
+    rank = np.empty(len(d), np.int64)
+    rank[np.argsort(-d, kind="stable")] = np.arange(len(d))
+    ops.run(img, rank)
 
 
 def paint_objects(img: np.ndarray, view: View, scene: Scene, dynamic: Batch | None) -> None:
     """Draw the scene's buildings, parked vehicles, trees and the dynamic vehicles into
     ``img`` (in place), far to near."""
-    frames = [_BatchFrame(view, scene.batch)]
-    if dynamic is not None:
-        frames.append(_BatchFrame(view, dynamic))
-    items: list[tuple[float, int, int]] = []
-    for fi, fr in enumerate(frames):
-        items.extend((d, fi, g) for d, g in fr.visible_groups())
-    trees = _TreeFrame(view, scene.trees)
-    items.extend((d, -1, j) for d, j in trees.items)
-    items.sort(key=lambda it: -it[0])
-    for _, fi, g in items:
-        if fi < 0:
-            trees.draw(img, g)
-        else:
-            frames[fi].draw_group(img, g)
+    batch = scene.batch if dynamic is None else concat_batches([scene.batch, dynamic])
+    paint_batch(img, view, batch, scene.trees)
+
+
+def paint_scene(img: np.ndarray, view: View, scene: Scene, vehicles: list[Vehicle]) -> None:
+    """:func:`paint_objects` for a list of vehicles, with the combined batch cached."""
+    paint_batch(img, view, scene.with_vehicles(vehicles), scene.trees)
 
 
 def vehicle_shadow(v: Vehicle) -> list[np.ndarray]:
@@ -1051,6 +1325,65 @@ def vehicle_shadow(v: Vehicle) -> list[np.ndarray]:
     top = fp + palette.shadow_offset(0.8 * v.height)
     nxt = [1, 2, 3, 0]
     return [fp, top, *np.stack([fp, fp[nxt], top[nxt], top], axis=1)]
+
+
+def _convex_hull(pts: np.ndarray) -> np.ndarray:
+    """Convex hull (CCW) of a few 2D points (Andrew's monotone chain)."""
+    p = sorted(map(tuple, pts.tolist()))
+
+    def half(seq):
+        out: list = []
+        for q in seq:
+            while (
+                len(out) >= 2
+                and (
+                    (out[-1][0] - out[-2][0]) * (q[1] - out[-2][1])
+                    - (out[-1][1] - out[-2][1]) * (q[0] - out[-2][0])
+                )
+                <= 0
+            ):
+                out.pop()
+            out.append(q)
+        return out[:-1]
+
+    return np.array(half(p) + half(p[::-1]), float)
+
+
+@functools.lru_cache(maxsize=256)
+def _shadow_hull(v: Vehicle) -> np.ndarray:
+    return _convex_hull(np.concatenate(vehicle_shadow(v)[:2]))
+
+
+def shadow_outline(v: Vehicle) -> np.ndarray:
+    """The cast shadow of a vehicle's box as one convex ground polygon (world, z = 0):
+    the union of :func:`vehicle_shadow` (a box swept along the sun is convex)."""
+    try:
+        return _shadow_hull(v)
+    except TypeError:  # an unhashable field
+        return _convex_hull(np.concatenate(vehicle_shadow(v)[:2]))
+
+
+@functools.lru_cache(maxsize=8)
+def _keep_lut(amount: float) -> np.ndarray:
+    m = np.arange(256, dtype=np.uint8)
+    return (255 - cv2.multiply(m, np.full_like(m, int(amount * 255)), scale=1 / 255.0)).ravel()
+
+
+def darken_convex(img: np.ndarray, poly_uv: np.ndarray, amount: float) -> None:
+    """Darken ``img`` inside one convex polygon (continuous pixel coords) by ``amount``
+    (0..1), with soft edges: :func:`darken_polygons` for a single convex polygon."""
+    h, w = img.shape[:2]
+    u0 = max(0, int(math.floor(poly_uv[:, 0].min())) - 2)
+    v0 = max(0, int(math.floor(poly_uv[:, 1].min())) - 2)
+    u1 = min(w, int(math.ceil(poly_uv[:, 0].max())) + 2)
+    v1 = min(h, int(math.ceil(poly_uv[:, 1].max())) + 2)
+    if u1 <= u0 or v1 <= v0:
+        return
+    mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
+    cv2.fillConvexPoly(mask, _fx(poly_uv - (u0, v0)), 255, cv2.LINE_AA, SHIFT)
+    keep = cv2.LUT(mask, _keep_lut(amount))
+    roi = img[v0:v1, u0:u1]
+    cv2.multiply(roi, cv2.merge([keep, keep, keep]), roi, scale=1 / 255.0)
 
 
 def darken_polygons(img: np.ndarray, polys_uv: list[np.ndarray], amount: float) -> None:
@@ -1071,7 +1404,7 @@ def darken_polygons(img: np.ndarray, polys_uv: list[np.ndarray], amount: float) 
     off = np.array([u0, v0], float)
     for p in polys_uv:
         cv2.fillPoly(mask, [_fx(p - off)], 255, cv2.LINE_AA, SHIFT)
-    keep = 255 - cv2.multiply(mask, np.full_like(mask, int(amount * 255)), scale=1 / 255.0)
+    keep = cv2.LUT(mask, _keep_lut(amount))
     roi = img[v0:v1, u0:u1]
     cv2.multiply(roi, cv2.merge([keep, keep, keep]), roi, scale=1 / 255.0)
 
@@ -1079,7 +1412,10 @@ def darken_polygons(img: np.ndarray, polys_uv: list[np.ndarray], amount: float) 
 class FrameMemo:
     """A camera's last clean frame and what it was drawn from. A camera that has not
     moved in an unchanged scene (a hovering drone, a stopped car) gets a copy instead of
-    a redraw; sensor noise is added afterwards, so it still differs frame to frame."""
+    a redraw; sensor noise is added afterwards, so it still differs frame to frame.
+
+    The frame is kept (copied) only once a view repeats: a moving camera, which never
+    hits the memo, then pays no copy per frame, and a still one one redraw."""
 
     def __init__(self):
         self._refs: tuple | None = None
@@ -1090,16 +1426,21 @@ class FrameMemo:
     def _make_key(pose, vehicles) -> tuple:
         return tuple(float(a) for a in pose), tuple(vehicles)
 
-    def get(self, raster, town, vehicles, pose) -> np.ndarray | None:
+    def _same(self, raster, town, vehicles, pose) -> bool:
         if self._refs is None or self._refs[0] is not raster or self._refs[1] is not town:
-            return None
+            return False
         try:
-            same = self._make_key(pose, vehicles) == self._key
+            return self._make_key(pose, vehicles) == self._key
         except (TypeError, ValueError):  # a vehicle with array fields: no memo
+            return False
+
+    def get(self, raster, town, vehicles, pose) -> np.ndarray | None:
+        if self._img is None or not self._same(raster, town, vehicles, pose):
             return None
-        return self._img.copy() if same else None
+        return self._img.copy()
 
     def put(self, raster, town, vehicles, pose, img: np.ndarray) -> None:
+        repeat = self._same(raster, town, vehicles, pose)
         self._refs = (raster, town)
         self._key = self._make_key(pose, vehicles)
-        self._img = img.copy()
+        self._img = img.copy() if repeat else None

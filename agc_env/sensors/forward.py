@@ -19,7 +19,7 @@ import numpy as np
 from agc_env.config import ForwardCameraConfig
 from agc_env.sensors import palette
 from agc_env.sensors.downward import add_noise
-from agc_env.sensors.draw import FrameMemo, Scene, View, paint_objects, vehicles_batch
+from agc_env.sensors.draw import FrameMemo, Scene, View, paint_scene
 from agc_env.sensors.raster import TownRaster
 from agc_env.town.model import Town, Vehicle
 
@@ -157,9 +157,11 @@ class ForwardCamera:
         others = [v for v in vehicles if not _contains(v, x, y)]
         img = self._memo.get(raster, town, others, car_pose)
         if img is None:
-            img = self._sky().copy()
-            self._draw_ground(img, raster, car_pose)
-            paint_objects(img, self.view(car_pose), Scene.for_town(town), vehicles_batch(others))
+            sky = self._sky()
+            img = np.empty_like(sky)
+            r_far = self._draw_ground(img, raster, car_pose)  # fills the rows from r_far
+            img[:r_far] = sky[:r_far]
+            paint_scene(img, self.view(car_pose), Scene.for_town(town), others)
             self._memo.put(raster, town, others, car_pose, img)
         return add_noise(img, self.config.noise_std, rng)
 
@@ -207,7 +209,9 @@ class ForwardCamera:
         add = np.repeat(haze[:, None, :], self.width, axis=1)
         return bands, cv2.cvtColor(keep, cv2.COLOR_GRAY2RGB), add
 
-    def _draw_ground(self, img: np.ndarray, raster: TownRaster, car_pose) -> None:
+    def _draw_ground(self, img: np.ndarray, raster: TownRaster, car_pose) -> int:
+        """Fill the image rows from the far end of the drawn ground down; returns that
+        first row."""
         if self._ground is None:
             self._ground = self._ground_setup()
         bands, keep, add = self._ground
@@ -230,6 +234,7 @@ class ForwardCamera:
         cv2.cvtColor(buf, cv2.COLOR_RGBA2RGB, dst=part)
         cv2.multiply(part, keep[r_far:], part, scale=1 / 255.0)
         cv2.add(part, add[r_far:], part)
+        return r_far
 
 
 def _contains(v: Vehicle, x: float, y: float) -> bool:
