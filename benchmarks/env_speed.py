@@ -115,11 +115,12 @@ def main(argv=None) -> int:
         k = next(moves) * 0.01
         return sim.fwd_cam.render(sim.raster, sim.town, sim.static_vehicles, (x + k, y, yaw))
 
+    down_ms = {}
     for alt in (30, 60, 120):
-        ms = timed(lambda a=alt: down(a), 30) * 1e3
+        down_ms[alt] = ms = timed(lambda a=alt: down(a), 30) * 1e3
         rows.append((f"downward view 1280x960 at {alt} m (target <= 5 ms)", f"{ms:.1f} ms"))
-    ms = timed(fwd, 30) * 1e3
-    rows.append(("forward view 960x540 (target <= 8 ms)", f"{ms:.1f} ms"))
+    fwd_ms = timed(fwd, 30) * 1e3
+    rows.append(("forward view 960x540 (target <= 8 ms)", f"{fwd_ms:.1f} ms"))
     step_ms = timed(lambda: sim.step((0, 0, 0, 0), (0.3, 0, 0)), 2000) * 1e6
     rows.append(("Simulation.step without captures", f"{step_ms:.1f} us"))
     gc.collect()
@@ -140,6 +141,13 @@ def main(argv=None) -> int:
             "| measure | value |",
             "|---|---|",
             *[f"| {k} | {v} |" for k, v in rows],
+            "",
+            # Why the 1/3 Hz target cannot be met by the steps alone: the captures' own cost.
+            f"At 1/3 Hz both cameras capture once per 60 steps: {down_ms[60]:.1f} + "
+            f"{fwd_ms:.1f} ms, i.e. {(down_ms[60] + fwd_ms) / 60 * 1e3:.0f} us per step on "
+            "average before any physics, which alone caps the rate at "
+            f"{60 / (down_ms[60] + fwd_ms) * 1e3:,.0f} steps/s. The benchmark's methods "
+            "switch off the cameras their policies never read (see docs/metrics.md).",
         ]
     )
     print(body)
