@@ -59,7 +59,8 @@ class UAVConfig:
             the drone's acceleration limit) so it stops on the new altitude.
         projection: ``"original"`` (one half-width on both axes) or ``"pinhole"``.
         target_z: the target's height when the episode gives no goal coordinate.
-        max_speed, max_vz: the env's action scale (its ``uav_max_speed``, ``uav_max_vz``).
+        max_speed, max_vz: the env's action scale (its ``uav_max_speed``, ``uav_max_vz``),
+            used when the reset info carries no ``action_scale``.
     """
 
     decision_interval: float = 3.0
@@ -156,6 +157,8 @@ class ThreeDSPF:
         self._info = dict(info)
         cam = info.get("camera", {})
         self._fov = float(cam.get("fov_deg", _ENV.uav_camera.fov_deg))
+        scale = info.get("action_scale") or (self.config.max_speed, None, self.config.max_vz)
+        self._scale = (float(scale[0]), float(scale[2]))  # horizontal, vertical (m/s per unit)
         self._adapter: FrameAdapter | None = None
         self._frame: _Frame | None = None
         self._phase = "settle"
@@ -186,10 +189,8 @@ class ThreeDSPF:
             self._frame = _Frame(observation["image"], image_time, pose[:4].copy())
         cmd = self._control(t, pose, observation, bool(info.get("success", False)))
         v = self._adapter.uav_velocity_from_world(cmd)
-        c = self.config
-        return np.clip(
-            np.array([v[0] / c.max_speed, v[1] / c.max_speed, v[2] / c.max_vz, 0.0]), -1, 1
-        ).astype(np.float32)
+        sh, sv = self._scale
+        return np.clip(np.array([v[0] / sh, v[1] / sh, v[2] / sv, 0.0]), -1, 1).astype(np.float32)
 
     # -- the decision loop ---------------------------------------------------------------
 

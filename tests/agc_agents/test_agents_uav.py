@@ -83,3 +83,17 @@ def test_first_person_driver_drives():
     assert len(log["actions"]) >= 3 and log["failures"] == []
     assert infos["ugv"]["path_length"] > 5.0
     assert np.ptp(traj[:, 1:4], axis=0).max() < 1e-6  # the UAV hovers
+
+
+def test_uav_reads_the_env_action_scale_from_the_reset_info():
+    # A faster drone in the env must not make 3D-SPF fly faster than its own v_max.
+    env = agc_env.parallel_env(episode=0, uav_max_speed=10.0, uav_max_vz=10.0)
+    team = make_team("uav-3dspf", vlm=OfflineVLM())
+    observations, infos = env.reset(seed=0)
+    assert infos["uav"]["action_scale"][:3] == [10.0, 10.0, 10.0]
+    team.reset(infos)
+    speeds = []
+    while env.agents and infos["uav"]["time"] < 20.0:
+        observations, _, _, _, infos = env.step(team.act(observations, infos))
+        speeds.append(float(np.hypot(*env.unwrapped.sim.drone.velocity[:2])))
+    assert 3.0 < max(speeds) <= UAVConfig().v_max + 0.05
