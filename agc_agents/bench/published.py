@@ -12,22 +12,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from agc_agents.bench.metrics import SUMMARY_KEYS
+
 LABEL = "published (paper)"
 EPISODES = 100  # 50 Town10HD start/goal pairs x 2 runs
 SOURCE = "AGC-VLN paper / README 'Main results' table (ZSN2024/AGC-VLN)"
 
-_COLUMNS = (
-    "SR_UGV",
-    "SR_UAV",
-    "SR_joint",
-    "SPL",
-    "NE",
-    "CG",
-    "time",
-    "vlm_calls",
-    "path_uav",
-    "path_ugv",
-)
+_COLUMNS = SUMMARY_KEYS[1:]  # every summary column but the episode count
 
 
 def _row(*values: Any) -> dict[str, Any]:

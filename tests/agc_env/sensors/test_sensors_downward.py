@@ -6,24 +6,13 @@ import math
 import cv2
 import numpy as np
 import pytest
-from sensors_town import synthetic_town
 
 from agc_env.config import DownwardCameraConfig
-from agc_env.sensors import DownwardCamera, TownRaster
+from agc_env.sensors import DownwardCamera
 from agc_env.sensors.draw import Scene
 from agc_env.town.model import Vehicle
 
 MAGENTA = (255, 0, 255)  # no other object or surface in the town has this colour
-
-
-@pytest.fixture(scope="module")
-def town():
-    return synthetic_town()
-
-
-@pytest.fixture(scope="module")
-def raster(town):
-    return TownRaster.for_town(town, 0.1)
 
 
 @pytest.fixture(scope="module")

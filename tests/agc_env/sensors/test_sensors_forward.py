@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from sensors_town import synthetic_town
 
 from agc_env.config import ForwardCameraConfig
 from agc_env.sensors import ForwardCamera, TownRaster
@@ -14,16 +13,6 @@ from agc_env.sensors.forward import GROUND_RANGE
 from agc_env.town.model import Vehicle
 
 MAGENTA = (255, 0, 255)
-
-
-@pytest.fixture(scope="module")
-def town():
-    return synthetic_town()
-
-
-@pytest.fixture(scope="module")
-def raster(town):
-    return TownRaster.for_town(town, 0.1)
 
 
 @pytest.fixture(scope="module")

@@ -1,21 +1,9 @@
 """The bird's-eye overview and the composed render frame."""
 
 import numpy as np
-import pytest
-from sensors_town import synthetic_town
 
-from agc_env.sensors import DownwardCamera, TownRaster, compose_frame, palette, render_overview
+from agc_env.sensors import DownwardCamera, compose_frame, palette, render_overview
 from agc_env.town.model import Vehicle
-
-
-@pytest.fixture(scope="module")
-def town():
-    return synthetic_town()
-
-
-@pytest.fixture(scope="module")
-def raster(town):
-    return TownRaster.for_town(town, 0.1)
 
 
 def near(img, uv, color, radius=14, tol=40):

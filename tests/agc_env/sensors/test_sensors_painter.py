@@ -7,21 +7,10 @@ import math
 import cv2
 import numpy as np
 import pytest
-from sensors_town import synthetic_town
 
 from agc_env.config import DownwardCameraConfig, ForwardCameraConfig
-from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster, draw, palette
+from agc_env.sensors import DownwardCamera, ForwardCamera, draw, palette
 from agc_env.town.model import Vehicle
-
-
-@pytest.fixture(scope="module")
-def town():
-    return synthetic_town()
-
-
-@pytest.fixture(scope="module")
-def raster(town):
-    return TownRaster.for_town(town, 0.1)
 
 
 def vehicle(kind="car", x=3.0, y=-2.0, yaw=0.7, color=(200, 30, 30)):

@@ -10,16 +10,6 @@ from agc_env.sensors import TownRaster, palette
 from agc_env.sensors.raster import LABEL, town_key
 
 
-@pytest.fixture(scope="module")
-def town():
-    return synthetic_town()
-
-
-@pytest.fixture(scope="module")
-def raster(town):
-    return TownRaster.for_town(town, 0.1)
-
-
 def pixel(raster, x, y):
     col, row = np.floor(raster.world_to_px([[x, y]])[0]).astype(int)
     return raster.image[row, col].astype(int), raster.labels[row, col]
