@@ -3,7 +3,8 @@
 Every value has the original protocol's default (DESIGN section 1). ``EnvConfig()`` is the
 default config; ``EnvConfig.from_dict({"uav_camera.rate_hz": 2})`` or
 ``config.replace(**{"termination": "either"})`` change it, with dotted keys for the
-nested camera configs. A bad value raises :class:`ConfigError` naming the field.
+nested camera and traffic configs (``"traffic.cars": 30``). A bad value raises
+:class:`ConfigError` naming the field.
 """
 
 from __future__ import annotations
@@ -74,6 +75,74 @@ class ForwardCameraConfig:
         _check(self.mount_up > 0, "mount_up", f"must be > 0, got {self.mount_up}")
 
 
+TRAFFIC_DENSITIES: dict[str, tuple[float, float]] = {
+    "off": (0.0, 0.0),
+    "light": (4.0, 0.8),
+    "moderate": (10.0, 2.3),
+    "heavy": (25.0, 6.0),
+}
+"""Named traffic densities: (moving cars per km of driving lane outside junctions,
+pedestrians per 1000 m^2 of sidewalk). "moderate" gives Town10HD 31 cars and 30
+pedestrians (see docs/env.md, "Traffic and pedestrians")."""
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """Moving cars and pedestrians, drawn from the episode's seed (see
+    :mod:`agc_env.traffic`).
+
+    Attributes:
+        density: a key of :data:`TRAFFIC_DENSITIES`; sets the counts from the town's size
+            unless ``cars`` / ``pedestrians`` are given.
+        cars: moving cars at the start (None: from ``density``).
+        pedestrians: pedestrians (None: from ``density``).
+        parked_turnover: the chance that each of the town's parked cars pulls out into
+            traffic during an episode; as many moving cars look for a free spot and park.
+            Needs moving cars (with ``cars=0`` the parked cars stay).
+        speed: mean desired speed of the cars, m/s (each car draws +-15 % around it;
+            curves and junctions are slower).
+        update_hz: how often the traffic model decides (car following, junctions, lane
+            changes, crossings); between decisions every agent moves at constant velocity
+            (1 Hz: SUMO's default step; a decision costs about as much as 1 to 2 ms of
+            numpy, see docs/performance.md).
+
+    ``cars=0, pedestrians=0`` (or ``density="off"`` without counts) is the static world
+    of the first release, bit for bit.
+    """
+
+    density: str = "moderate"
+    cars: int | None = None
+    pedestrians: int | None = None
+    parked_turnover: float = 0.3
+    speed: float = 11.0
+    update_hz: float = 1.0
+
+    def __post_init__(self):
+        _check(
+            self.density in TRAFFIC_DENSITIES,
+            "density",
+            f"must be one of {', '.join(TRAFFIC_DENSITIES)}, got {self.density!r}",
+        )
+        for name in ("cars", "pedestrians"):
+            value = getattr(self, name)
+            _check(
+                value is None or (isinstance(value, int) and 0 <= value <= 2000),
+                name,
+                f"must be None or an int in [0, 2000], got {value!r}",
+            )
+        _check(
+            0.0 <= self.parked_turnover <= 1.0,
+            "parked_turnover",
+            f"must be in [0, 1], got {self.parked_turnover}",
+        )
+        _check(0.5 <= self.speed <= 30.0, "speed", f"must be in [0.5, 30] m/s, got {self.speed}")
+        _check(
+            0.2 <= self.update_hz <= 100.0,
+            "update_hz",
+            f"must be in [0.2, 100] Hz, got {self.update_hz}",
+        )
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Configuration of :class:`agc_env.env.AirGroundEnv`.
@@ -94,6 +163,7 @@ class EnvConfig:
         raster_resolution: metres per pixel of the static town raster.
         reward_progress, reward_arrival, reward_collision: reward weights (per metre of
             progress, once on first arrival, per collision).
+        traffic: moving cars and pedestrians (:class:`TrafficConfig`).
     """
 
     dt: float = 0.05
@@ -113,6 +183,7 @@ class EnvConfig:
     reward_collision: float = -1.0
     uav_camera: DownwardCameraConfig = field(default_factory=DownwardCameraConfig)
     ugv_camera: ForwardCameraConfig = field(default_factory=ForwardCameraConfig)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
 
     def __post_init__(self):
         _check(0.001 <= self.dt <= 0.5, "dt", f"must be in [0.001, 0.5] s, got {self.dt}")

@@ -17,6 +17,8 @@ from agc_env.physics import Car, CarParams, Drone, DroneParams, ObstacleHeights,
 from agc_env.scenario import Scenario
 from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
 from agc_env.town import Town, Vehicle, load_town
+from agc_env.traffic import Traffic, TrafficObstacles, traffic_counts, without_parked
+from agc_env.traffic.traffic import ugv_box
 
 UGV_COLOR = (0, 168, 170)
 """The UGV is painted teal, a colour no truck or parked car uses."""
@@ -58,7 +60,13 @@ class Simulation:
     Attributes (read-only for users; ground truth, never handed to policies):
         town, scenario, config, world (:class:`PhysicsWorld`), car (:class:`Car`),
         drone (:class:`Drone`), raster, time, step_count, frames (latest camera frames
-        and their capture times, by agent).
+        and their capture times, by agent), traffic (:class:`~agc_env.traffic.Traffic`
+        or None when ``config.traffic`` puts no cars and no pedestrians in the town).
+
+    With moving cars and ``traffic.parked_turnover > 0`` the town's parked cars belong
+    to the traffic: the static world (raster, scene, physics, drone heights) is then
+    :attr:`scene_town`, the town without them, and they are drawn and collided with as
+    the traffic's.
     """
 
     AGENTS = ("uav", "ugv")
@@ -76,8 +84,15 @@ class Simulation:
         self.down_cam = DownwardCamera(self.config.uav_camera)
         self.fwd_cam = ForwardCamera(self.config.ugv_camera)
         self._raster: TownRaster | None = None
-        self.heights = ObstacleHeights(self.town, self.scenario.vehicles)
-        self.static_vehicles: list[Vehicle] = [*self.town.parked, *self.scenario.vehicles]
+        tc = self.config.traffic
+        self.traffic_counts = traffic_counts(tc, self.town)
+        self.manage_parked = bool(
+            self.traffic_counts[0] > 0 and tc.parked_turnover > 0 and self.town.parked
+        )
+        self.scene_town = without_parked(self.town) if self.manage_parked else self.town
+        self.heights = ObstacleHeights(self.scene_town, self.scenario.vehicles)
+        self.static_vehicles: list[Vehicle] = [*self.scene_town.parked, *self.scenario.vehicles]
+        self.traffic: Traffic | None = None
         self.car_params = CarParams()
         self.rng = np.random.default_rng(0)
         self.reset(0)
@@ -85,7 +100,7 @@ class Simulation:
     @property
     def raster(self) -> TownRaster:
         if self._raster is None:
-            self._raster = TownRaster.for_town(self.town, self.config.raster_resolution)
+            self._raster = TownRaster.for_town(self.scene_town, self.config.raster_resolution)
         return self._raster
 
     @property
@@ -95,9 +110,24 @@ class Simulation:
     def reset(self, seed: int | None) -> None:
         cfg = self.config
         self.rng = np.random.default_rng(seed)
-        self.world = PhysicsWorld(self.town, dt=cfg.dt, extra_vehicles=self.scenario.vehicles)
+        self.world = PhysicsWorld(self.scene_town, dt=cfg.dt, extra_vehicles=self.scenario.vehicles)
         x, y, yaw = self.scenario.ugv_start
         self.car: Car = self.world.add_car(x, y, yaw, self.car_params)
+        self.traffic = None
+        obstacles = self.heights
+        if sum(self.traffic_counts) > 0:
+            self.traffic = Traffic(
+                self.town,
+                cfg.traffic,
+                seed,
+                cfg.dt,
+                self.world,
+                self.static_vehicles,
+                ugv_box(self.car),
+                self.time_budget,
+                manage_parked=self.manage_parked,
+            )
+            obstacles = TrafficObstacles(self.heights, self.traffic, lambda: self.time)
         ux, uy, uz, uyaw = self.scenario.uav_start
         self.drone = Drone(
             ux,
@@ -110,7 +140,7 @@ class Simulation:
                 max_accel=cfg.uav_max_accel,
                 max_yaw_rate=cfg.uav_max_yaw_rate,
             ),
-            obstacles=self.heights,
+            obstacles=obstacles,
         )
         self.time = 0.0
         self.step_count = 0
@@ -133,6 +163,8 @@ class Simulation:
         self.drone.command(float(vx), float(vy), float(vz), float(wz))
         throttle, steer, brake = ugv_control
         self.car.control(float(throttle), float(steer), float(brake))
+        if self.traffic is not None:
+            self.traffic.step(self.step_count, self.car, self.drone.position[2])
         self.world.step()
         self.drone.step(self.config.dt)
         self.step_count += 1
@@ -215,21 +247,36 @@ class Simulation:
             id="ugv",
         )
 
+    def traffic_vehicles(self, keep=None) -> list[Vehicle]:
+        """The traffic's cars and pedestrians now, as drawables (pedestrians have kind
+        ``"pedestrian"``); ``keep(x, y)`` (arrays -> bool array) selects which."""
+        if self.traffic is None:
+            return []
+        return self.traffic.vehicles(self.time, keep)
+
+    def dynamic_vehicles(self) -> list[Vehicle]:
+        """Everything the cameras draw besides the static scene: the scenario's
+        vehicles (and the parked cars), the UGV and the traffic."""
+        return [*self.static_vehicles, self.ugv_vehicle(), *self.traffic_vehicles()]
+
     def render_camera(self, agent: str) -> np.ndarray:
         """A fresh frame of ``agent``'s camera at the current state."""
         if agent == "uav":
             x, y, z = self.drone.position
+            pose = (x, y, z, self.drone.yaw)
+            seen = self.traffic_vehicles(_in_box(self.down_cam.footprint(pose), 6.0))
             return self.down_cam.render(
                 self.raster,
-                self.town,
-                [*self.static_vehicles, self.ugv_vehicle()],
-                (x, y, z, self.drone.yaw),
+                self.scene_town,
+                [*self.static_vehicles, self.ugv_vehicle(), *seen],
+                pose,
                 rng=self.rng if self.config.uav_camera.noise_std > 0 else None,
             )
+        seen = self.traffic_vehicles(_ahead(self.car.pose, self.fwd_cam.fov))
         return self.fwd_cam.render(
             self.raster,
-            self.town,
-            self.static_vehicles,
+            self.scene_town,
+            [*self.static_vehicles, *seen],
             self.car.pose,
             rng=self.rng if self.config.ugv_camera.noise_std > 0 else None,
         )
@@ -244,3 +291,28 @@ class Simulation:
         fwd, right = np.array([c, s]), np.array([s, -c])
         corners = [(half_h, -half_w), (half_h, half_w), (-half_h, half_w), (-half_h, -half_w)]
         return np.array([[x, y] + a * fwd + b * right for a, b in corners])
+
+
+def _in_box(footprint: np.ndarray, margin: float):
+    """A ``keep(x, y)`` for points within ``margin`` m of a footprint's bounding box."""
+    lo, hi = footprint.min(axis=0) - margin, footprint.max(axis=0) + margin
+
+    def keep(x, y):
+        return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+
+    return keep
+
+
+def _ahead(pose, fov: float, reach: float = 150.0):
+    """A ``keep(x, y)`` for points a hood camera at ``pose`` could see: within ``reach``
+    m and the field of view (widened for the objects' size), or within 6 m."""
+    cx, cy, yaw = (float(a) for a in pose[:3])
+    c, s = math.cos(yaw), math.sin(yaw)
+    cos_half = math.cos(min(fov / 2 + math.radians(20), math.pi))
+
+    def keep(x, y):
+        dx, dy = x - cx, y - cy
+        d = np.hypot(dx, dy)
+        return (d < 6.0) | ((d < reach) & (dx * c + dy * s >= d * cos_half))
+
+    return keep

@@ -66,8 +66,9 @@ except (ImportError, AttributeError):  # another pymunk: its public properties
 
 
 GRAVITY = 9.81
-COLLISION_KINDS = ("building", "tree", "vehicle", "target", "border")
-"""What a car can hit; the keys of :attr:`Car.collisions_by_kind`."""
+COLLISION_KINDS = ("building", "tree", "vehicle", "target", "border", "traffic", "pedestrian")
+"""What a car can hit; the keys of :attr:`Car.collisions_by_kind`. ``"traffic"`` is a
+moving car of the traffic (a parked one is a ``"vehicle"``), ``"pedestrian"`` a walker."""
 
 _REV_LIMITER_RAMP = 0.5  # m/s below max_reverse_speed over which reverse force fades out
 _DEBOUNCE = 0.5  # s: a contact re-made this soon after it ended continues the same event

@@ -33,7 +33,7 @@ from agc_env.town.model import Town, Vehicle
 
 OBSTACLE_KINDS = ("", "building", "tree", "vehicle", "target")
 """Kind names by code in :attr:`ObstacleHeights.kinds` (0 = nothing)."""
-DRONE_COLLISION_KINDS = ("building", "tree", "vehicle", "target", "ground")
+DRONE_COLLISION_KINDS = ("building", "tree", "vehicle", "target", "ground", "traffic", "pedestrian")
 """What a drone can hit; the keys of :attr:`Drone.collisions_by_kind`."""
 
 _DEBOUNCE = 0.5  # s without contact before a new contact of the same kind is a new event

@@ -11,6 +11,11 @@ Static shapes (all on the space's static body, friction 1, elasticity 0; polygon
   vehicle whose ``id == "target"``, else ``"vehicle"``;
 - the map border: thick segments just outside ``town.bounds``.
 
+Moving obstacles (the traffic's cars and pedestrians) are kinematic bodies that their
+owner moves (:meth:`PhysicsWorld.add_mover`): cars collide with them, counted under the
+kind their owner names at the moment of contact; they pass through the static shapes and
+each other (one shape filter group), so they cost the solver nothing until a car is near.
+
 Each :meth:`PhysicsWorld.step` advances ``dt`` in equal substeps of at most
 :data:`MAX_SUBSTEP` seconds (4 at the default 0.05 s), so a car at its 12 m/s top
 speed moves at most 0.15 m per substep and cannot tunnel through a 0.1 m wall or a
@@ -46,6 +51,9 @@ MAX_SUBSTEP = 0.0125
 CAR_TYPE = 1
 KIND_TYPES = {kind: i + 2 for i, kind in enumerate(COLLISION_KINDS)}
 """pymunk collision types of the static obstacle kinds (the car is :data:`CAR_TYPE`)."""
+MOVER_TYPE = len(COLLISION_KINDS) + 2
+"""pymunk collision type of moving obstacles (:meth:`PhysicsWorld.add_mover`)."""
+MOVER_GROUP = 1  # shape filter group of static shapes and movers: they never collide
 
 _BORDER_RADIUS = 1.0
 _EDGE_RADIUS = 0.05  # half-thickness of fallback wall segments
@@ -136,6 +144,11 @@ class PhysicsWorld:
                 CAR_TYPE, ctype, begin=self._begin_static, separate=self._separate_static
             )
         space.on_collision(CAR_TYPE, CAR_TYPE, begin=self._begin_cars, separate=self._separate_cars)
+        space.on_collision(
+            CAR_TYPE, MOVER_TYPE, begin=self._begin_mover, separate=self._separate_mover
+        )
+        self._movers: dict[pymunk.Shape, tuple[int, object, object]] = {}
+        self._grouped = False
         # chipmunk's step itself when pymunk's wrapper would have nothing else to do: no
         # bodies to validate, nothing queued to add or remove, no post-step callbacks
         # (the collision callbacks here never change the space)
@@ -192,6 +205,50 @@ class PhysicsWorld:
         self.cars.append(car)
         self._car_of[car._shape] = car
         return car
+
+    # -- moving obstacles -----------------------------------------------------------------
+
+    def add_mover(self, shape: pymunk.Shape, key: int, kind_of, on_contact=None) -> None:
+        """Add ``shape`` (the only shape of a kinematic body its owner moves) as a moving
+        obstacle.
+
+        ``key`` identifies it in the cars' contact counts (use values below -10**6, clear
+        of static obstacles and other cars); ``kind_of()`` names the kind at each new
+        contact (one of :data:`COLLISION_KINDS`); ``on_contact(touching: bool)`` is
+        called when a car starts and stops touching it. Add and remove between steps.
+        """
+        if not self._grouped:  # static shapes join the movers' group: they never meet
+            for static in self._obstacle:
+                static.filter = pymunk.ShapeFilter(group=MOVER_GROUP)
+            self._grouped = True
+        shape.collision_type = MOVER_TYPE
+        shape.filter = pymunk.ShapeFilter(group=MOVER_GROUP)
+        shape.friction = 1.0
+        shape.elasticity = 0.0
+        self._movers[shape] = (int(key), kind_of, on_contact)
+        self.space.add(shape.body, shape)
+
+    def remove_mover(self, shape: pymunk.Shape) -> None:
+        """Remove a moving obstacle (and its body) added by :meth:`add_mover`."""
+        self.space.remove(shape, shape.body)
+        self._movers.pop(shape, None)
+
+    def _begin_mover(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        car_shape, other = arbiter.shapes
+        key, kind_of, on_contact = self._movers[other]
+        self._car_of[car_shape]._contact_begin(key, kind_of(), self._now)
+        if on_contact is not None:
+            on_contact(True)
+
+    def _separate_mover(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        car_shape, other = arbiter.shapes
+        car = self._car_of.get(car_shape)
+        hit = self._movers.get(other)
+        if car is None or hit is None:
+            return
+        car._contact_end(hit[0], self._now)
+        if hit[2] is not None:
+            hit[2](False)
 
     # -- stepping -------------------------------------------------------------------------
 

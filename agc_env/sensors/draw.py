@@ -411,7 +411,12 @@ def _wheels(v: Vehicle, axles: list[float], radius: float, width: float, inset: 
 
 
 def vehicle_parts(v: Vehicle) -> list[Part]:
-    """A vehicle as lofts: trucks get a cab and a taller, longer cargo box."""
+    """A vehicle as lofts: trucks get a cab and a taller, longer cargo box; kind
+    ``"pedestrian"`` is a person (:func:`agc_env.sensors.figures.pedestrian_parts`)."""
+    if v.kind == "pedestrian":
+        from agc_env.sensors.figures import pedestrian_parts
+
+        return pedestrian_parts(v)
     if v.kind == "truck":
         return _truck_parts(v)
     return _car_parts(v, van=v.kind == "van")
