@@ -249,7 +249,7 @@ class Simulation:
 
     def traffic_vehicles(self, keep=None) -> list[Vehicle]:
         """The traffic's cars and pedestrians now, as drawables (pedestrians have kind
-        ``"pedestrian"``); ``keep(x, y)`` (arrays -> bool array) selects which."""
+        ``"pedestrian"``); ``keep(x, y, person)`` (arrays -> bool array) selects which."""
         if self.traffic is None:
             return []
         return self.traffic.vehicles(self.time, keep)
@@ -264,7 +264,7 @@ class Simulation:
         if agent == "uav":
             x, y, z = self.drone.position
             pose = (x, y, z, self.drone.yaw)
-            seen = self.traffic_vehicles(_in_box(self.down_cam.footprint(pose), 6.0))
+            seen = self.traffic_vehicles(_in_box(self.down_cam.footprint(pose), 4.0))
             return self.down_cam.render(
                 self.raster,
                 self.scene_town,
@@ -294,25 +294,28 @@ class Simulation:
 
 
 def _in_box(footprint: np.ndarray, margin: float):
-    """A ``keep(x, y)`` for points within ``margin`` m of a footprint's bounding box."""
+    """A ``keep(x, y, person)`` for points within ``margin`` m of a footprint's bounding
+    box."""
     lo, hi = footprint.min(axis=0) - margin, footprint.max(axis=0) + margin
 
-    def keep(x, y):
+    def keep(x, y, person):
         return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
 
     return keep
 
 
-def _ahead(pose, fov: float, reach: float = 150.0):
-    """A ``keep(x, y)`` for points a hood camera at ``pose`` could see: within ``reach``
-    m and the field of view (widened for the objects' size), or within 6 m."""
+def _ahead(pose, fov: float, cars: float = 120.0, people: float = 60.0):
+    """A ``keep(x, y, person)`` for what a hood camera at ``pose`` shows: within the
+    field of view (widened for the objects' size) or 6 m, cars up to ``cars`` m away,
+    pedestrians (a few pixels tall beyond) up to ``people`` m."""
     cx, cy, yaw = (float(a) for a in pose[:3])
     c, s = math.cos(yaw), math.sin(yaw)
     cos_half = math.cos(min(fov / 2 + math.radians(20), math.pi))
 
-    def keep(x, y):
+    def keep(x, y, person):
         dx, dy = x - cx, y - cy
         d = np.hypot(dx, dy)
+        reach = np.where(person, people, cars)
         return (d < 6.0) | ((d < reach) & (dx * c + dy * s >= d * cos_half))
 
     return keep

@@ -33,6 +33,7 @@ changing lane, passing a lane end, parking). The model, in order:
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -55,12 +56,12 @@ _SPAWN_CLEAR = 12.0  # m between a spawned car's centre and the UGV's
 
 
 def smoothstep(u):
-    u = np.clip(u, 0.0, 1.0)
+    u = np.minimum(np.maximum(u, 0.0), 1.0)
     return u * u * (3.0 - 2.0 * u)
 
 
 def smoothstep_slope(u):
-    u = np.clip(u, 0.0, 1.0)
+    u = np.minimum(np.maximum(u, 0.0), 1.0)
     return 6.0 * u * (1.0 - u)
 
 
@@ -128,10 +129,12 @@ class Fleet:
         statics_e: list[tuple[int, float, float]] = []
         blocked = set()
         for v in statics:
-            for lane, (a, b) in net.intrusions(v.x, v.y, v.yaw, v.length, v.width).items():
+            for lane, (a, b, _) in net.intrusions(v.x, v.y, v.yaw, v.length, v.width).items():
                 statics_e.append((lane, a, b))
                 blocked.add(lane)
         self.live = net.live(blocked)
+        self._next_live = [[b for b in succ if self.live[b]] for succ in net.successors]
+        self._junction_list = net.junction.tolist()
         e = np.array(statics_e, float).reshape(-1, 3)
         self._static = (e[:, 0].astype(np.int64), e[:, 1], e[:, 2])
         self.spots = [self._attach(v) for v in parked]
@@ -240,7 +243,7 @@ class Fleet:
         for _, (lane, a, b) in self._sticking_out:
             taken.setdefault(lane, []).append((a, b))
         if avoid is not None:
-            for lane, (a, b) in net.intrusions(
+            for lane, (a, b, _) in net.intrusions(
                 avoid.x, avoid.y, avoid.yaw, avoid.length + 2 * _SPAWN_CLEAR, avoid.width + 4.0
             ).items():
                 taken.setdefault(lane, []).append((a, b))
@@ -279,9 +282,9 @@ class Fleet:
     def _extend(self, i: int) -> None:
         """Grow car ``i``'s route to two lanes ahead and past any junction, choosing
         among live successors uniformly."""
-        net, route = self.net, self.route[i]
-        while len(route) < 3 or net.junction[route[-1]]:
-            choices = [b for b in net.successors[route[-1]] if self.live[b]]
+        junction, route = self._junction_list, self.route[i]
+        while len(route) < 3 or junction[route[-1]]:
+            choices = self._next_live[route[-1]]
             if not choices:
                 break
             route.append(
@@ -300,12 +303,14 @@ class Fleet:
         standstill distance. Also the first obstacle of every lane (+ a sentinel column
         for lane -1): rear s, speed, owner, extra."""
         blocks = [self._static_block]
-        lane_key = np.where(drive, self.lane, -2)
-        moving_v = self.v * ~self.frozen
-        back = self.s - self.half
-        blocks.append(
-            np.stack([lane_key * _KEY + back, lane_key, back, moving_v, self._index, self._zeros])
-        )
+        cars = self._car_block  # rows filled in place: no new arrays per decision
+        np.copyto(cars[1], np.where(drive, self.lane, -2))
+        np.subtract(self.s, self.half, out=cars[2])
+        np.multiply(self.v, ~self.frozen, out=cars[3])
+        np.multiply(cars[1], _KEY, out=cars[0])
+        cars[0] += cars[2]
+        blocks.append(cars)
+        moving_v = cars[3]
         changing = self.man == CHANGE
         ghosts = (
             np.nonzero(changing & drive & (self.man_x < CLEARED * self.man_len))[0]
@@ -319,7 +324,7 @@ class Fleet:
             blocks.append(
                 np.stack([o * _KEY + gb, o, gb, moving_v[ghosts], ghosts, np.zeros(len(ghosts))])
             )
-        for k, (lane, a, _b) in self._sticking_out:
+        for k, (lane, a, _b) in self._sticking_out:  # parked cars reaching into a lane
             i = self.spots[k].occupant
             if i >= 0 and self.state[i] == PARKED:
                 blocks.append(np.array([[lane * _KEY + a], [lane], [a], [0.0], [i], [0.0]]))
@@ -334,9 +339,7 @@ class Fleet:
             )
             if hits:
                 ul = np.array(list(hits), float)
-                ua = np.array([h[0] for h in hits.values()])
-                ub = np.array([h[1] for h in hits.values()])
-                _, _, hh = self.net.paths.pose(ul.astype(np.int64), (ua + ub) / 2)
+                ua, ub, hh = np.array(list(hits.values())).T
                 uv = np.maximum(ugv.vx * np.cos(hh) + ugv.vy * np.sin(hh), 0.0)
                 blocks.append(
                     np.stack(
@@ -365,7 +368,7 @@ class Fleet:
                     ]
                 )
             )
-        E = np.concatenate(blocks, axis=1)
+        E = np.concatenate(blocks, axis=1) if len(blocks) > 1 else blocks[0]
         E = E[:, np.argsort(E[0], kind="stable")]
         n_e = E.shape[1]
         j = np.minimum(np.searchsorted(E[0], self._lane_keys), n_e - 1)
@@ -382,7 +385,7 @@ class Fleet:
             self._spot_intrusions = [
                 (k, (lane, a, b))
                 for k, sp in enumerate(self.spots)
-                for lane, (a, b) in self.net.intrusions(
+                for lane, (a, b, _) in self.net.intrusions(
                     sp.vehicle.x, sp.vehicle.y, sp.vehicle.yaw, sp.vehicle.length, sp.vehicle.width
                 ).items()
             ]
@@ -395,8 +398,8 @@ class Fleet:
         net = self.net
         n, n_l = self.n, len(net)
         self.half = self.length / 2
-        self._index = np.arange(n, dtype=float)
-        self._zeros = np.zeros(n)
+        self._car_block = np.zeros((6, n))
+        self._car_block[4] = np.arange(n)
         self._arange = np.arange(n)
         self._lane_ids = np.arange(n_l, dtype=float)
         self._lane_keys = self._lane_ids * _KEY - 1.0e3
@@ -426,20 +429,16 @@ class Fleet:
         j = np.searchsorted(E[0], lane * _KEY + s, side="right")
         e = E[:, np.minimum(j, n_e - 1)]
         hit = (e[1] == lane) & (j < n_e)
-        len0 = self._len_x[lane]
         n1, n2 = self.next1, self.next2
-        G = np.stack(
-            [
-                np.where(hit, e[2] - front, np.inf),
-                len0 + F[0, n1] - front,
-                len0 + self._len_x[n1] + F[0, n2] - front,
-            ]
-        )
-        k = G.argmin(axis=0)
-        ar = self._arange
-        gap = G[k, ar]
-        rest = np.stack([np.where(hit, e[3:6], self._sentinel[1:]), F[1:, n1], F[1:, n2]])
-        lv, lo, ex = rest[k, :, ar].T
+        ahead = self._len_x[lane] - front  # to the end of the lane
+        gap = np.where(hit, e[2] - front, np.inf)
+        rest = np.where(hit, e[3:6], self._sentinel[1:])  # speed, owner, extra
+        for f_lane, extra in ((n1, ahead), (n2, ahead + self._len_x[n1])):
+            g = extra + F[0, f_lane]
+            nearer = g < gap
+            gap = np.where(nearer, g, gap)
+            rest = np.where(nearer, F[1:, f_lane], rest)
+        lv, lo, ex = rest
         # a car changing lane also keeps behind what is ahead on the lane it leaves
         ch = np.nonzero(
             (self.man == CHANGE) & (self.man_x < CLEARED * self.man_len) & (self.state == DRIVING)
@@ -469,9 +468,10 @@ class Fleet:
         drive = self.state == DRIVING
         E, F = self._entities(drive, ugv, stops)
         move = drive & ~self.frozen
-        self._junctions(move, F)
+        entry = self._entry()
+        self._junctions(move, F, entry)
         gap, lv, lo, ex = self._leaders(E, F)
-        a, stop = self._accelerations(gap, lv, ex)
+        a, stop = self._accelerations(gap, lv, ex, entry[0])
         a = self._lane_changes(move, a, E)
         self._integrate(move, a, gap, lv, lo, stop, T)
         self.time += T
@@ -480,7 +480,7 @@ class Fleet:
             self._turnover(E)  # once a second
         self._poses()
 
-    def _accelerations(self, gap, lv, ex):
+    def _accelerations(self, gap, lv, ex, entry):
         p, net = self.driver, self.net
         lane, v = self.lane, self.v
         front = self.s + self.half
@@ -494,8 +494,7 @@ class Fleet:
         want = np.where(to_end < brake, np.minimum(want, cap1), want)
         want = np.where((self.man == PULL_OUT) | (self.man == PARK_IN), np.minimum(want, 6.0), want)
         # stop marks: the lane's end before an ungranted junction, a parking spot
-        wait = self._junction_x[n1] & ~self._junction_x[lane] & ~self.granted
-        stop = np.where(wait, to_end - 0.3, np.inf)
+        stop = np.where(self.granted, np.inf, entry - 0.3)
         for i in np.nonzero((self.spot >= 0) & (self.state == DRIVING))[0].tolist():
             spot = self.spots[self.spot[i]]
             if lane[i] == spot.lane:
@@ -515,14 +514,27 @@ class Fleet:
         )
         return a, stop
 
-    def _junctions(self, move: np.ndarray, F: np.ndarray) -> None:
+    def _entry(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per car outside junctions: the distance from its front to the next junction
+        entry on its route within two lanes (inf: none), and whether that entry is
+        after the next lane (a short lane in between)."""
+        lane, n1, n2 = self.lane, self.next1, self.next2
+        jx = self._junction_x
+        outside = ~jx[lane]
+        to_end = self._len_x[lane] - self.s - self.half
+        first = outside & jx[n1]
+        second = outside & ~jx[n1] & jx[n2]
+        dist = np.where(first, to_end, np.where(second, to_end + self._len_x[n1], np.inf))
+        return dist, second
+
+    def _junctions(self, move: np.ndarray, F: np.ndarray, entry) -> None:
         """Grant junction chains first come first served (see the module docstring)."""
         net = self.net
-        lane, n1 = self.lane, self.next1
-        to_end = self._len_x[lane] - self.s - self.half
+        to_end, second = entry
         # don't block the box: a car not yet in the junction whose exit has filled up
         # gives its grant back while it can still stop comfortably
-        for i in np.nonzero(self.granted & move & ~self._junction_x[lane])[0].tolist():
+        pending = self.granted & move & ~self._junction_x[self.lane] if self.granted.any() else ()
+        for i in np.nonzero(pending)[0].tolist() if len(pending) else ():
             e = int(self.exit_of[i])
             if e < 0:
                 continue
@@ -530,8 +542,7 @@ class Fleet:
             if F[0, e] < need and to_end[i] > self.v[i] ** 2 / (2 * self.driver.decel) + 0.5:
                 self._revoke(i)
         reach = np.maximum(self.v * self.v * (0.5 / self.driver.decel) + 6.0, 10.0)
-        ask = move & self._junction_x[n1] & ~self._junction_x[lane] & ~self.granted
-        ask &= to_end < reach
+        ask = move & ~self.granted & (to_end < reach)
         cars = np.nonzero(ask)[0]
         if len(cars) == 0:
             return
@@ -542,7 +553,7 @@ class Fleet:
         waiting = 0  # bits of lanes wanted by older, refused requests
         for i in order.tolist():
             chain, exit_lane = [], -1
-            for b in self.route[i][1:]:
+            for b in self.route[i][2 if second[i] else 1 :]:
                 if net.junction[b]:
                     chain.append(b)
                 else:
@@ -604,7 +615,7 @@ class Fleet:
         cand &= (self._arange + self.updates) % per == 0
         if not cand.any():
             return a
-        keys, n_e = E[0], E.shape[1]
+        keys, n_e = E[0].tolist(), E.shape[1]
         for i in np.nonzero(cand)[0].tolist():
             best = None
             li = int(lane[i])
@@ -614,7 +625,7 @@ class Fleet:
                 if target < 0 or not self.live[target]:
                     continue
                 st = float(self.s[i]) * net.length[target] / net.length[li]
-                j = int(np.searchsorted(keys, target * _KEY + st, side="right"))
+                j = bisect.bisect_right(keys, target * _KEY + st)
                 if j < n_e and E[1, j] == target:
                     gap_l, v_l = E[2, j] - (st + half), E[3, j]
                 else:
@@ -866,8 +877,9 @@ class Fleet:
         d = np.where(self.next1 == lane, rem + a, np.inf)
         d = np.where(self.next2 == lane, rem + self._len_x[self.next1] + a, d)
         on = self.lane == lane
-        d = np.where(on, np.where(front < a, a - front, np.where(self.s - self.half <= b,
-                                                                  -1.0, np.inf)), d)
+        d = np.where(
+            on, np.where(front < a, a - front, np.where(self.s - self.half <= b, -1.0, np.inf)), d
+        )
         d[:, self.state != DRIVING] = np.inf
         return d, self.v * ~self.frozen
 

@@ -19,6 +19,7 @@ reaches into the lanes' corridors, as arc-length ranges per lane.
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 import weakref
@@ -154,7 +155,7 @@ class LaneNetwork:
         (:attr:`conflict_until`)."""
         n = len(self)
         out = np.zeros((n, n), bool)
-        self._until: dict[int, tuple[np.ndarray, list[int]]] = {}
+        self._until: dict[int, tuple[list[float], list[int]]] = {}
         junction = np.nonzero(self.junction)[0]
         if len(junction) < 2:
             return out
@@ -177,7 +178,7 @@ class LaneNetwork:
             for bb, ss in zip(b[m].tolist(), s_a[m].tolist()):
                 ends[bb] = max(ends.get(bb, 0.0), ss + 1.0)
             order = sorted(ends, key=ends.get)
-            until = np.array([ends[bb] for bb in order])
+            until = [ends[bb] for bb in order]
             masks = [0] * (len(order) + 1)
             for k in range(len(order) - 1, -1, -1):
                 masks[k] = masks[k + 1] | (1 << order[k])
@@ -191,7 +192,7 @@ class LaneNetwork:
         if hit is None:
             return 0
         until, masks = hit
-        return masks[int(np.searchsorted(until, rear, side="right"))]
+        return masks[bisect.bisect_right(until, rear)]
 
     def _curve_speeds(self) -> np.ndarray:
         out = np.empty(len(self))
@@ -260,10 +261,11 @@ class LaneNetwork:
         length: float,
         width: float,
         segments: np.ndarray | None = None,
-    ) -> dict[int, tuple[float, float]]:
+    ) -> dict[int, tuple[float, float, float]]:
         """Lanes whose corridor (:data:`CORRIDOR` either side of the centreline) an
-        oriented box reaches into: ``{lane: (s_min, s_max)}`` of the box's extent along
-        each. ``segments`` limits the search (default: every lane segment)."""
+        oriented box reaches into: ``{lane: (s_min, s_max, heading)}``, the box's extent
+        along each and the lane's heading there. ``segments`` limits the search (default:
+        every lane segment)."""
         p = self.paths
         k = np.nonzero(p.inv_step > 0)[0] if segments is None else segments
         if len(k) == 0:
@@ -289,9 +291,11 @@ class LaneNetwork:
         seg = k[hit_k]
         lane = p.path_of_point[seg]
         along = p.local_s[seg] + t[hit_p, hit_k] / np.maximum(inv[hit_k], 1e-12)
+        heading = np.arctan2(dy[hit_k], dx[hit_k])
         for lane_id in set(lane.tolist()):
             m = lane == lane_id
-            out[lane_id] = (float(along[m].min()), float(along[m].max()))
+            first = int(np.argmax(m))
+            out[lane_id] = (float(along[m].min()), float(along[m].max()), float(heading[first]))
         return out
 
 

@@ -7,9 +7,10 @@ one interval ahead; in between, each agent moves at constant velocity from its p
 the last decision to its pose at the next (its drawn pose is the same interpolation),
 so the steps in between cost nothing.
 
-Bodies: each agent within :attr:`Traffic.near` metres of the UGV has a kinematic pymunk
-body (a box for a car, a 0.3 m disc for a pedestrian) driven along that chord; farther
-agents have none, as nothing could touch them before the next decision. A body the UGV
+Bodies: each agent within :attr:`Traffic.near` metres of the UGV (checked every 0.25 s)
+has a kinematic pymunk body (a box for a car, a 0.3 m disc for a pedestrian) driven
+along that chord; farther agents have none, as nothing could touch them before the next
+check. A body the UGV
 touches stops at once, stays stopped while touching and for 1 s after, and its agent
 resumes from where the body stands.
 """
@@ -118,7 +119,10 @@ class Traffic:
         self.dt = float(dt)
         self.every = max(1, int(round(1.0 / (config.update_hz * dt))))
         self.T = self.every * self.dt
-        self.near = 26.0 * self.T + 8.0  # closing speed over one interval plus sizes
+        # bodies are handed out every quarter second within reach of the UGV: closing
+        # speed (26 m/s) times that, plus the sizes of both
+        self._check_every = max(1, int(round(0.25 / self.dt)))
+        self.near = 26.0 * self._check_every * self.dt + 8.0
         self.world = world
         self.fleet: Fleet | None = None
         self.crowd: Crowd | None = None
@@ -153,6 +157,7 @@ class Traffic:
         x, y, yaw = self._model_poses()
         self._prev = (x.copy(), y.copy(), yaw.copy())
         self._next = (x, y, yaw)
+        self._vel = (np.zeros(len(x)), np.zeros(len(x)), np.zeros(len(x)))
         self._bodies: list[pymunk.Body | None] = [None] * n
         self._present = np.zeros(n, bool)
         self._shapes: list[pymunk.Shape | None] = [None] * n
@@ -171,6 +176,9 @@ class Traffic:
         the models decide one interval ahead."""
         self.low = drone_z < LOW
         if step_index % self.every:
+            if step_index % self._check_every == 0:
+                x, y, _ = car.pose
+                self._check_bodies(x, y, step_index * self.dt)
             return
         self._now = step_index * self.dt
         self.t0 = self._now
@@ -231,32 +239,41 @@ class Traffic:
     # -- bodies -----------------------------------------------------------------------------
 
     def _sync_bodies(self, ugv: Box) -> None:
-        n = len(self._bodies)
-        if n == 0:
-            return
+        """At a decision: the chord velocities of every agent for the next interval, the
+        bodies near the UGV, and their velocities."""
         px, py, pyaw = self._prev
         nx, ny, nyaw = self._next
-        d = np.minimum(np.hypot(px - ugv.x, py - ugv.y), np.hypot(nx - ugv.x, ny - ugv.y))
+        inv = 1.0 / self.T
+        turn = (nyaw - pyaw + math.pi) % (2 * math.pi) - math.pi
+        self._vel = ((nx - px) * inv, (ny - py) * inv, turn * inv)
+        self._check_bodies(ugv.x, ugv.y, self.t0)
+        self._set_velocities(np.nonzero(self._present)[0])
+
+    def _check_bodies(self, x: float, y: float, t: float) -> None:
+        """Give a body to every agent that could touch the UGV before the next check
+        (closing speed 26 m/s), take it from those well beyond."""
+        if len(self._bodies) == 0:
+            return
+        ax, ay, ayaw = self.poses(t)
+        d = np.hypot(ax - x, ay - y)
         present = self._present
-        for a in np.nonzero((d < self.near) & ~present)[0].tolist():
-            self._add_body(a, px[a], py[a], pyaw[a])
-        for a in np.nonzero((d > self.near + 10.0) & present & (self._touch == 0))[0].tolist():
+        new = np.nonzero((d < self.near) & ~present)[0]
+        for a in new.tolist():
+            self._add_body(a, ax[a], ay[a], ayaw[a])
+        for a in np.nonzero((d > self.near + 8.0) & present & (self._touch == 0))[0].tolist():
             self.world.remove_mover(self._shapes[a])
             self._bodies[a] = self._shapes[a] = None
             present[a] = False
-        idx = np.nonzero(present)[0]
-        if len(idx) == 0:
-            return
-        inv = 1.0 / self.T
-        turn = (nyaw[idx] - pyaw[idx] + math.pi) % (2 * math.pi) - math.pi
-        vx, vy = (nx[idx] - px[idx]) * inv, (ny[idx] - py[idx]) * inv
-        still = self._touch[idx] > 0
-        for a, ux, uy, w, st in zip(
-            idx.tolist(), vx.tolist(), vy.tolist(), (turn * inv).tolist(), still.tolist()
-        ):
+        if len(new):
+            self._set_velocities(new)
+
+    def _set_velocities(self, idx: np.ndarray) -> None:
+        vx, vy, w = (v[idx].tolist() for v in self._vel)
+        still = (self._touch[idx] > 0).tolist()
+        for a, ux, uy, wz, st in zip(idx.tolist(), vx, vy, w, still):
             body = self._bodies[a]
             body.velocity = (0.0, 0.0) if st else (ux, uy)
-            body.angular_velocity = 0.0 if st else w
+            body.angular_velocity = 0.0 if st else wz
 
     def _add_body(self, a: int, x: float, y: float, yaw: float) -> None:
         body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -315,9 +332,13 @@ class Traffic:
 
     def vehicles(self, t: float, keep=None) -> list[Vehicle]:
         """The agents as drawable :class:`Vehicle` s at time ``t`` (pedestrians have kind
-        ``"pedestrian"``); ``keep(x, y)`` -> bool array selects which."""
+        ``"pedestrian"``); ``keep(x, y, person)`` (arrays; ``person`` True for pedestrians)
+        -> bool array selects which."""
         x, y, yaw = self.poses(t)
-        idx = np.arange(len(x)) if keep is None else np.nonzero(keep(x, y))[0]
+        if keep is None:
+            idx = np.arange(len(x))
+        else:
+            idx = np.nonzero(keep(x, y, np.arange(len(x)) >= self.n_cars))[0]
         out = []
         for a in idx.tolist():
             model, i = self._agent(a)

@@ -63,22 +63,26 @@ class WalkNetwork:
         free, x0, y1 = walkable_area(town)
         clear = cv2.distanceTransform(free.astype(np.uint8), cv2.DIST_L2, 5) * RES
         skeleton = thin(free) & (clear >= MIN_CLEARANCE)
-        chains = skeleton_chains(skeleton)
-        polylines = []
-        for chain in chains:
+        centres, chains = skeleton_chains(skeleton)
+        centres = np.column_stack([x0 + (centres[:, 1] + 0.5) * RES,
+                                   y1 - (centres[:, 0] + 0.5) * RES])  # fmt: skip
+        polylines, ends = [], []
+        for a, b, chain in chains:
             rows, cols = chain[:, 0], chain[:, 1]
             pts = np.column_stack([x0 + (cols + 0.5) * RES, y1 - (rows + 0.5) * RES])
             pts = _simplify(pts, 0.25)
+            pts[0], pts[-1] = centres[a], centres[b]  # edges meet exactly at their nodes
             if len(pts) >= 2 and np.hypot(*np.diff(pts, axis=0).T).sum() >= 1.0:
                 polylines.append(pts)
-        nodes, ends = _nodes(polylines)
-        for pts, (a, b) in zip(polylines, ends):
-            pts[0], pts[-1] = nodes[a], nodes[b]  # edges meet exactly at their nodes
-        self.nodes = nodes
-        self.ends = ends
+                ends.append((a, b))
+        used = sorted({n for e in ends for n in e})
+        renumber = {n: k for k, n in enumerate(used)}
+        self.nodes = centres[used] if used else np.zeros((0, 2))
+        self.ends = np.array([(renumber[a], renumber[b]) for a, b in ends], np.int64).reshape(-1, 2)
+        nodes = self.nodes
         self.paths = PathSet(polylines) if polylines else None
         self.incident: list[list[tuple[int, int]]] = [[] for _ in range(len(nodes))]
-        for e, (a, b) in enumerate(ends.tolist()):
+        for e, (a, b) in enumerate(self.ends.tolist()):
             self.incident[a].append((e, 0))
             self.incident[b].append((e, 1))
         self.crossings = [self._crossing(town, e) for e in range(len(polylines))]
@@ -232,13 +236,14 @@ def thin(mask: np.ndarray) -> np.ndarray:
             return img[1:-1, 1:-1].astype(bool)
 
 
-def skeleton_chains(skeleton: np.ndarray) -> list[np.ndarray]:
-    """The pixel chains ``(n, 2)`` (row, col) between branch points and ends of a
-    one-pixel-wide skeleton; branch clusters are merged, short spurs dropped, chains
-    through two-way branch clusters joined."""
+def skeleton_chains(skeleton: np.ndarray) -> tuple[np.ndarray, list]:
+    """The graph of a one-pixel-wide skeleton: node centres ``(N, 2)`` (row, col; the
+    centroids of connected branch-point clusters) and edges ``(a, b, chain)`` with the
+    pixel chain ``(n, 2)`` (row, col) from node a to node b. Short spurs are dropped,
+    chains through two-way nodes joined."""
     rows, cols = np.nonzero(skeleton)
     if len(rows) == 0:
-        return []
+        return np.zeros((0, 2)), []
     index = -np.ones(skeleton.shape, np.int64)
     index[rows, cols] = np.arange(len(rows))
     pad = np.pad(index, 1, constant_values=-1)
@@ -305,12 +310,15 @@ def skeleton_chains(skeleton: np.ndarray) -> list[np.ndarray]:
             chain.append(cur)
         if len(chain) > 3:
             chain.append(start)
-            node_of_loop = n_nodes
+            node_of[start] = n_nodes
             n_nodes += 1
-            edges.append((node_of_loop, node_of_loop, chain))
-    # direct adjacencies between clusters are links inside branch areas: nothing to walk
+            edges.append((int(node_of[start]), int(node_of[start]), chain))
     edges = _prune(edges, rows, cols)
-    return [np.column_stack([rows[c], cols[c]]) for _, _, c in edges]
+    centres = np.zeros((n_nodes, 2))
+    member = node_of >= 0
+    np.add.at(centres, node_of[member], np.column_stack([rows[member], cols[member]]))
+    centres /= np.maximum(np.bincount(node_of[member], minlength=n_nodes), 1)[:, None]
+    return centres, [(a, b, np.column_stack([rows[c], cols[c]])) for a, b, c in edges]
 
 
 def _chain_length(chain: list[int], rows, cols) -> float:
@@ -370,19 +378,3 @@ def _simplify(pts: np.ndarray, eps: float) -> np.ndarray:
         t = np.linspace(0.0, 1.0, n + 1)[1:, None]
         out.append(a + (b - a) * t)
     return np.concatenate(out)
-
-
-def _nodes(polylines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Merge edge end points closer than 1.5 m into nodes; ``(nodes, ends)``."""
-    if not polylines:
-        return np.zeros((0, 2)), np.zeros((0, 2), np.int64)
-    pts = np.array([p[k] for p in polylines for k in (0, -1)])
-    label = -np.ones(len(pts), np.int64)
-    centres = []
-    for i in range(len(pts)):
-        if label[i] >= 0:
-            continue
-        close = np.nonzero((np.hypot(*(pts - pts[i]).T) < 1.5) & (label < 0))[0]
-        label[close] = len(centres)
-        centres.append(pts[close].mean(axis=0))
-    return np.array(centres), label.reshape(-1, 2)

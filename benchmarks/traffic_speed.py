@@ -1,0 +1,213 @@
+"""What moving traffic and pedestrians cost: env steps with and without them, in one run.
+
+    python benchmarks/traffic_speed.py     # writes the "traffic" section of docs/performance.md
+
+The budget (issue "A world that varies"): 30 moving cars and 30 pedestrians add at most
+15 % to an env step with both cameras at the decision rate (1/3 Hz). The cases are run
+interleaved (off, on, off, on, ...) on Town10HD episode 0 and the medians compared, so
+that the load of a shared machine affects both alike; the load average is printed too.
+The breakdown says where the cost goes: the models' decisions (cars, pedestrians), the
+extra drawing in the cameras, the bodies in the physics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from perf_doc import machine, write_section  # noqa: E402
+
+ACTIONS = {
+    "uav": np.array([0.3, 0.2, 0.0, 0.1], np.float32),
+    "ugv": np.array([0.5, 0.1, 0.0], np.float32),
+}
+
+
+def steps_per_second(env, n: int) -> float:
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        if not env.agents:
+            env.reset(seed=0)
+        env.step(ACTIONS)
+    return n / (time.perf_counter() - t0)
+
+
+def make_env(cams: float, cars: int | None, pedestrians: int | None, density="moderate"):
+    import agc_env
+
+    return agc_env.parallel_env(
+        config_overrides={
+            "uav_camera.rate_hz": cams,
+            "ugv_camera.rate_hz": cams,
+            "traffic.density": density,
+            "traffic.cars": cars,
+            "traffic.pedestrians": pedestrians,
+        }
+    )
+
+
+def median_time(fn, repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=6000, help="env steps per case and round")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    args = ap.parse_args(argv)
+
+    import cv2
+
+    from agc_env.town import load_town
+    from agc_env.traffic import LaneNetwork, WalkNetwork
+
+    load_before = os.getloadavg()[0]
+    rows = []
+    town = load_town("town10hd")
+    t0 = time.perf_counter()
+    LaneNetwork(town)
+    lanes_ms = (time.perf_counter() - t0) * 1e3
+    t0 = time.perf_counter()
+    WalkNetwork(town)
+    walk_ms = (time.perf_counter() - t0) * 1e3
+
+    # reference operations, to read the numbers on another machine
+    a, b = np.ones(30), np.ones(30)
+    add_us = median_time(lambda: a + b, 2000) * 1e6
+    src = np.zeros((3120, 3264, 4), np.uint8)
+    m = np.array([[0.5, 0.0, 10.0], [0.0, 0.5, 10.0]])
+    warp_ms = median_time(lambda: cv2.warpAffine(src, m, (1280, 960)), 20) * 1e3
+
+    cases = {
+        "off": (0, 0, "off"),
+        "30 cars, 30 pedestrians": (30, 30, "moderate"),
+        "default (moderate: 31 cars, 30 pedestrians)": (None, None, "moderate"),
+        "heavy": (None, None, "heavy"),
+    }
+    results: dict[tuple[str, float], list[float]] = {}
+    for cams in (1 / 3, 0.0):
+        envs = {name: make_env(cams, *spec) for name, spec in cases.items()}
+        for _ in range(args.rounds):
+            for name, env in envs.items():
+                results.setdefault((name, cams), []).append(steps_per_second(env, args.steps))
+    sps = {k: float(np.median(v)) for k, v in results.items()}
+
+    def cost(name: str, cams: float) -> str:
+        on, off = sps[(name, cams)], sps[("off", cams)]
+        return f"{on:,.0f} ({(off / on - 1) * 100:+.1f} %, {(1 / on - 1 / off) * 1e6:+.0f} us)"
+
+    for name in cases:
+        rows.append((name, cost(name, 1 / 3), cost(name, 0.0)))
+
+    # where the cost goes: one decision of each model, the cameras' extra drawing
+    env = make_env(1 / 3, 30, 30)
+    env.reset(seed=0)
+    for _ in range(600):
+        env.step(ACTIONS)
+    sim = env.sim
+    traffic = sim.traffic
+    from agc_env.traffic.traffic import ugv_box
+
+    ugv = ugv_box(sim.car)
+    fleet, crowd = traffic.fleet, traffic.crowd
+
+    keep = {id(fleet.net): fleet.net, id(crowd.walk): crowd.walk}  # shared, not copied
+
+    def decide_cars():
+        f = copy.deepcopy(fleet, dict(keep))
+        t = time.perf_counter()
+        f.update(traffic.T, ugv, crowd.stops())
+        return time.perf_counter() - t
+
+    def decide_peds():
+        c = copy.deepcopy(crowd, dict(keep))
+        t = time.perf_counter()
+        c.update(traffic.T, ugv, fleet)
+        return time.perf_counter() - t
+
+    cars_us = float(np.median([decide_cars() for _ in range(60)])) * 1e6
+    peds_us = float(np.median([decide_peds() for _ in range(60)])) * 1e6
+    x, y, z = sim.drone.position
+    pose = (x, y, z, sim.drone.yaw)
+    base = [*sim.static_vehicles, sim.ugv_vehicle()]
+    moves = iter(range(10**9))  # a new pose per frame: cameras reuse a frame for a still pose
+
+    def down(extra):
+        k = next(moves) * 1e-3
+        return sim.down_cam.render(sim.raster, sim.scene_town, base + extra, (x + k, *pose[1:]))
+
+    def fwd(extra):
+        k = next(moves) * 1e-3
+        cx, cy, cyaw = sim.car.pose
+        return sim.fwd_cam.render(sim.raster, sim.scene_town, base[:-1] + extra, (cx + k, cy, cyaw))
+
+    from agc_env.simulation import _ahead, _in_box
+
+    seen_down = sim.traffic_vehicles(_in_box(sim.down_cam.footprint(pose), 4.0))
+    seen_fwd = sim.traffic_vehicles(_ahead(sim.car.pose, sim.fwd_cam.fov))
+    down_ms = [median_time(lambda e=e: down(e), 15) * 1e3 for e in ([], seen_down)]
+    fwd_ms = [median_time(lambda e=e: fwd(e), 15) * 1e3 for e in ([], seen_fwd)]
+    per_step_model = (cars_us + peds_us) / traffic.every
+    per_step_draw = ((down_ms[1] - down_ms[0]) + (fwd_ms[1] - fwd_ms[0])) * 1e3 / 60
+
+    load_after = os.getloadavg()[0]
+    body = "\n".join(
+        [
+            "## Traffic and pedestrians (`python benchmarks/traffic_speed.py`)",
+            "",
+            f"Machine: {machine()}; 1-minute load average {load_before:.1f} before, "
+            f"{load_after:.1f} after (2 cores: above 2, other jobs share them and every "
+            f"figure is inflated). Reference operations in this run: a numpy add of 30 "
+            f"floats {add_us:.2f} us, one cv2.warpAffine to 1280x960 {warp_ms:.1f} ms.",
+            "",
+            "Env steps/s on Town10HD episode 0, medians of "
+            f"{args.rounds} interleaved rounds of {args.steps:,} steps; in brackets the cost "
+            "against traffic off, in percent and in microseconds per step. Budget: 30 cars "
+            "and 30 pedestrians at most +15 % with both cameras at 1/3 Hz.",
+            "",
+            "| traffic | both cameras at 1/3 Hz | cameras off |",
+            "|---|---|---|",
+            *[f"| {k} | {a} | {b} |" for k, a, b in rows],
+            "",
+            "Where it goes (30 cars and 30 pedestrians, decisions at "
+            f"{1 / traffic.T:g} Hz, i.e. every {traffic.every} physics steps):",
+            "",
+            "| part | cost |",
+            "|---|---|",
+            f"| one decision of the cars | {cars_us:,.0f} us "
+            f"({cars_us / add_us:,.0f} numpy adds) |",
+            f"| one decision of the pedestrians | {peds_us:,.0f} us "
+            f"({peds_us / add_us:,.0f} numpy adds) |",
+            f"| both, per physics step | {per_step_model:.0f} us |",
+            f"| downward frame, {len(seen_down)} traffic objects in view | "
+            f"{down_ms[0]:.1f} -> {down_ms[1]:.1f} ms |",
+            f"| forward frame, {len(seen_fwd)} traffic objects in view | "
+            f"{fwd_ms[0]:.1f} -> {fwd_ms[1]:.1f} ms |",
+            f"| extra drawing per step at 1/3 Hz | {per_step_draw:.0f} us |",
+            f"| lane network of Town10HD, built once per process | {lanes_ms:.0f} ms |",
+            f"| walkway network of Town10HD, built once per process | {walk_ms:.0f} ms |",
+        ]
+    )
+    print(body)
+    if not args.no_write:
+        write_section("traffic", body)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,105 @@
+"""Moving cars: spawning, a long run without overlaps or leaving the road, the UGV as a
+leader, parking turnover, determinism."""
+
+import numpy as np
+import pytest
+from traffic_checks import Footprints, any_overlap, box_corners, boxes_overlap
+
+from agc_env.seeding import stream
+from agc_env.traffic import Box, Fleet
+from agc_env.traffic.cars import DRIVING, PARKED
+
+
+def fleet_corners(f):
+    return [box_corners(f.x[i], f.y[i], f.yaw[i], f.length[i], f.width[i]) for i in range(f.n)]
+
+
+def make_fleet(town, lanes, scenario, ugv_start, seed=0, n=40, **kw):
+    return Fleet(lanes, stream(seed, "traffic"), n, statics=list(scenario.vehicles),
+                 avoid=ugv_start, **kw)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def long_run(town, lanes, scenario, ugv_start):
+    """A fleet with parking turnover, driven 180 s at 1 Hz around a parked UGV; the
+    corners of every car after every update."""
+    f = make_fleet(town, lanes, scenario, ugv_start, parked=town.parked, turnover=1.0,
+                   horizon=120.0)  # fmt: skip
+    frames = [(fleet_corners(f), f.state.copy())]
+    odometer = np.zeros(f.n)
+    for _ in range(180):
+        s0 = f.s.copy()
+        f.update(1.0, ugv_start)
+        odometer += np.maximum(f.s - s0, 0.0)
+        frames.append((fleet_corners(f), f.state.copy()))
+    return f, frames, odometer
+
+
+def test_cars_spawn_clear_of_everything(town, lanes, scenario, ugv_start):
+    f = make_fleet(town, lanes, scenario, ugv_start, n=60)
+    quads = fleet_corners(f)
+    assert (f.state == DRIVING).sum() == 60
+    assert any_overlap(quads) is None
+    ugv = box_corners(ugv_start.x, ugv_start.y, ugv_start.yaw, ugv_start.length + 4.0, 4.0)
+    for q in quads:
+        assert not boxes_overlap(q, ugv)
+        assert not any(boxes_overlap(q, v.corners()) for v in scenario.vehicles)
+        assert town.on_surface(np.vstack([q, q.mean(axis=0)]), "driving").all()
+
+
+def test_a_long_run_never_overlaps_leaves_the_road_or_enters_anything(town, scenario, long_run):
+    f, frames, odometer = long_run
+    statics = [v.corners() for v in scenario.vehicles]
+    solid = Footprints(town)  # building footprints
+    for quads, state in frames:
+        assert any_overlap(quads + statics) is None  # no car in a car or a static vehicle
+        pts = np.concatenate([np.vstack([q, q.mean(axis=0)]) for q in quads])
+        assert not solid.inside(pts).any()
+        driving = np.repeat(state == DRIVING, 5)  # parked cars stand on shoulders
+        on = town.on_surface(pts, "driving") | town.on_surface(pts, "shoulder")
+        assert on[driving].all()
+    moving = f.state == DRIVING
+    assert np.median(odometer[moving]) > 150.0  # the traffic flows
+
+
+def test_parked_cars_pull_out_and_others_park(town, long_run):
+    f, frames, _ = long_run
+    n_spots = len(f.spots)
+    first, last = frames[0][1], np.array([st for _, st in frames])
+    left = (last[:, :n_spots] == DRIVING).any(axis=0)
+    parked_later = (last[:, n_spots:] == PARKED).any(axis=0)
+    assert (first[:n_spots] == PARKED).all()
+    assert left.sum() >= 2
+    assert parked_later.sum() >= 1
+
+
+def test_the_ugv_is_a_leader(lanes):
+    """A car behind the UGV stopped in a lane without neighbours queues behind it."""
+    single = ~lanes.junction & lanes.live() & (lanes.left < 0) & (lanes.right < 0)
+    lane = int(np.argmax(lanes.length * single))
+    s_ugv = lanes.length[lane] - 8.0
+    x, y, h = (float(a[0]) for a in lanes.paths.pose(np.array([lane]), np.array([s_ugv])))
+    ugv = Box(x, y, h, 3.9, 1.8)
+    f = Fleet(lanes, stream(1, "traffic"), 1, avoid=Box(0.0, 1e6, 0.0, 1.0, 1.0))
+    f.lane[0], f.s[0], f.v[0] = lane, 5.0, 10.0
+    f.route[0] = [lane]
+    f._extend(0)
+    quad = box_corners(x, y, h, 3.9, 1.8)
+    for _ in range(60):
+        f.update(1.0, ugv)
+        assert not boxes_overlap(fleet_corners(f)[0], quad)
+    assert f.v[0] < 0.1 and f.lane[0] == lane
+    gap = s_ugv - 1.95 - (f.s[0] + f.half[0])
+    assert 1.0 < gap < 6.0  # queued behind it, at about its standstill distance
+
+
+def test_same_seed_same_traffic_other_seed_other(town, lanes, scenario, ugv_start):
+    def run(seed):
+        f = make_fleet(town, lanes, scenario, ugv_start, seed=seed, n=20)
+        for _ in range(30):
+            f.update(1.0, ugv_start)
+        return np.column_stack([f.x, f.y, f.yaw])
+
+    a, b, c = run(5), run(5), run(6)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c)
