@@ -346,12 +346,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="run methods x episodes x runs and print the table")
     _add_run_options(p, ",".join(DEFAULT_METHODS))
     p.set_defaults(func=cmd_bench)
-    p = sub.add_parser("ablate", help="the paper's sweeps: altitude, annotation, backbone")
+    p = sub.add_parser(
+        "ablate", help="the paper's sweeps: altitude, annotation, backbone; and traffic"
+    )
     p.add_argument("axis", choices=ABLATIONS)
     p.add_argument(
         "--values",
         default=None,
-        help="override the sweep's values (altitude: metres; annotation: levels)",
+        help="override the sweep's values (altitude: metres; annotation, traffic: levels)",
     )
     p.add_argument(
         "--models", default=None, help="backbone: comma-separated model strings (offline allowed)"

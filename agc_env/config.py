@@ -101,10 +101,10 @@ class TrafficConfig:
             Needs moving cars (with ``cars=0`` the parked cars stay).
         speed: mean desired speed of the cars, m/s (each car draws +-15 % around it;
             curves and junctions are slower).
-        update_hz: how often the traffic model decides (car following, junctions, lane
-            changes, crossings); between decisions every agent moves at constant velocity
-            (1 Hz: SUMO's default step; a decision costs about as much as 1 to 2 ms of
-            numpy, see docs/performance.md).
+        update_hz: how often the cars decide (following, junctions, lane changes); the
+            pedestrians decide at half this rate. Between decisions every agent moves at
+            constant velocity (1 Hz: SUMO's default step; see docs/performance.md for
+            what a decision costs).
 
     ``cars=0, pedestrians=0`` (or ``density="off"`` without counts) is the static world
     of the first release, bit for bit.

@@ -54,6 +54,33 @@ def make_env(cams: float, cars: int | None, pedestrians: int | None, density="mo
     )
 
 
+def traffic_flow(env) -> tuple:
+    """Cars, pedestrians, mean car speed, share of cars standing, median car distance
+    and pedestrian crossings over one episode with the UGV braking at its start."""
+    from agc_env.traffic.cars import DRIVING
+    from agc_env.traffic.pedestrians import CROSS
+
+    env.reset(seed=0)
+    sim = env.sim
+    fleet, crowd = sim.traffic.fleet, sim.traffic.crowd
+    stand = {"uav": np.zeros(4, np.float32), "ugv": np.array([0.0, 0.0, 1.0], np.float32)}
+    speeds, standing, crossings = [], [], 0
+    distance = np.zeros(fleet.n)
+    was_crossing = crowd.state == CROSS
+    while env.agents:
+        env.step(stand)
+        if sim.step_count % sim.traffic.every == 0:
+            moving = fleet.state == DRIVING
+            speeds.append(fleet.v[moving].mean())
+            standing.append((fleet.v[moving] < 0.1).mean())
+            distance += fleet.v * sim.traffic.T
+            now = crowd.state == CROSS
+            crossings += int((now & ~was_crossing).sum())
+            was_crossing = now
+    return (sim.traffic.n_cars - len(fleet.spots), crowd.n, float(np.mean(speeds)),
+            float(np.mean(standing)), float(np.median(distance)), crossings)  # fmt: skip
+
+
 def median_time(fn, repeat: int) -> float:
     fn()
     times = []
@@ -137,7 +164,7 @@ def main(argv=None) -> int:
     def decide_peds():
         c = copy.deepcopy(crowd, dict(keep))
         t = time.perf_counter()
-        c.update(traffic.T, ugv, fleet)
+        c.update(traffic.T_people, ugv, fleet)
         return time.perf_counter() - t
 
     cars_us = float(np.median([decide_cars() for _ in range(60)])) * 1e6
@@ -162,9 +189,11 @@ def main(argv=None) -> int:
     seen_fwd = sim.traffic_vehicles(_ahead(sim.car.pose, sim.fwd_cam.fov))
     down_ms = [median_time(lambda e=e: down(e), 15) * 1e3 for e in ([], seen_down)]
     fwd_ms = [median_time(lambda e=e: fwd(e), 15) * 1e3 for e in ([], seen_fwd)]
-    per_step_model = (cars_us + peds_us) / traffic.every
+    per_step_model = cars_us / traffic.every + peds_us / traffic.ped_every
     per_step_draw = ((down_ms[1] - down_ms[0]) + (fwd_ms[1] - fwd_ms[0])) * 1e3 / 60
 
+    flow = {name: traffic_flow(make_env(0.0, *spec)) for name, spec in cases.items()
+            if name != "off"}  # fmt: skip
     load_after = os.getloadavg()[0]
     body = "\n".join(
         [
@@ -184,8 +213,9 @@ def main(argv=None) -> int:
             "|---|---|---|",
             *[f"| {k} | {a} | {b} |" for k, a, b in rows],
             "",
-            "Where it goes (30 cars and 30 pedestrians, decisions at "
-            f"{1 / traffic.T:g} Hz, i.e. every {traffic.every} physics steps):",
+            "Where it goes (30 cars and 30 pedestrians; the cars decide at "
+            f"{1 / traffic.T:g} Hz, every {traffic.every} physics steps, the pedestrians "
+            f"at {1 / traffic.T_people:g} Hz):",
             "",
             "| part | cost |",
             "|---|---|",
@@ -201,6 +231,18 @@ def main(argv=None) -> int:
             f"| extra drawing per step at 1/3 Hz | {per_step_draw:.0f} us |",
             f"| lane network of Town10HD, built once per process | {lanes_ms:.0f} ms |",
             f"| walkway network of Town10HD, built once per process | {walk_ms:.0f} ms |",
+            "",
+            "How the traffic flows over one 180 s episode (the UGV standing at its start): "
+            "mean speed of the moving cars, share of them standing (queued at a junction, "
+            "a crosswalk or behind another car), distance a car covers (median), "
+            "pedestrians' crossings started.",
+            "",
+            "| traffic | cars, pedestrians | mean speed | standing | car distance | crossings |",
+            "|---|---|---|---|---|---|",
+            *[
+                f"| {k} | {v[0]}, {v[1]} | {v[2]:.1f} m/s | {v[3]:.0%} | {v[4]:.0f} m | {v[5]} |"
+                for k, v in flow.items()
+            ],  # fmt: skip
         ]
     )
     print(body)

@@ -24,7 +24,8 @@ from agc_agents.bench.runner import EpisodeSpec, VLMSpec, derive_seed, run_episo
 DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
 ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")
 ALTITUDES = (30.0, 60.0, 90.0, 120.0)
-ABLATIONS = ("altitude", "annotation", "backbone")
+TRAFFIC_LEVELS = ("off", "moderate", "heavy")
+ABLATIONS = ("altitude", "annotation", "backbone", "traffic")
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,9 @@ class Variant:
 
 def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Variant]:
     """The paper's sweeps: ``altitude`` (UAV start height, m: 30/60/90/120), ``annotation``
-    (the shared map's five levels), ``backbone`` (VLM model strings, ``values`` needed)."""
+    (the shared map's five levels), ``backbone`` (VLM model strings, ``values`` needed);
+    and ``traffic`` (density of cars and pedestrians: off/moderate/heavy, any key of
+    :data:`agc_env.config.TRAFFIC_DENSITIES`)."""
     if axis == "altitude":
         vals = [float(v) for v in (values or ALTITUDES)]
         return [Variant("altitude", _num(v), env_options={"uav_altitude": v}) for v in vals]
@@ -54,6 +57,14 @@ def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Va
         if bad:
             raise ValueError(f"annotation levels are {ANNOTATION_LEVELS}, got {bad}")
         return [Variant("annotation", v, team_options={"annotation": v}) for v in vals]
+    if axis == "traffic":
+        from agc_env.config import TRAFFIC_DENSITIES
+
+        vals = list(values or TRAFFIC_LEVELS)
+        bad = [v for v in vals if v not in TRAFFIC_DENSITIES]
+        if bad:
+            raise ValueError(f"traffic levels are {tuple(TRAFFIC_DENSITIES)}, got {bad}")
+        return [Variant("traffic", v, env_options={"traffic.density": v}) for v in vals]
     if axis == "backbone":
         if not values:
             raise ValueError("the backbone sweep needs model strings (--models a,b,...)")

@@ -617,7 +617,7 @@ def _slanted_decal(v, bot, top, face, z0, z1, f0, f1, inset) -> np.ndarray:
     return pts
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=256)  # room for the traffic's shapes (agc_env.traffic)
 def _shape_batch(kind: str, length: float, width: float, height: float, color: tuple) -> Batch:
     """A vehicle's compiled shape at the origin, heading +x (posed by :func:`_posed`)."""
     v = Vehicle(0.0, 0.0, 0.0, length, width, height, color, "", kind)

@@ -53,6 +53,16 @@ UGV_GAP = 1.0  # m of extra standstill distance behind the UGV
 CLEARED = 0.6  # fraction of a lane change after which the old lane is free
 _KEY = 1.0e5  # sort key stride per lane (longer than any lane)
 _SPAWN_CLEAR = 12.0  # m between a spawned car's centre and the UGV's
+MODELS = (
+    ("car", 4.0, 1.75, 1.45),
+    ("car", 4.3, 1.8, 1.5),
+    ("car", 4.3, 1.8, 1.5),
+    ("car", 4.6, 1.85, 1.45),
+    ("car", 4.7, 1.85, 1.65),
+    ("van", 5.1, 1.95, 2.0),
+)
+"""The traffic's vehicle models (kind, length, width, height), drawn uniformly: a few
+sizes, as in a real fleet, so that the cameras compile each shape once."""
 
 
 def smoothstep(u):
@@ -250,11 +260,8 @@ class Fleet:
         names = list(CAR_COLORS)
         placed = []
         for i in indices:
-            van = rng.random() < 0.15
-            if van:
-                L, W, H = rng.uniform(4.8, 5.3), 1.95, rng.uniform(1.9, 2.2)
-            else:
-                L, W, H = rng.uniform(4.0, 4.7), 1.8, rng.uniform(1.4, 1.65)
+            kind, L, W, H = MODELS[int(rng.integers(len(MODELS)))]
+            van = kind == "van"
             name = names[int(rng.integers(len(names)))]
             self.length[i], self.width[i], self.height[i] = L, W, H
             self.colors.append(CAR_COLORS[name])

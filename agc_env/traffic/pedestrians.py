@@ -36,6 +36,8 @@ KERB_WAIT = 0.4  # m before the kerb where a waiting pedestrian stands
 STOP_DECEL = 3.0  # m/s^2 a car must be able to stop with for a pedestrian to cross
 GROUP_WINDOW = 4.0  # s after the first pedestrian steps onto a crosswalk others may join
 BODY_RADIUS = 0.3  # m
+BUILDS = ((1.58, 0.44), (1.68, 0.47), (1.76, 0.5), (1.86, 0.53))
+"""Heights and shoulder widths of the pedestrians (m), drawn uniformly."""
 PASS_TREE = 0.65  # m between a trunk's centre and a passing pedestrian's
 SHIRTS = (
     (200, 40, 40), (40, 70, 150), (235, 235, 230), (30, 30, 34), (60, 120, 60),
@@ -79,8 +81,9 @@ class Crowd:
         self.v0 = rng.uniform(1.1, 1.6, size=n)
         self.v = self.v0.copy()
         self.offset = rng.uniform(0.7, 1.1, size=n)
-        self.height = rng.uniform(1.55, 1.9, size=n)
-        self.width = rng.uniform(0.44, 0.54, size=n)
+        build = rng.integers(len(BUILDS), size=n)
+        self.height = np.array([BUILDS[k][0] for k in build], float)
+        self.width = np.array([BUILDS[k][1] for k in build], float)
         self.state = np.full(n, WALK, np.int8)
         self.frozen = np.zeros(n, bool)
         self.colors = [SHIRTS[int(k)] for k in rng.integers(len(SHIRTS), size=n)]

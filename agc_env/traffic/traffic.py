@@ -1,11 +1,11 @@
 """The traffic of one episode: cars and pedestrians, their pymunk bodies and drawables.
 
 :class:`Traffic` is stepped by the simulation every physics step (after the UGV's
-control, before the world step). Every ``1 / update_hz`` seconds it runs the models
-(:class:`~agc_env.traffic.cars.Fleet`, then :class:`~agc_env.traffic.pedestrians.Crowd`)
-one interval ahead; in between, each agent moves at constant velocity from its pose at
-the last decision to its pose at the next (its drawn pose is the same interpolation),
-so the steps in between cost nothing.
+control, before the world step). Every ``1 / update_hz`` seconds it runs the cars'
+model (:class:`~agc_env.traffic.cars.Fleet`) one interval ahead, every other time the
+pedestrians' (:class:`~agc_env.traffic.pedestrians.Crowd`); in between, each agent moves
+at constant velocity from its pose at its last decision to its pose at the next (its
+drawn pose is the same interpolation), so the steps in between cost nearly nothing.
 
 Bodies: each agent within :attr:`Traffic.near` metres of the UGV (checked every 0.25 s)
 has a kinematic pymunk body (a box for a car, a 0.3 m disc for a pedestrian) driven
@@ -119,6 +119,8 @@ class Traffic:
         self.dt = float(dt)
         self.every = max(1, int(round(1.0 / (config.update_hz * dt))))
         self.T = self.every * self.dt
+        self.ped_every = 2 * self.every  # pedestrians walk 1.4 m/s: half the rate will do
+        self.T_people = self.ped_every * self.dt
         # bodies are handed out every quarter second within reach of the UGV: closing
         # speed (26 m/s) times that, plus the sizes of both
         self._check_every = max(1, int(round(0.25 / self.dt)))
@@ -153,7 +155,8 @@ class Traffic:
         self.n_peds = self.crowd.n if self.crowd is not None else 0
         n = self.n_cars + self.n_peds
         self.low = False
-        self.t0 = 0.0
+        self._t0 = np.zeros(n)  # per agent: when its current interval began, and its length
+        self._span = np.where(np.arange(n) < self.n_cars, self.T, self.T_people)
         x, y, yaw = self._model_poses()
         self._prev = (x.copy(), y.copy(), yaw.copy())
         self._next = (x, y, yaw)
@@ -166,35 +169,57 @@ class Traffic:
         self._stopped: set[int] = set()
         self._resync: set[int] = set()
         self._now = 0.0
-        self._sync_bodies(ugv)
+        self._check_bodies(ugv.x, ugv.y, 0.0)
 
     # -- stepping ---------------------------------------------------------------------------
 
     def step(self, step_index: int, car, drone_z: float = math.inf) -> None:
         """Called before each physics step ``step_index`` (0-based) with the UGV
         (:class:`~agc_env.physics.Car`) and the drone's height; every :attr:`every` steps
-        the models decide one interval ahead."""
+        the cars decide one interval ahead, every :attr:`ped_every` the pedestrians."""
         self.low = drone_z < LOW
-        if step_index % self.every:
+        cars = step_index % self.every == 0
+        people = step_index % self.ped_every == 0
+        if not (cars or people):
             if step_index % self._check_every == 0:
                 x, y, _ = car.pose
                 self._check_bodies(x, y, step_index * self.dt)
             return
         self._now = step_index * self.dt
-        self.t0 = self._now
         ugv = ugv_box(car)
         self._unfreeze()
-        self._prev = self._next_as_prev()
-        if self.fleet is not None:
+        if cars and self.fleet is not None:
             stops = self.crowd.stops() if self.crowd is not None else []
-            self.fleet.update(self.T, ugv, stops)
-        if self.crowd is not None:
-            self.crowd.update(self.T, ugv, self.fleet)
-        self._next = self._model_poses()
-        for a in np.nonzero(self._touch > 0)[0].tolist():  # held still while touching
-            for k in range(3):
-                self._next[k][a] = self._prev[k][a]
-        self._sync_bodies(ugv)
+            self._decide(self.fleet, slice(0, self.n_cars), self.T, ugv, stops)
+        if people and self.crowd is not None:
+            self._decide(self.crowd, slice(self.n_cars, None), self.T_people, ugv, self.fleet)
+        self._check_bodies(ugv.x, ugv.y, self._now)
+
+    def _decide(self, model, part: slice, T: float, ugv: Box, other) -> None:
+        """One decision of ``model`` (its agents are ``part`` of the arrays): the next
+        pose of each agent, ``T`` ahead, and the chord to it."""
+        prev, nxt = self._prev, self._next
+        for k in range(3):
+            prev[k][part] = nxt[k][part]
+        for a in self._stopped:  # a body stopped by a contact: start from where it is
+            body = self._bodies[a]
+            if body is not None and part.start <= a < (part.stop or len(self._bodies)):
+                prev[0][a], prev[1][a] = body.position
+                prev[2][a] = body.angle
+        model.update(T, ugv, other)
+        nxt[0][part], nxt[1][part], nxt[2][part] = model.x, model.y, model.yaw
+        held = np.nonzero(self._touch[part] > 0)[0] + part.start  # held still while touching
+        for k in range(3):
+            nxt[k][held] = prev[k][held]
+        self._t0[part] = self._now
+        self._span[part] = T
+        inv = 1.0 / T
+        turn = (nxt[2][part] - prev[2][part] + math.pi) % (2 * math.pi) - math.pi
+        for k, v in enumerate(((nxt[0][part] - prev[0][part]) * inv,
+                               (nxt[1][part] - prev[1][part]) * inv, turn * inv)):  # fmt: skip
+            self._vel[k][part] = v
+        idx = np.nonzero(self._present[part])[0] + part.start
+        self._set_velocities(idx)
 
     def _model_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         parts = [m for m in (self.fleet, self.crowd) if m is not None and m.n]
@@ -205,15 +230,6 @@ class Traffic:
             np.concatenate([m.y for m in parts]),
             np.concatenate([m.yaw for m in parts]),
         )
-
-    def _next_as_prev(self):
-        x, y, yaw = (a.copy() for a in self._next)
-        for a in self._stopped:  # a body stopped by a contact: start from where it is
-            body = self._bodies[a]
-            if body is not None:
-                x[a], y[a] = body.position
-                yaw[a] = body.angle
-        return x, y, yaw
 
     def _unfreeze(self) -> None:
         """Agents stopped by a contact: put their model where the body stands (once),
@@ -237,17 +253,6 @@ class Traffic:
         return self.crowd, a - self.n_cars
 
     # -- bodies -----------------------------------------------------------------------------
-
-    def _sync_bodies(self, ugv: Box) -> None:
-        """At a decision: the chord velocities of every agent for the next interval, the
-        bodies near the UGV, and their velocities."""
-        px, py, pyaw = self._prev
-        nx, ny, nyaw = self._next
-        inv = 1.0 / self.T
-        turn = (nyaw - pyaw + math.pi) % (2 * math.pi) - math.pi
-        self._vel = ((nx - px) * inv, (ny - py) * inv, turn * inv)
-        self._check_bodies(ugv.x, ugv.y, self.t0)
-        self._set_velocities(np.nonzero(self._present)[0])
 
     def _check_bodies(self, x: float, y: float, t: float) -> None:
         """Give a body to every agent that could touch the UGV before the next check
@@ -318,7 +323,7 @@ class Traffic:
     def poses(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every agent's pose at simulation time ``t`` (within the current interval):
         cars first, then pedestrians."""
-        f = min(max((t - self.t0) / self.T, 0.0), 1.0)
+        f = np.minimum(np.maximum((t - self._t0) / self._span, 0.0), 1.0)
         px, py, pyaw = self._prev
         nx, ny, nyaw = self._next
         turn = (nyaw - pyaw + math.pi) % (2 * math.pi) - math.pi
@@ -414,11 +419,18 @@ def _closed_crossings(walk: WalkNetwork, statics: Sequence[Vehicle]) -> list[int
             continue
         xy, s = walk.paths.sample(e, 0.25)
         road = xy[(s >= c.road_in) & (s <= c.road_out)]
+        if not len(road):
+            continue
+        lo, hi = road.min(axis=0), road.max(axis=0)
         for v in statics:
-            box = Vehicle(
-                v.x, v.y, v.yaw, v.length + 1.0, v.width + 1.0, v.height, v.color, v.color_name
-            ).corners()
-            if len(road) and inside_polygon(road, box).any():
+            reach = v.length / 2 + 0.5
+            if not (
+                lo[0] - reach <= v.x <= hi[0] + reach and lo[1] - reach <= v.y <= hi[1] + reach
+            ):
+                continue
+            box = Vehicle(v.x, v.y, v.yaw, v.length + 1.0, v.width + 1.0, v.height,
+                          v.color, v.color_name).corners()  # fmt: skip
+            if inside_polygon(road, box).any():
                 out.append(e)
                 break
     return out

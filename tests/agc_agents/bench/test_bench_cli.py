@@ -237,3 +237,19 @@ def test_serve_is_wired():
         proc.terminate()
         proc.wait(timeout=30)
     assert "http://127.0.0.1:" in line and "/v1" in line
+
+
+def test_ablate_traffic_sweeps_the_density(tmp_path):
+    from agc_agents.bench.batch import ablation_variants
+
+    variants = ablation_variants("traffic")
+    assert [v.value for v in variants] == ["off", "moderate", "heavy"]
+    assert variants[0].env_options == {"traffic.density": "off"}
+    with pytest.raises(ValueError, match="traffic levels"):
+        ablation_variants("traffic", ["rush hour"])
+    out = tmp_path / "abl"
+    args = ["ablate", "traffic", "--values", "off,heavy", "--episodes", "0", "--runs", "1"]
+    args += ["--set", "env.time_budget=4", "--executor", "serial", "--no-progress"]
+    assert main([*args, "--out", str(out)]) == 0
+    records = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert sorted(r["config"]["env"]["traffic"]["density"] for r in records) == ["heavy", "off"]
