@@ -25,7 +25,7 @@ changing lane, passing a lane end, parking). The model, in order:
    new lane with a lateral offset that decays over ``max(10 m, 3 s * v)`` of travel.
 5. Integration (ballistic, no reversing), with every car kept behind its leader's new
    position: the model never overlaps two cars.
-6. Parking turnover: a parked car whose departure time has come pulls out when its lane
+6. Parking turnover (every 2 s): a parked car whose departure time has come pulls out when its lane
    is clear behind and beside it (a lateral move over 9 m of travel); a car whose
    parking time has come takes a free spot ahead on its lane, stops at it and moves
    aside over the last 9 m.
@@ -335,7 +335,9 @@ class Fleet:
             i = self.spots[k].occupant
             if i >= 0 and self.state[i] == PARKED:
                 blocks.append(np.array([[lane * _KEY + a], [lane], [a], [0.0], [i], [0.0]]))
-        if ugv is not None:
+        # the UGV, unless it is so far from every car that none could reach it before
+        # the next decision and still brake comfortably
+        if ugv is not None and np.hypot(self.x - ugv.x, self.y - ugv.y).min() < 80.0:
             hits = self.net.intrusions(
                 ugv.x,
                 ugv.y,
@@ -483,8 +485,8 @@ class Fleet:
         self._integrate(move, a, gap, lv, lo, stop, T)
         self.time += T
         self.updates += 1
-        if self.spots and self.updates % max(1, int(round(1.0 / T))) == 0:
-            self._turnover(E)  # once a second
+        if self.spots and self.updates % max(1, int(round(2.0 / T))) == 0:
+            self._turnover(E)  # every 2 s
         self._poses()
 
     def _accelerations(self, gap, lv, ex, entry):

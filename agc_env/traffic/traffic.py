@@ -157,6 +157,7 @@ class Traffic:
         self.low = False
         self._t0 = np.zeros(n)  # per agent: when its current interval began, and its length
         self._span = np.where(np.arange(n) < self.n_cars, self.T, self.T_people)
+        self._watch = np.ones(n, bool)
         x, y, yaw = self._model_poses()
         self._prev = (x.copy(), y.copy(), yaw.copy())
         self._next = (x, y, yaw)
@@ -220,6 +221,10 @@ class Traffic:
             self._vel[k][part] = v
         idx = np.nonzero(self._present[part])[0] + part.start
         self._set_velocities(idx)
+        # who could come within reach of the UGV before this part decides again
+        d = np.minimum(np.hypot(prev[0][part] - ugv.x, prev[1][part] - ugv.y),
+                       np.hypot(nxt[0][part] - ugv.x, nxt[1][part] - ugv.y))  # fmt: skip
+        self._watch[part] = d < self.near + 20.0 * T + 8.0  # the UGV and half a chord
 
     def _model_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         parts = [m for m in (self.fleet, self.crowd) if m is not None and m.n]
@@ -257,15 +262,18 @@ class Traffic:
     def _check_bodies(self, x: float, y: float, t: float) -> None:
         """Give a body to every agent that could touch the UGV before the next check
         (closing speed 26 m/s), take it from those well beyond."""
-        if len(self._bodies) == 0:
-            return
-        ax, ay, ayaw = self.poses(t)
-        d = np.hypot(ax - x, ay - y)
         present = self._present
-        new = np.nonzero((d < self.near) & ~present)[0]
+        idx = np.nonzero(self._watch | present)[0]
+        if len(idx) == 0:
+            return
+        ax, ay, ayaw = self.poses(t, idx)
+        d = np.hypot(ax - x, ay - y)
+        new = idx[(d < self.near) & ~present[idx]]
         for a in new.tolist():
-            self._add_body(a, ax[a], ay[a], ayaw[a])
-        for a in np.nonzero((d > self.near + 8.0) & present & (self._touch == 0))[0].tolist():
+            k = int(np.searchsorted(idx, a))
+            self._add_body(a, ax[k], ay[k], ayaw[k])
+        far = idx[(d > self.near + 8.0) & present[idx] & (self._touch[idx] == 0)]
+        for a in far.tolist():
             self.world.remove_mover(self._shapes[a])
             self._bodies[a] = self._shapes[a] = None
             present[a] = False
@@ -320,19 +328,22 @@ class Traffic:
 
     # -- what the others see ----------------------------------------------------------------
 
-    def poses(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every agent's pose at simulation time ``t`` (within the current interval):
-        cars first, then pedestrians."""
-        f = np.minimum(np.maximum((t - self._t0) / self._span, 0.0), 1.0)
-        px, py, pyaw = self._prev
-        nx, ny, nyaw = self._next
+    def poses(self, t: float, idx=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The agents' poses at simulation time ``t`` (within their current intervals):
+        all (cars first, then pedestrians), or those of sorted indices ``idx``."""
+        sel = slice(None) if idx is None else idx
+        f = np.minimum(np.maximum((t - self._t0[sel]) / self._span[sel], 0.0), 1.0)
+        px, py, pyaw = (a[sel] for a in self._prev)
+        nx, ny, nyaw = (a[sel] for a in self._next)
         turn = (nyaw - pyaw + math.pi) % (2 * math.pi) - math.pi
         x, y, yaw = px + f * (nx - px), py + f * (ny - py), pyaw + f * turn
         for a in self._stopped:
             body = self._bodies[a]
             if body is not None and self._touch[a] > 0:
-                x[a], y[a] = body.position
-                yaw[a] = body.angle
+                k = a if idx is None else int(np.searchsorted(idx, a))
+                if idx is None or (k < len(idx) and idx[k] == a):
+                    x[k], y[k] = body.position
+                    yaw[k] = body.angle
         return x, y, yaw
 
     def vehicles(self, t: float, keep=None) -> list[Vehicle]:
