@@ -22,22 +22,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from env_speed import steps_per_second  # noqa: E402
+from env_speed import timed as median_time  # noqa: E402
 from perf_doc import machine, write_section  # noqa: E402
-
-ACTIONS = {
-    "uav": np.array([0.3, 0.2, 0.0, 0.1], np.float32),
-    "ugv": np.array([0.5, 0.1, 0.0], np.float32),
-}
-
-
-def steps_per_second(env, n: int) -> float:
-    env.reset(seed=0)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        if not env.agents:
-            env.reset(seed=0)
-        env.step(ACTIONS)
-    return n / (time.perf_counter() - t0)
 
 
 def make_env(cams: float, cars: int | None, pedestrians: int | None, density="moderate"):
@@ -79,16 +66,6 @@ def traffic_flow(env) -> tuple:
             was_crossing = now
     return (sim.traffic.n_cars - len(fleet.spots), crowd.n, float(np.mean(speeds)),
             float(np.mean(standing)), float(np.median(distance)), crossings)  # fmt: skip
-
-
-def median_time(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def main(argv=None) -> int:
@@ -144,8 +121,7 @@ def main(argv=None) -> int:
     # where the cost goes: one decision of each model, the cameras' extra drawing
     env = make_env(1 / 3, 30, 30)
     env.reset(seed=0)
-    for _ in range(600):
-        env.step(ACTIONS)
+    steps_per_second(env, 600)
     sim = env.sim
     traffic = sim.traffic
     from agc_env.traffic.traffic import ugv_box

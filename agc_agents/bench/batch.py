@@ -52,24 +52,26 @@ def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Va
         vals = [float(v) for v in (values or ALTITUDES)]
         return [Variant("altitude", _num(v), env_options={"uav_altitude": v}) for v in vals]
     if axis == "annotation":
-        vals = list(values or ANNOTATION_LEVELS)
-        bad = [v for v in vals if v not in ANNOTATION_LEVELS]
-        if bad:
-            raise ValueError(f"annotation levels are {ANNOTATION_LEVELS}, got {bad}")
+        vals = _levels("annotation", values, ANNOTATION_LEVELS, ANNOTATION_LEVELS)
         return [Variant("annotation", v, team_options={"annotation": v}) for v in vals]
     if axis == "traffic":
         from agc_env.config import TRAFFIC_DENSITIES
 
-        vals = list(values or TRAFFIC_LEVELS)
-        bad = [v for v in vals if v not in TRAFFIC_DENSITIES]
-        if bad:
-            raise ValueError(f"traffic levels are {tuple(TRAFFIC_DENSITIES)}, got {bad}")
+        vals = _levels("traffic", values, TRAFFIC_LEVELS, tuple(TRAFFIC_DENSITIES))
         return [Variant("traffic", v, env_options={"traffic.density": v}) for v in vals]
     if axis == "backbone":
         if not values:
             raise ValueError("the backbone sweep needs model strings (--models a,b,...)")
         return [Variant("backbone", v, model=str(v)) for v in values]
     raise ValueError(f"ablation axis must be one of {ABLATIONS}, got {axis!r}")
+
+
+def _levels(axis: str, values, default: Sequence[str], allowed: Sequence[str]) -> list:
+    vals = list(values or default)
+    bad = [v for v in vals if v not in allowed]
+    if bad:
+        raise ValueError(f"{axis} levels are {tuple(allowed)}, got {bad}")
+    return vals
 
 
 def _num(v: float) -> int | float:
