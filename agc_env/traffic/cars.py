@@ -892,11 +892,8 @@ class Fleet:
         d[:, self.state != DRIVING] = np.inf
         return d, self.v * ~self.frozen
 
-    def vehicles(self) -> list[Vehicle]:
-        """The cars as drawable vehicles at their current model poses."""
-        return [self.vehicle(i) for i in range(self.n)]
-
     def vehicle(self, i: int, x=None, y=None, yaw=None) -> Vehicle:
+        """Car ``i`` as a drawable :class:`Vehicle` (at its model pose unless given)."""
         return Vehicle(
             x=float(self.x[i] if x is None else x),
             y=float(self.y[i] if y is None else y),
