@@ -3,14 +3,17 @@
 Every value has the original protocol's default (DESIGN section 1). ``EnvConfig()`` is the
 default config; ``EnvConfig.from_dict({"uav_camera.rate_hz": 2})`` or
 ``config.replace(**{"termination": "either"})`` change it, with dotted keys for the
-nested camera configs. A bad value raises :class:`ConfigError` naming the field.
+nested camera configs. A bad value raises :class:`ConfigError` naming the field; ``nan``
+and ``inf`` are rejected in every numeric field (:func:`check_finite`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,6 +25,34 @@ class ConfigError(ValueError):
 def _check(cond: bool, name: str, msg: str) -> None:
     if not cond:
         raise ConfigError(f"{name}: {msg}")
+
+
+def check_finite(obj: Any) -> None:
+    """Reject ``nan`` and ``inf`` in every numeric field of dataclass ``obj``.
+
+    Walks nested dataclasses, tuples and lists, so a config section added later is
+    covered without code of its own; the error names the dotted field
+    (``uav_camera.rate_hz``). Run first in ``__post_init__``: a NaN passes no range check
+    in a readable way, and an infinite budget, speed or reward passes most of them.
+    """
+    for name, value in _numbers(obj, ""):
+        if not math.isfinite(value):
+            raise ConfigError(f"{name}: must be a finite number, got {value!r}")
+
+
+def _numbers(value: Any, name: str):
+    """(dotted name, value) of every real number in ``value``, recursively."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        for f in dataclasses.fields(value):
+            yield from _numbers(getattr(value, f.name), f"{name}.{f.name}" if name else f.name)
+    elif isinstance(value, Mapping):
+        for key, item in value.items():
+            yield from _numbers(item, f"{name}.{key}" if name else str(key))
+    elif isinstance(value, (tuple, list)):
+        for i, item in enumerate(value):
+            yield from _numbers(item, f"{name}[{i}]")
+    elif isinstance(value, numbers.Real) and not isinstance(value, bool):
+        yield name, float(value)
 
 
 @dataclass(frozen=True)
@@ -41,6 +72,7 @@ class DownwardCameraConfig:
     noise_std: float = 0.0
 
     def __post_init__(self):
+        check_finite(self)
         _check(16 <= self.width <= 8192, "width", f"must be in [16, 8192], got {self.width}")
         _check(16 <= self.height <= 8192, "height", f"must be in [16, 8192], got {self.height}")
         _check(
@@ -64,6 +96,7 @@ class ForwardCameraConfig:
     mount_up: float = 1.3
 
     def __post_init__(self):
+        check_finite(self)
         _check(16 <= self.width <= 8192, "width", f"must be in [16, 8192], got {self.width}")
         _check(16 <= self.height <= 8192, "height", f"must be in [16, 8192], got {self.height}")
         _check(
@@ -115,6 +148,7 @@ class EnvConfig:
     ugv_camera: ForwardCameraConfig = field(default_factory=ForwardCameraConfig)
 
     def __post_init__(self):
+        check_finite(self)  # every numeric field, nested sections included
         _check(0.001 <= self.dt <= 0.5, "dt", f"must be in [0.001, 0.5] s, got {self.dt}")
         _check(
             self.time_budget is None or self.time_budget > 0,
