@@ -115,7 +115,7 @@ class FrameAdapter:
     In ``pose_frame="world"`` everything passes through. In ``"carla_air"`` the UGV reports
     in CARLA's frame and the UAV in NED relative to its spawn; :meth:`calibrate` recovers
     the NED frame's CARLA origin from one simultaneous pose pair (the UAV's NED position
-    at reset and its CARLA spawn from ``info["episode"]["uav_start_carla"]``), the way
+    at reset and its CARLA spawn from ``info["scenario"]["uav_start_carla"]``), the way
     CARLA-Air's scripts do.
     """
 
@@ -130,7 +130,7 @@ class FrameAdapter:
             return cls("world")
         if frame != "carla_air":
             raise ValueError(f"unknown pose_frame {frame!r}")
-        start_carla = np.asarray(info["episode"]["uav_start_carla"], dtype=float)[:3]
+        start_carla = np.asarray(info["scenario"]["uav_start_carla"], dtype=float)[:3]
         origin = frames.calibrate_ned_origin(np.asarray(uav_pose_reported)[:3], start_carla)
         return cls("carla_air", tuple(float(a) for a in origin))
 

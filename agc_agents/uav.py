@@ -285,7 +285,7 @@ class ThreeDSPF:
         self.decisions += 1
         size = (int(frame.image.shape[1]), int(frame.image.shape[0]))
         instruction = self._info.get("instruction") if self.instruction_in_prompt else None
-        target = self._info.get("episode", {}).get("target")
+        target = self._info.get("scenario", {}).get("target")
         build = prompts.locate if self.uses_height else prompts.locate_planar
         prompt = build(instruction, size, target=target)
         self.vlm.submit(t, self.task, prompt, [frame.image], context=frame)

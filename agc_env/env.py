@@ -21,6 +21,14 @@ that collides with them, the drone is kinematic with acceleration limits.
 - ``ugv``: ``Box([-1, -1, 0], [1, 1, 1])``: throttle (negative = reverse), steer
   (positive = right, as in CARLA), brake.
 
+``step`` takes a dict ``{agent: action}``. An action must have its space's shape
+(a list, tuple or array of 4 or 3 numbers); anything else (a (2, 2) array, a string, a
+scalar, an unknown agent such as ``"UAV"``, ``step(None)``) raises a ``TypeError`` or
+``ValueError`` that says what was expected. Values outside the bounds are clipped and
+NaN entries count as 0 (no command). An agent left out of the dict (or given
+``None``) gets its idle command: the UAV a zero velocity command (it brakes to a hover
+within its acceleration limit), the UGV no throttle and full brake.
+
 ## Observation Space
 
 A ``Dict`` per agent:
@@ -35,41 +43,79 @@ A ``Dict`` per agent:
 - ``goal``: ``float32 (3,)`` the episode's goal coordinate (world, or CARLA in
   ``carla_air`` mode); absent when ``observe_goal=False``.
 
+The spaces are built once per env: ``observation_spaces`` / ``action_spaces`` (dicts by
+agent), and ``observation_space(agent)`` / ``action_space(agent)`` return those objects
+(an unknown agent name is a ``KeyError``).
+
 ## Rewards
 
 Per agent and step: ``reward_progress`` per metre of distance to the goal gained,
 ``reward_arrival`` once on first arrival, ``reward_collision`` per new collision.
 
+## Starting State
+
+The scenario's poses, at rest: the UGV on a driving lane (along or against it), the UAV
+hovering ``uav_altitude`` (60 m) above the UGV's start with yaw 0 (east). Which
+scenario runs is set by ``suite`` / ``episodes`` (see :mod:`agc_env.episodes`); the
+reset seed fixes everything random (the draw from ``episodes``, sensor noise).
+
 ## Episode End
 
 Terminated when both agents have arrived at least once (``termination="both"``, the
-original) or either has (``"either"``); truncated at the time budget. An agent that has
-arrived keeps acting. Finished agents leave ``env.agents``.
+original) or either has (``"either"``); truncated at the time budget (``time_budget``
+seconds, or ``max_cycles`` steps). An agent that has arrived keeps acting. Finished
+agents leave ``env.agents``; ``step`` on a finished episode, or before the first
+``reset``, raises a ``RuntimeError`` that says so.
 
 ## Infos
 
 Every step, per agent: ``time``, ``distance``, ``arrived``, ``success``,
 ``arrival_time``, ``collisions``, ``collisions_by_kind``, ``path_length``, ``speed``.
-At reset also: ``instruction``, ``episode`` (the scenario's facts), ``camera`` (this
-agent's camera size and FOV) and ``pose_frame``.
+At reset also: ``instruction``, ``scenario`` (the scenario's facts: id, suite, town,
+target, goal, starts, time budget, success radius), ``camera`` (this agent's camera
+size and FOV), ``pose_frame`` and ``action_scale``.
+
+## Rendering
+
+``render_mode="rgb_array"``: ``render()`` returns the frame (the town overview beside
+both camera views, width and height even so any video encoder takes it).
+``render_mode="human"``: every ``reset`` and ``step`` shows the frame in a matplotlib
+window paced to ``metadata["render_fps"]`` (needs matplotlib); ``render()`` returns
+None. ``render(mode=...)`` (RLlib's form) renders in that mode for one call.
 
 ## Arguments
 
-``parallel_env(suite="town10hd", episode=0, seed=None, scenario=None,
-render_mode=None, config=None, **config_overrides)``: any :class:`EnvConfig` field
-can be passed as a keyword (dotted names as a dict:
-``config_overrides={"uav_camera.rate_hz": 2}``).
+``parallel_env(suite="town10hd", episodes=0, seed=None, scenario=None,
+render_mode=None, config=None, config_overrides=None, max_cycles=None,
+**config_kwargs)``:
+
+- ``suite``: a suite name or a list of names; ``episodes``: an index, a list of indices
+  drawn from at each reset, or None for the whole pool (:mod:`agc_env.episodes`).
+- ``seed``: the seed of a ``reset()`` called without one.
+- ``scenario``: run this :class:`Scenario` (or its dict) instead of a suite's.
+- ``config`` / ``config_overrides`` / keywords: any :class:`EnvConfig` field (dotted
+  names in a dict: ``config_overrides={"uav_camera.rate_hz": 2}``).
+- ``max_cycles``: PettingZoo's name for the episode length in steps: sets
+  ``time_budget = max_cycles * dt``.
 
 ## Version History
 
-- v0: initial release.
+- v0 (agc-vln 0.2): ``episodes`` replaces ``episode`` (the old name works, with a
+  DeprecationWarning, until 0.3); the reset info key ``episode`` is now ``scenario``
+  (Gymnasium's ``RecordEpisodeStatistics`` owns ``info["episode"]``); ``"human"``
+  render mode, ``render(mode=...)``, ``max_cycles``; clear errors for malformed actions;
+  the spaces are built once per env (``observation_spaces`` / ``action_spaces``) instead
+  of being cached on the method, which kept every env alive.
+- v0 (agc-vln 0.1): initial release.
 """
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping, Sequence
 from typing import Any
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
@@ -77,12 +123,20 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
 from agc_env import frames
+from agc_env.actions import box_action
 from agc_env.config import EnvConfig, apply_changes
-from agc_env.scenario import Scenario, get_scenario
+from agc_env.episodes import Episodes, EpisodeSelection, resolve_episodes, scenario_option
+from agc_env.scenario import Scenario
+from agc_env.seeding import stream
 from agc_env.simulation import Simulation
 
 AGENTS = ("uav", "ugv")
 POSE_DIM = 8
+
+Observation = dict[str, np.ndarray]
+"""One agent's observation: the keys of its ``Dict`` space."""
+Info = dict[str, Any]
+"""One agent's info dict."""
 
 
 def _clip(v: float, lo: float, hi: float) -> float:
@@ -92,68 +146,99 @@ def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
-def _four(action, n: int) -> list[float]:
-    """The ``n`` numbers of an action (array, list or tuple); a clear error otherwise."""
-    values = action.ravel().tolist() if isinstance(action, np.ndarray) else list(action)
-    if len(values) != n:
-        raise ValueError(f"expected an action of {n} numbers, got {len(values)}")
-    return values
-
-
 class AirGroundEnv(ParallelEnv, EzPickle):
     """The air-ground VLN environment; see the module docstring for the spaces."""
 
     metadata = {
         "name": "agc_vln_v0",
-        "render_modes": ["rgb_array"],
+        "render_modes": ["human", "rgb_array"],
         "render_fps": 20,
         "is_parallelizable": True,
     }
 
     def __init__(
         self,
-        suite: str = "town10hd",
-        episode: int = 0,
+        suite: str | Sequence[str] = "town10hd",
+        episodes: Episodes = 0,
         seed: int | None = None,
         scenario: Scenario | dict | None = None,
         render_mode: str | None = None,
         config: EnvConfig | dict | None = None,
         config_overrides: dict[str, Any] | None = None,
+        max_cycles: int | None = None,
+        episode: int | None = None,
         **config_kwargs: Any,
     ):
+        episodes = resolve_episodes(episodes, episode, type(self).__name__)
         EzPickle.__init__(
             self,
             suite=suite,
-            episode=episode,
+            episodes=episodes,
             seed=seed,
             scenario=scenario,
             render_mode=render_mode,
             config=config,
             config_overrides=config_overrides,
+            max_cycles=max_cycles,
             **config_kwargs,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None,"
+                f" got {render_mode!r}"
+            )
         base = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config or {})
         self.config = apply_changes(base, {**(config_overrides or {}), **config_kwargs})
+        if max_cycles is not None:
+            self.config = self._with_max_cycles(self.config, max_cycles)
+        self.max_cycles = max_cycles
+        self.suite = suite
         if isinstance(scenario, dict):
             scenario = Scenario.from_dict(scenario)
-        self.suite = suite
-        self.episode = int(episode)
-        self.scenario = scenario if scenario is not None else get_scenario(suite, self.episode)
+        # A given scenario runs at every reset: no suite is loaded unless an
+        # ``options={"episode": i}`` asks for one.
+        self._selection = None if scenario is not None else EpisodeSelection(suite, episodes)
+        self._episodes = episodes
+        if scenario is None:
+            self.episode: int | None = self._selection.indices[0]
+            scenario = self._selection.pool[self.episode]
+        else:
+            self.episode = None
+        self.scenario: Scenario = scenario
         self.render_mode = render_mode
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
+        self.observation_spaces: dict[str, spaces.Dict] = {
+            a: self._make_observation_space(a) for a in AGENTS
+        }
+        self.action_spaces: dict[str, spaces.Box] = {a: self._make_action_space(a) for a in AGENTS}
         self._default_seed = seed
+        self._draw_rng: np.random.Generator | None = None
         self.sim = Simulation(self.scenario, self.config)
+        self._needs_reset = True
         self._prev_distance: dict[str, float] = {}
         self._prev_collisions: dict[str, int] = {}
         self._rewarded_arrival: set[str] = set()
+        self._viewer = None
+        if render_mode == "human":
+            from agc_env.viewer import require_matplotlib
+
+            require_matplotlib()  # fail here, not at the first frame
+
+    @staticmethod
+    def _with_max_cycles(config: EnvConfig, max_cycles: int) -> EnvConfig:
+        if isinstance(max_cycles, bool) or not float(max_cycles).is_integer() or max_cycles < 1:
+            raise ValueError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
+        if config.time_budget is not None:
+            raise ValueError(
+                "give max_cycles (steps) or time_budget (seconds), not both:"
+                f" max_cycles={max_cycles}, time_budget={config.time_budget}"
+            )
+        return config.replace(time_budget=int(max_cycles) * config.dt)
 
     # -- spaces ---------------------------------------------------------------------------
 
-    @functools.cache  # noqa: B019 - PettingZoo wants the same object each call
-    def observation_space(self, agent: str) -> spaces.Dict:
+    def _make_observation_space(self, agent: str) -> spaces.Dict:
         cam = self.config.uav_camera if agent == "uav" else self.config.ugv_camera
         inf = np.float32(np.inf)
         d = {
@@ -166,13 +251,28 @@ class AirGroundEnv(ParallelEnv, EzPickle):
             d["goal"] = spaces.Box(-inf, inf, (3,), np.float32)
         return spaces.Dict(d)
 
-    @functools.cache  # noqa: B019
-    def action_space(self, agent: str) -> spaces.Box:
+    @staticmethod
+    def _make_action_space(agent: str) -> spaces.Box:
         if agent == "uav":
             return spaces.Box(-1.0, 1.0, (4,), np.float32)
         return spaces.Box(
             np.array([-1.0, -1.0, 0.0], np.float32), np.array([1.0, 1.0, 1.0], np.float32)
         )
+
+    def _known(self, agent: str) -> str:
+        if agent not in self.observation_spaces:
+            raise KeyError(
+                f"unknown agent {agent!r}: the agents are {', '.join(map(repr, AGENTS))}"
+            )
+        return agent
+
+    def observation_space(self, agent: str) -> spaces.Dict:
+        """The observation space of ``agent`` (the same object at every call)."""
+        return self.observation_spaces[self._known(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """The action space of ``agent`` (the same object at every call)."""
+        return self.action_spaces[self._known(agent)]
 
     @functools.cached_property
     def state_space(self) -> spaces.Box:
@@ -206,7 +306,8 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         return frames.world_to_carla(goal) if self.config.pose_frame == "carla_air" else goal
 
     def _uav_command(self, action) -> tuple[float, float, float, float]:
-        ax, ay, az, aw = (_clip(a, -1.0, 1.0) for a in _four(action, 4))
+        a = box_action(action, self.action_spaces["uav"], "action for 'uav'")
+        ax, ay, az, aw = (_clip(v, -1.0, 1.0) for v in a.tolist())
         cfg = self.config
         vx, vy, vz = ax * cfg.uav_max_speed, ay * cfg.uav_max_speed, az * cfg.uav_max_vz
         wz = aw * cfg.uav_max_yaw_rate
@@ -215,25 +316,45 @@ class AirGroundEnv(ParallelEnv, EzPickle):
             wz = -wz
         return float(vx), float(vy), float(vz), wz
 
+    def _ugv_pedals(self, action) -> tuple[float, float, float]:
+        t, st, b = box_action(action, self.action_spaces["ugv"], "action for 'ugv'").tolist()
+        return _clip(t, -1.0, 1.0), _clip(st, -1.0, 1.0), _clip(b, 0.0, 1.0)
+
     # -- API ------------------------------------------------------------------------------
 
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def _next_scenario(self, seed: int | None, options: dict) -> Scenario:
+        """The scenario this reset runs: the options', else a draw from ``episodes``."""
+        scenario = scenario_option(options)
+        if scenario is not None:
+            self.episode = None
+            return scenario
+        if "episode" in options:
+            if self._selection is None:
+                self._selection = EpisodeSelection(self.suite, self._episodes)
+            scenario = self._selection.scenario(options["episode"])
+            self.episode = int(options["episode"])
+            return scenario
+        if self._selection is None or self._selection.fixed:
+            return self.scenario
+        if seed is not None or self._draw_rng is None:
+            self._draw_rng = stream(seed, "episode_draw")
+        self.episode = self._selection.draw(self._draw_rng)
+        return self._selection.pool[self.episode]
+
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, Observation], dict[str, Info]]:
         if seed is None:
             seed = self._default_seed
-        options = options or {}
-        if "scenario" in options or "episode" in options:
-            scenario = options.get("scenario")
-            if isinstance(scenario, dict):
-                scenario = Scenario.from_dict(scenario)
-            if scenario is None:
-                self.episode = int(options["episode"])
-                scenario = get_scenario(self.suite, self.episode)
+        scenario = self._next_scenario(seed, options or {})
+        if scenario is not self.scenario:
             self.scenario = scenario
             self.sim = Simulation(self.scenario, self.config)
         self.sim.reset(seed)
         for agent in AGENTS:
             self.action_space(agent).seed(None if seed is None else seed + AGENTS.index(agent))
         self.agents = list(self.possible_agents)
+        self._needs_reset = False
         self._prev_distance = {a: self.sim.distance(a) for a in AGENTS}
         self._prev_collisions = {a: 0 for a in AGENTS}
         self._rewarded_arrival = set()
@@ -254,24 +375,47 @@ class AirGroundEnv(ParallelEnv, EzPickle):
             cam = self.config.uav_camera if agent == "uav" else self.config.ugv_camera
             infos[agent].update(
                 instruction=self.sim.scenario.instruction,
-                episode=facts,
+                scenario=facts,
                 camera={"width": cam.width, "height": cam.height, "fov_deg": cam.fov_deg},
                 pose_frame=self.config.pose_frame,
                 action_scale=scales[agent],
             )
+        if self.render_mode == "human":
+            self.render()
         return observations, infos
 
-    def step(self, actions: dict[str, Any]):
+    def _commands(self, actions: Any) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The UAV's velocity command and the UGV's pedals from ``actions`` (checked)."""
+        if not isinstance(actions, Mapping):
+            raise TypeError(
+                "step() takes a dict of actions by agent, {'uav': ..., 'ugv': ...};"
+                f" got {type(actions).__name__}"
+            )
+        unknown = [k for k in actions if k not in AGENTS]
+        if unknown:
+            raise ValueError(
+                f"unknown agent(s) {', '.join(map(repr, unknown))} in actions:"
+                f" the agents are {', '.join(map(repr, AGENTS))}"
+            )
+        uav, ugv = actions.get("uav"), actions.get("ugv")
+        uav_cmd = self._uav_command(uav) if uav is not None else (0.0, 0.0, 0.0, 0.0)
+        ugv_ctl = self._ugv_pedals(ugv) if ugv is not None else (0.0, 0.0, 1.0)
+        return uav_cmd, ugv_ctl
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, Observation],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, Info],
+    ]:
+        if self._needs_reset:
+            raise RuntimeError("step() called before reset(): call reset() first")
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        uav = actions.get("uav")
-        ugv = actions.get("ugv")
-        uav_cmd = self._uav_command(uav) if uav is not None else (0.0, 0.0, 0.0, 0.0)
-        if ugv is not None:
-            t, st, b = _four(ugv, 3)
-            ugv_ctl = (_clip(t, -1.0, 1.0), _clip(st, -1.0, 1.0), _clip(b, 0.0, 1.0))
-        else:
-            ugv_ctl = (0.0, 0.0, 1.0)
+        uav_cmd, ugv_ctl = self._commands(actions)
         self.sim.step(uav_cmd, ugv_ctl)
 
         cfg = self.config
@@ -300,9 +444,11 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         observations = self._observations(self.agents)
         infos = {a: self._info(a, collisions[a]) for a in self.agents}
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        if self.render_mode == "human":
+            self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _observations(self, agents: list[str]) -> dict[str, dict[str, np.ndarray]]:
+    def _observations(self, agents: list[str]) -> dict[str, Observation]:
         """:meth:`_observe` of several agents, each pose and the goal computed once."""
         poses = {a: self._reported_pose(a).astype(np.float32) for a in AGENTS}
         goal = self._reported_goal().astype(np.float32) if self.config.observe_goal else None
@@ -320,10 +466,10 @@ class AirGroundEnv(ParallelEnv, EzPickle):
             out[agent] = obs
         return out
 
-    def _observe(self, agent: str) -> dict[str, np.ndarray]:
+    def _observe(self, agent: str) -> Observation:
         return self._observations([agent])[agent]
 
-    def _info(self, agent: str, collisions: tuple[int, dict] | None = None) -> dict[str, Any]:
+    def _info(self, agent: str, collisions: tuple[int, dict] | None = None) -> Info:
         n, by_kind = collisions if collisions is not None else self.sim.collisions(agent)
         return {
             "time": self.sim.time,
@@ -337,9 +483,35 @@ class AirGroundEnv(ParallelEnv, EzPickle):
             "speed": self.sim.speed(agent),
         }
 
-    def render(self) -> np.ndarray | None:
-        if self.render_mode is None:
+    # -- rendering ------------------------------------------------------------------------
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """The frame in ``render_mode`` (or ``mode``, for this call only).
+
+        ``"rgb_array"`` returns ``(H, W, 3)`` uint8 with even H and W; ``"human"`` shows
+        it in a window and returns None. Without any mode: a warning and None.
+        """
+        mode = self.render_mode if mode is None else mode
+        if mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode. You can"
+                f' specify the render_mode at initialization, e.g. parallel_env(render_mode="'
+                f'rgb_array"), or call render(mode=...); modes: {self.metadata["render_modes"]}'
+            )
             return None
+        if mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render mode must be one of {self.metadata['render_modes']}")
+        frame = self._frame()
+        if mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            from agc_env.viewer import HumanViewer
+
+            self._viewer = HumanViewer(self.metadata["name"], self.metadata["render_fps"])
+        self._viewer.show(frame)
+        return None
+
+    def _frame(self) -> np.ndarray:
         from agc_env.sensors import compose_frame, render_overview
 
         sim = self.sim
@@ -355,19 +527,30 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         return compose_frame(overview, sim.render_camera("uav"), sim.render_camera("ugv"))
 
     def close(self) -> None:
-        pass
+        """Close the human-mode window, if one is open. The env can be reset again."""
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
 
 
 def parallel_env(
-    suite: str = "town10hd", episode: int = 0, seed: int | None = None, **kwargs: Any
+    suite: str | Sequence[str] = "town10hd",
+    episodes: Episodes = 0,
+    seed: int | None = None,
+    **kwargs: Any,
 ) -> AirGroundEnv:
-    """The ParallelEnv for ``episode`` of ``suite`` (see :class:`AirGroundEnv`)."""
-    return AirGroundEnv(suite=suite, episode=episode, seed=seed, **kwargs)
+    """The ParallelEnv for ``episodes`` of ``suite`` (see :class:`AirGroundEnv`)."""
+    return AirGroundEnv(suite, episodes, seed, **kwargs)
 
 
-def env(suite: str = "town10hd", episode: int = 0, seed: int | None = None, **kwargs: Any):
+def env(
+    suite: str | Sequence[str] = "town10hd",
+    episodes: Episodes = 0,
+    seed: int | None = None,
+    **kwargs: Any,
+):
     """The same environment through PettingZoo's AEC API."""
-    return parallel_to_aec(parallel_env(suite=suite, episode=episode, seed=seed, **kwargs))
+    return parallel_to_aec(AirGroundEnv(suite, episodes, seed, **kwargs))
 
 
 raw_env = AirGroundEnv

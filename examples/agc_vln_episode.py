@@ -80,7 +80,7 @@ def main() -> None:
 
     env = agc_env.parallel_env(
         suite="town10hd",
-        episode=args.episode,
+        episodes=args.episode,
         seed=args.seed,
         render_mode=None if args.no_video else "rgb_array",
     )

@@ -35,7 +35,7 @@ class TowardsGoal:
 
 
 def main() -> None:
-    env = agc_env.parallel_env(suite="town10hd", episode=3, seed=0)
+    env = agc_env.parallel_env(suite="town10hd", episodes=3, seed=0)
     team = Team({"uav": ThreeDSPF(OfflineVLM()), "ugv": TowardsGoal()}, name="3dspf+greedy")
     observations, infos = env.reset(seed=0)
     team.reset(infos)

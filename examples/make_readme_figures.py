@@ -35,7 +35,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
 
-    env = agc_env.parallel_env(episode=args.episode, render_mode="rgb_array")
+    env = agc_env.parallel_env(episodes=args.episode, render_mode="rgb_array")
     env.reset(seed=0)
     # A few seconds in, so the car has moved off its start and trajectories show.
     for _ in range(60):

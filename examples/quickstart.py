@@ -16,7 +16,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="sim time to run")
     args = parser.parse_args()
 
-    env = agc_env.parallel_env(suite="town10hd", episode=args.episode, seed=0)
+    env = agc_env.parallel_env(suite="town10hd", episodes=args.episode, seed=0)
     observations, infos = env.reset(seed=0)
     print("instruction:", infos["ugv"]["instruction"])
     print("observation keys:", sorted(observations["uav"]))

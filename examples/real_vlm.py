@@ -49,7 +49,7 @@ def main() -> int:
     )
     options = {"latency.mode": args.latency, "instruction_in_prompt": args.instruction}
     team = make_team(args.team, vlm=client, **options)
-    env = agc_env.parallel_env(suite="town10hd", episode=args.episode, seed=0)
+    env = agc_env.parallel_env(suite="town10hd", episodes=args.episode, seed=0)
     observations, infos = env.reset(seed=0)
     team.reset(infos)
     while env.agents:

@@ -77,7 +77,7 @@ def make_env(env_config: dict[str, Any]):
 
     env = agc_env.parallel_env(
         suite=env_config.get("suite", "town10hd"),
-        episode=int(env_config.get("episode", 0)),
+        episodes=int(env_config.get("episode", 0)),
         config_overrides={
             "uav_camera.enabled": False,
             "ugv_camera.enabled": False,

@@ -191,7 +191,7 @@ def drive(make_tracker: Callable[[], Any], suite: str, episode: int, time_limit:
     """One episode: the tracker drives the road plan; the drone hovers."""
     env = agc_env.parallel_env(
         suite=suite,
-        episode=episode,
+        episodes=episode,
         config_overrides={
             "uav_camera.enabled": False,
             "ugv_camera.enabled": False,

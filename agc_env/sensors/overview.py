@@ -37,8 +37,9 @@ class _Map:
         h, w = raster.shape
         ext_w, ext_h = w * raster.res, h * raster.res
         self.scale = size / max(ext_w, ext_h)  # px per metre
-        self.width = max(1, int(round(ext_w * self.scale)))
-        self.height = max(1, int(round(ext_h * self.scale)))
+        # Even sizes: video encoders (yuv420) refuse odd frames.
+        self.width = max(2, 2 * int(round(ext_w * self.scale / 2)))
+        self.height = max(2, 2 * int(round(ext_h * self.scale / 2)))
         self.origin = raster.origin
 
     def uv(self, xy) -> np.ndarray:
@@ -198,7 +199,7 @@ def compose_frame(
     h0 = overview.shape[0]
     a1 = uav_image.shape[0] / uav_image.shape[1] if uav_image is not None else 0.75
     a2 = ugv_image.shape[0] / ugv_image.shape[1] if ugv_image is not None else 9 / 16
-    w = max(1, int(round(h0 / (a1 + a2))))
+    w = max(2, 2 * int(round(h0 / (a1 + a2) / 2)))  # even, as the overview's sides
     h1 = max(1, int(round(w * a1)))
     h2 = max(1, h0 - h1)
 

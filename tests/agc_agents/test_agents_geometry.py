@@ -73,7 +73,7 @@ def test_carla_air_adapter_recovers_world_poses():
     spawn = np.array([-20.0, 35.0, 60.0])
     info = {
         "pose_frame": "carla_air",
-        "episode": {"uav_start_carla": [*frames.world_to_carla(spawn), 0.0]},
+        "scenario": {"uav_start_carla": [*frames.world_to_carla(spawn), 0.0]},
     }
     uav_world = np.array([-20.0, 35.0, 60.0, 0.3, 1.0, -2.0, 0.5, 0.1])
 

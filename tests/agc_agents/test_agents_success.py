@@ -12,7 +12,7 @@ EPISODES = range(5)
 def test_agc_vln_reaches_most_targets():
     successes = 0
     for episode in EPISODES:
-        env = agc_env.parallel_env(suite="town10hd", episode=episode, seed=0)
+        env = agc_env.parallel_env(suite="town10hd", episodes=episode, seed=0)
         team = make_team("agc-vln")
         observations, infos = env.reset(seed=0)
         team.reset(infos)

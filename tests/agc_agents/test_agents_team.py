@@ -14,7 +14,7 @@ from agc_env.config import ConfigError
 
 def run(team, episode=0, until=None, **env_options):
     """Step ``team`` through an episode (or until sim time ``until``); the env and infos."""
-    env = agc_env.parallel_env(suite="town10hd", episode=episode, seed=0, **env_options)
+    env = agc_env.parallel_env(suite="town10hd", episodes=episode, seed=0, **env_options)
     observations, infos = env.reset(seed=0)
     team.reset(infos)
     while env.agents and (until is None or infos["uav"]["time"] < until):

@@ -26,7 +26,7 @@ def test_altitude_rule(z, cmd, expected):
 
 
 def run(team_name, episode, until, **options):
-    env = agc_env.parallel_env(suite="town10hd", episode=episode, seed=0)
+    env = agc_env.parallel_env(suite="town10hd", episodes=episode, seed=0)
     team = make_team(team_name, **options)
     observations, infos = env.reset(seed=0)
     team.reset(infos)
@@ -87,7 +87,7 @@ def test_first_person_driver_drives():
 
 def test_uav_reads_the_env_action_scale_from_the_reset_info():
     # A faster drone in the env must not make 3D-SPF fly faster than its own v_max.
-    env = agc_env.parallel_env(episode=0, uav_max_speed=10.0, uav_max_vz=10.0)
+    env = agc_env.parallel_env(episodes=0, uav_max_speed=10.0, uav_max_vz=10.0)
     team = make_team("uav-3dspf", vlm=OfflineVLM())
     observations, infos = env.reset(seed=0)
     assert infos["uav"]["action_scale"][:3] == [10.0, 10.0, 10.0]

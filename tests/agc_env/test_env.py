@@ -74,14 +74,14 @@ def test_spaces_are_cached_objects():
 
 
 def test_reset_infos_carry_the_episode_and_instruction():
-    e = make(episode=4)
+    e = make(episodes=4)
     _, infos = e.reset(seed=0)
     for a in ("uav", "ugv"):
         assert infos[a]["instruction"]
-        assert infos[a]["episode"]["id"] == "town10hd_005"
+        assert infos[a]["scenario"]["id"] == "town10hd_005"
         assert infos[a]["camera"]["fov_deg"] == (108.0 if a == "uav" else 110.0)
     # The UAV starts 60 m above the UGV.
-    facts = infos["uav"]["episode"]
+    facts = infos["uav"]["scenario"]
     assert facts["uav_start"][2] == 60.0
     assert facts["uav_start"][:2] == facts["ugv_start"][:2]
 
@@ -122,7 +122,7 @@ def test_carla_air_pose_frame_reports_ugv_in_carla_and_uav_in_ned():
     np.testing.assert_allclose(oc["uav"]["goal"], frames.world_to_carla(ow["uav"]["goal"]))
     # Calibration from one pose pair maps NED back to CARLA.
     origin = frames.calibrate_ned_origin(
-        oc["uav"]["pose"][:3], infos["uav"]["episode"]["uav_start_carla"]
+        oc["uav"]["pose"][:3], infos["uav"]["scenario"]["uav_start_carla"]
     )
     # Fly north in NED (= CARLA +x = world +x) and check both envs agree.
     for _ in range(40):
@@ -154,7 +154,7 @@ def test_unknown_suite_or_episode_is_a_clear_error():
     with pytest.raises(agc_env.SuiteError, match="unknown suite"):
         agc_env.parallel_env(suite="nowhere")
     with pytest.raises(agc_env.SuiteError, match="out of range"):
-        agc_env.parallel_env(episode=50)
+        agc_env.parallel_env(episodes=50)
 
 
 def test_pickle_round_trip_gives_the_same_episode():
@@ -212,5 +212,5 @@ def test_different_suite_episodes_via_reset_options():
     e = make()
     _, i0 = e.reset(seed=0)
     _, i1 = e.reset(seed=0, options={"episode": 7})
-    assert i0["ugv"]["episode"]["id"] != i1["ugv"]["episode"]["id"]
-    assert i1["ugv"]["episode"]["id"] == "town10hd_008"
+    assert i0["ugv"]["scenario"]["id"] != i1["ugv"]["scenario"]["id"]
+    assert i1["ugv"]["scenario"]["id"] == "town10hd_008"
