@@ -214,10 +214,10 @@ def test_determinism_by_seed(make):
 
 def test_seeded_reset_draws_scenarios_from_the_suite():
     env = ugv(episodes=None, obs_mode="vector")
-    ids = {env.reset(seed=s)[1]["episode"]["id"] for s in range(12)}
+    ids = {env.reset(seed=s)[1]["scenario"]["id"] for s in range(12)}
     assert len(ids) > 3  # drawn from the 50 episodes, not stuck on one
     _, info = env.reset(seed=0, options={"episode": 5})
-    assert info["episode"]["id"] == env.scenarios[5].id
+    assert info["scenario"]["id"] == env.scenarios[5].id
 
 
 @pytest.mark.parametrize("make", [ugv, uav], ids=["ugv", "uav"])
