@@ -192,6 +192,8 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         if max_cycles is not None:
             self.config = self._with_max_cycles(self.config, max_cycles)
         self.max_cycles = max_cycles
+        # One frame per physics step: "human" mode then plays in real time.
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.dt}
         self.suite = suite
         if isinstance(scenario, dict):
             scenario = Scenario.from_dict(scenario)
@@ -219,7 +221,7 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         self._prev_distance: dict[str, float] = {}
         self._prev_collisions: dict[str, int] = {}
         self._rewarded_arrival: set[str] = set()
-        self._viewer = None
+        self.viewer = None
         if render_mode == "human":
             from agc_env.viewer import require_matplotlib
 
@@ -504,11 +506,11 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         frame = self._frame()
         if mode == "rgb_array":
             return frame
-        if self._viewer is None:
+        if self.viewer is None:
             from agc_env.viewer import HumanViewer
 
-            self._viewer = HumanViewer(self.metadata["name"], self.metadata["render_fps"])
-        self._viewer.show(frame)
+            self.viewer = HumanViewer(self.metadata["name"], self.metadata["render_fps"])
+        self.viewer.show(frame)
         return None
 
     def _frame(self) -> np.ndarray:
@@ -528,9 +530,9 @@ class AirGroundEnv(ParallelEnv, EzPickle):
 
     def close(self) -> None:
         """Close the human-mode window, if one is open. The env can be reset again."""
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        if self.viewer is not None:
+            self.viewer.close()
+            self.viewer = None
 
 
 def parallel_env(

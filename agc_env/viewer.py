@@ -26,7 +26,9 @@ def require_matplotlib() -> None:
         ) from None
 
 
-def _interactive(backend: str) -> bool:
+def can_show_windows(backend: str) -> bool:
+    """Whether matplotlib backend ``backend`` opens windows (False for Agg and the other
+    file backends)."""
     name = backend.lower()
     if name.startswith("module://"):
         return True  # a third-party backend: assume it can show figures
@@ -79,7 +81,7 @@ class HumanViewer:
         import matplotlib
         import matplotlib.pyplot as plt
 
-        self.interactive = _interactive(matplotlib.get_backend())
+        self.interactive = can_show_windows(matplotlib.get_backend())
         if not self.interactive:
             warnings.warn(
                 f'render_mode="human": matplotlib backend {matplotlib.get_backend()!r} cannot'

@@ -69,20 +69,25 @@ class Teammate:
 class AirGroundView(gymnasium.Env, EzPickle):
     """One agent of :class:`AirGroundEnv` learned, the other a teammate (see subclasses).
 
-    Subclasses set ``AGENT`` / ``OTHER``, build ``observation_space`` / ``action_space``
-    and implement the hooks below; ``reset`` starts with :meth:`_reset_world` and ``step``
-    with :meth:`_command` and :meth:`_advance`.
+    Subclasses set ``AGENT`` / ``OTHER`` and their actions (``CONTINUOUS_DIM``, the
+    ``DISCRETE`` names), build ``observation_space`` and implement the hooks below;
+    ``reset`` starts with :meth:`_reset_world` and ``step`` with :meth:`_command` and
+    :meth:`_advance`.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
     AGENT = ""
     OTHER = ""
+    CONTINUOUS_DIM = 0
+    DISCRETE: tuple[str, ...] = ()
 
     def __init__(
         self,
         *,
         suite: str | Sequence[str],
         episodes: Episodes,
+        action_mode: str,
+        image_size: int | tuple[int, int],
         frame_skip: int,
         time_limit: float | None,
         teammate,
@@ -95,8 +100,17 @@ class AirGroundView(gymnasium.Env, EzPickle):
                 f"render_mode must be one of {self.metadata['render_modes']} or None,"
                 f" got {render_mode!r}"
             )
+        if action_mode not in ("continuous", "discrete"):
+            raise ValueError(f"action_mode must be 'continuous' or 'discrete', got {action_mode!r}")
         if int(frame_skip) < 1:
             raise ValueError(f"frame_skip must be >= 1, got {frame_skip}")
+        self.action_mode = action_mode
+        self.action_space = (
+            spaces.Box(-1.0, 1.0, (self.CONTINUOUS_DIM,), np.float32)
+            if action_mode == "continuous"
+            else spaces.Discrete(len(self.DISCRETE))
+        )
+        self.image_size = _image_size(image_size)
         self.frame_skip = int(frame_skip)
         self.render_mode = render_mode
         self.selection = EpisodeSelection(suite, episodes)
@@ -120,6 +134,8 @@ class AirGroundView(gymnasium.Env, EzPickle):
         self._obs: dict[str, Any] = {}
         self._infos: dict[str, Any] = {}
         self._needs_reset = True
+        self._collisions = 0
+        self._rewarded_arrival = False
 
     @property
     def scenarios(self) -> list[Scenario]:
@@ -174,6 +190,8 @@ class AirGroundView(gymnasium.Env, EzPickle):
         opts = {"scenario": scenario} if scenario is not self._env.scenario else None
         self._obs, self._infos = self._env.reset(seed=sim_seed, options=opts)
         self._needs_reset = False
+        self._collisions = 0
+        self._rewarded_arrival = False
         if self.teammate is not None:
             self.teammate.reset(self._infos[self.OTHER])
         return self._infos[self.AGENT]
@@ -203,6 +221,19 @@ class AirGroundView(gymnasium.Env, EzPickle):
             if terms[self.AGENT] or truncs[self.AGENT] or self._stop_early():
                 break
         return published
+
+    def _new_collisions(self) -> int:
+        """Collision events of the agent since the last call (or the reset)."""
+        n, _ = self.sim.collisions(self.AGENT)
+        new, self._collisions = n - self._collisions, n
+        return new
+
+    def _arrival_bonus(self, bonus: float) -> float:
+        """``bonus`` on the first decision the agent has arrived, else 0."""
+        if self._rewarded_arrival or not self.sim.success(self.AGENT):
+            return 0.0
+        self._rewarded_arrival = True
+        return bonus
 
     def _stop_early(self) -> bool:
         return self.sim.success(self.AGENT)

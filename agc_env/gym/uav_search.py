@@ -14,7 +14,7 @@ from gymnasium.utils import EzPickle
 
 from agc_env.config import EnvConfig
 from agc_env.episodes import Episodes
-from agc_env.gym.base import AirGroundView, _image_size, _resize, _stackable
+from agc_env.gym.base import AirGroundView, _resize, _stackable
 from agc_env.gym.primitives import UAV_MOVES, uav_move
 
 UAVObservation = np.ndarray | dict[str, np.ndarray]
@@ -115,6 +115,8 @@ class UAVSearchEnv(AirGroundView):
 
     AGENT = "uav"
     OTHER = "ugv"
+    CONTINUOUS_DIM = 4
+    DISCRETE = UAV_MOVES
 
     def __init__(
         self,
@@ -150,10 +152,7 @@ class UAVSearchEnv(AirGroundView):
         )
         if obs_mode not in ("image", "vector", "dict"):
             raise ValueError(f"obs_mode must be 'image', 'vector' or 'dict', got {obs_mode!r}")
-        if action_mode not in ("continuous", "discrete"):
-            raise ValueError(f"action_mode must be 'continuous' or 'discrete', got {action_mode!r}")
-        self.obs_mode, self.action_mode = obs_mode, action_mode
-        self.image_size = _image_size(image_size)
+        self.obs_mode = obs_mode
         self.observe_goal = bool(observe_goal)
         self.rewards = (
             rewards
@@ -161,11 +160,11 @@ class UAVSearchEnv(AirGroundView):
             else UAVSearchRewards(**(rewards or {}))
         )
         self._distance = 0.0
-        self._collisions = 0
-        self._rewarded_arrival = False
         super().__init__(
             suite=suite,
             episodes=episodes,
+            action_mode=action_mode,
+            image_size=image_size,
             frame_skip=frame_skip,
             time_limit=time_limit,
             teammate=teammate,
@@ -179,11 +178,6 @@ class UAVSearchEnv(AirGroundView):
             "vector": spaces.Box(-1.0, 1.0, (uav_vector_size(self.observe_goal),), np.float32),
         }
         self.observation_space = spaces.Dict(parts) if obs_mode == "dict" else parts[obs_mode]
-        self.action_space = (
-            spaces.Box(-1.0, 1.0, (4,), np.float32)
-            if action_mode == "continuous"
-            else spaces.Discrete(len(UAV_MOVES))
-        )
 
     def _camera_changes(self, decision_hz: float, has_teammate: bool) -> dict[str, Any]:
         w, h = self.image_size
@@ -203,8 +197,6 @@ class UAVSearchEnv(AirGroundView):
     ) -> tuple[UAVObservation, dict[str, Any]]:
         info = self._reset_world(seed, options)
         self._distance = self.sim.distance("uav")
-        self._collisions = 0
-        self._rewarded_arrival = False
         return self._observe(), _stackable({**info, "is_success": bool(self.sim.success("uav"))})
 
     def _discrete_command(self, index: int) -> np.ndarray:
@@ -216,17 +208,14 @@ class UAVSearchEnv(AirGroundView):
         self._advance(command)
         rw = self.rewards
         dist = self.sim.distance("uav")
-        collisions, _ = self.sim.collisions("uav")
         reward = (
             rw.progress * (self._distance - dist)
-            + rw.collision * (collisions - self._collisions)
+            + rw.collision * self._new_collisions()
             + rw.time * (self.sim.time - t0)
+            + self._arrival_bonus(rw.arrival)
         )
-        self._distance, self._collisions = dist, collisions
+        self._distance = dist
         arrived = self.sim.success("uav")
-        if arrived and not self._rewarded_arrival:
-            self._rewarded_arrival = True
-            reward += rw.arrival
         terminated = bool(arrived)
         truncated = bool(not terminated and self._out_of_time())
         info = _stackable({**self._infos["uav"], "is_success": bool(arrived)})

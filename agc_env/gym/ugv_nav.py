@@ -12,7 +12,7 @@ from gymnasium.utils import EzPickle
 
 from agc_env.config import EnvConfig
 from agc_env.episodes import Episodes
-from agc_env.gym.base import AirGroundView, _image_size, _resize, _stackable
+from agc_env.gym.base import AirGroundView, _resize, _stackable
 from agc_env.gym.paths import (
     PathProgress,
     path_feature_size,
@@ -144,6 +144,8 @@ class UGVNavEnv(AirGroundView):
 
     AGENT = "ugv"
     OTHER = "uav"
+    CONTINUOUS_DIM = 3
+    DISCRETE = UGV_PRIMITIVES
 
     def __init__(
         self,
@@ -196,16 +198,13 @@ class UGVNavEnv(AirGroundView):
         keys = tuple(obs_keys) if obs_mode == "dict" else (obs_mode,)
         if not keys or any(k not in UGV_OBS_KEYS for k in keys) or len(set(keys)) != len(keys):
             raise ValueError(f"obs_keys must be distinct names from {UGV_OBS_KEYS}, got {keys}")
-        if action_mode not in ("continuous", "discrete"):
-            raise ValueError(f"action_mode must be 'continuous' or 'discrete', got {action_mode!r}")
         if not (isinstance(waypoints, str) and waypoints in ("road", "straight")) and not callable(
             waypoints
         ):
             raise ValueError(f"waypoints must be 'road', 'straight' or callable: {waypoints!r}")
         if int(lookahead) < 1 or waypoint_spacing <= 0 or reach_radius <= 0 or waypoint_noise < 0:
             raise ValueError("lookahead >= 1, waypoint_spacing > 0, reach_radius > 0 required")
-        self.obs_mode, self.obs_keys, self.action_mode = obs_mode, keys, action_mode
-        self.image_size = _image_size(image_size)
+        self.obs_mode, self.obs_keys = obs_mode, keys
         self.lookahead = int(lookahead)
         self.waypoint_source = waypoints
         self.waypoint_spacing = float(waypoint_spacing)
@@ -216,11 +215,11 @@ class UGVNavEnv(AirGroundView):
             rewards if isinstance(rewards, UGVNavRewards) else UGVNavRewards(**(rewards or {}))
         )
         self.terminate_on_collision = bool(terminate_on_collision)
-        self._collisions = 0
-        self._rewarded_arrival = False
         super().__init__(
             suite=suite,
             episodes=episodes,
+            action_mode=action_mode,
+            image_size=image_size,
             frame_skip=frame_skip,
             time_limit=time_limit,
             teammate=teammate,
@@ -237,11 +236,6 @@ class UGVNavEnv(AirGroundView):
         }
         self.observation_space = (
             spaces.Dict({k: parts[k] for k in keys}) if obs_mode == "dict" else parts[obs_mode]
-        )
-        self.action_space = (
-            spaces.Box(-1.0, 1.0, (3,), np.float32)
-            if action_mode == "continuous"
-            else spaces.Discrete(len(UGV_PRIMITIVES))
         )
         self._map: np.ndarray | None = None
         self.progress: PathProgress | None = None
@@ -296,8 +290,6 @@ class UGVNavEnv(AirGroundView):
         )
         self.progress.update(self.sim.position("ugv"))
         self._map = None
-        self._collisions = 0
-        self._rewarded_arrival = False
         # A list, not an array: plans differ in length and vector envs stack arrays.
         info = {**info, **self._path_info(), "waypoints": self.progress.waypoints.tolist()}
         return self._observe(), _stackable(info)
@@ -318,20 +310,15 @@ class UGVNavEnv(AirGroundView):
             self._map = np.asarray(published["map"], dtype=np.uint8)
         reached = self.progress.update(self.sim.position("ugv"))
         rw = self.rewards
-        collisions, _ = self.sim.collisions("ugv")
-        new_collisions = collisions - self._collisions
-        self._collisions = collisions
-        arrived = self.sim.success("ugv")
         reward = (
             rw.progress * (self.progress.arc - arc0)
             + rw.waypoint * reached
-            + rw.collision * new_collisions
+            + rw.collision * self._new_collisions()
             + rw.time * (self.sim.time - t0)
+            + self._arrival_bonus(rw.arrival)
         )
-        if arrived and not self._rewarded_arrival:
-            self._rewarded_arrival = True
-            reward += rw.arrival
-        terminated = bool(arrived or (self.terminate_on_collision and collisions > 0))
+        arrived = self.sim.success("ugv")
+        terminated = bool(arrived or (self.terminate_on_collision and self._collisions > 0))
         truncated = bool(not terminated and self._out_of_time())
         info = _stackable({**self._infos["ugv"], **self._path_info()})
         return self._observe(), float(reward), terminated, truncated, info
