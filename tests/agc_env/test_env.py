@@ -1,41 +1,17 @@
-"""The ParallelEnv against PettingZoo's own tests, plus spaces, frames, pickling, render."""
+"""The ParallelEnv's behaviour: spaces, actions, frames, infos, episodes, rendering.
+
+PettingZoo's own checkers, pickling and garbage collection: test_env_conformance.py."""
 
 from __future__ import annotations
 
-import pickle
+import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
-from pettingzoo.utils import parallel_to_aec
+from small_env import SMALL, make
 
 import agc_env
 from agc_env import frames
-
-# Small cameras keep these tests fast; geometry and defaults are tested elsewhere.
-SMALL = {
-    "uav_camera.width": 96,
-    "uav_camera.height": 72,
-    "ugv_camera.width": 96,
-    "ugv_camera.height": 54,
-}
-
-
-def make(**kw):
-    overrides = {**SMALL, **kw.pop("config_overrides", {})}
-    return agc_env.parallel_env(config_overrides=overrides, **kw)
-
-
-def test_parallel_api():
-    parallel_api_test(make(time_budget=3.0), num_cycles=80)
-
-
-def test_parallel_seed():
-    parallel_seed_test(lambda: make(time_budget=2.0), num_cycles=30)
-
-
-def test_aec_api_through_conversion():
-    api_test(parallel_to_aec(make(time_budget=2.0)), num_cycles=30)
 
 
 def test_aec_factory():
@@ -65,12 +41,6 @@ def test_spaces_contain_every_observation_of_a_random_rollout():
         steps += 1
     assert steps == 80  # 4 s at 0.05 s
     assert all(trunc.values())
-
-
-def test_spaces_are_cached_objects():
-    e = make()
-    assert e.observation_space("uav") is e.observation_space("uav")
-    assert e.action_space("ugv") is e.action_space("ugv")
 
 
 def test_reset_infos_carry_the_episode_and_instruction():
@@ -157,16 +127,6 @@ def test_unknown_suite_or_episode_is_a_clear_error():
         agc_env.parallel_env(episodes=50)
 
 
-def test_pickle_round_trip_gives_the_same_episode():
-    e = make(time_budget=2.0)
-    e2 = pickle.loads(pickle.dumps(e))
-    o1, _ = e.reset(seed=5)
-    o2, _ = e2.reset(seed=5)
-    for a in o1:
-        for k in o1[a]:
-            np.testing.assert_array_equal(o1[a][k], o2[a][k])
-
-
 def test_state_matches_state_space():
     e = make()
     e.reset(seed=0)
@@ -214,3 +174,179 @@ def test_different_suite_episodes_via_reset_options():
     _, i1 = e.reset(seed=0, options={"episode": 7})
     assert i0["ugv"]["scenario"]["id"] != i1["ugv"]["scenario"]["id"]
     assert i1["ugv"]["scenario"]["id"] == "town10hd_008"
+
+
+# -- spaces ----------------------------------------------------------------------------------
+
+
+def test_spaces_are_built_once_as_pettingzoo_attributes():
+    e = make()
+    assert set(e.observation_spaces) == set(e.action_spaces) == set(e.possible_agents)
+    for a in e.possible_agents:
+        assert e.observation_space(a) is e.observation_spaces[a] is e.observation_space(a)
+        assert e.action_space(a) is e.action_spaces[a]
+    with pytest.raises(KeyError, match="unknown agent 'UAV'.*'uav', 'ugv'"):
+        e.action_space("UAV")
+    with pytest.raises(KeyError, match="unknown agent 'car'"):
+        e.observation_space("car")
+
+
+# -- actions ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def running():
+    e = make()
+    e.reset(seed=0)
+    return e
+
+
+@pytest.mark.parametrize(
+    "actions, error, message",
+    [
+        (
+            {"uav": np.zeros((2, 2))},
+            ValueError,
+            r"'uav' must be an array of shape \(4,\).*\(2, 2\)",
+        ),
+        ({"uav": "0 0 0 0"}, TypeError, r"'uav' must be an array of shape \(4,\)"),
+        ({"ugv": 0.5}, ValueError, r"'ugv' must be an array of shape \(3,\).*shape \(\)"),
+        ({"ugv": [1.0, 0.0, 0.0, 0.0]}, ValueError, r"shape \(3,\).*shape \(4,\)"),
+        ({"ugv": ["a", "b", "c"]}, TypeError, r"'ugv' must be"),
+        ({"ugv": {"throttle": 1.0}}, TypeError, r"'ugv' must be"),
+        ({"UAV": np.zeros(4)}, ValueError, r"unknown agent\(s\) 'UAV'.*'uav', 'ugv'"),
+        (None, TypeError, r"step\(\) takes a dict of actions by agent.*NoneType"),
+        ([np.zeros(4), np.zeros(3)], TypeError, r"step\(\) takes a dict.*list"),
+    ],
+    ids=["2x2", "string", "scalar", "too-long", "strings", "dict", "typo", "None", "list"],
+)
+def test_malformed_actions_are_clear_errors(running, actions, error, message):
+    t0 = running.sim.time
+    with pytest.raises(error, match=message):
+        running.step(actions)
+    assert running.sim.time == t0  # nothing was stepped
+
+
+def test_step_before_reset_and_after_the_end_say_so():
+    e = make(time_budget=0.05)
+    with pytest.raises(RuntimeError, match=r"before reset\(\)"):
+        e.step({})
+    e.reset(seed=0)
+    e.step({})
+    with pytest.raises(RuntimeError, match="finished episode"):
+        e.step({})
+
+
+def test_a_missing_agent_gets_its_idle_command():
+    """Documented: a missing key (or None) is the idle command: the UAV brakes to a hover
+    within its acceleration limit, the UGV gets no throttle and full brake."""
+    e = make()
+    e.reset(seed=0)
+    for _ in range(40):
+        e.step({"uav": np.array([1.0, 0.0, 0.0, 0.0]), "ugv": np.array([1.0, 0.0, 0.0])})
+    assert e.sim.speed("uav") > 4.0 and e.sim.speed("ugv") > 2.0
+    for i in range(60):  # 3 s, alternating the two spellings of "no action"
+        e.step({} if i % 2 else {"uav": None, "ugv": None})
+    assert e.sim.speed("uav") < 1e-6 and e.sim.speed("ugv") < 0.05
+
+
+def test_nan_entries_are_no_command():
+    nan, zero = make(), make()
+    nan.reset(seed=0)
+    zero.reset(seed=0)
+    for _ in range(10):
+        o1, *_ = nan.step({"uav": np.full(4, np.nan), "ugv": [np.nan, np.nan, np.nan]})
+        o2, *_ = zero.step({"uav": np.zeros(4), "ugv": np.zeros(3)})
+    np.testing.assert_array_equal(o1["uav"]["pose"], o2["uav"]["pose"])
+    np.testing.assert_array_equal(o1["ugv"]["pose"], o2["ugv"]["pose"])
+    assert np.isfinite(o1["uav"]["pose"]).all()
+
+
+# -- episodes, max_cycles ----------------------------------------------------------------------
+
+
+def test_episodes_list_is_drawn_by_the_reset_seed():
+    e = make(episodes=[3, 7, 9])
+    ids = [e.reset(seed=s)[1]["ugv"]["scenario"]["id"] for s in range(6)]
+    assert set(ids) <= {"town10hd_004", "town10hd_008", "town10hd_010"} and len(set(ids)) > 1
+    again = make(episodes=[3, 7, 9])
+    assert [again.reset(seed=s)[1]["ugv"]["scenario"]["id"] for s in range(6)] == ids
+    # options pick any index of the suite, as the benchmark's records number them
+    _, infos = e.reset(seed=0, options={"episode": 20})
+    assert infos["uav"]["scenario"]["id"] == "town10hd_021" and e.episode == 20
+
+
+def test_episode_keyword_is_deprecated_but_works():
+    with pytest.warns(DeprecationWarning, match=r"episodes=") as caught:
+        e = agc_env.parallel_env(episode=3, config_overrides=SMALL)
+    assert caught[0].filename == __file__  # points at the caller's line
+    assert e.reset(seed=0)[1]["uav"]["scenario"]["id"] == "town10hd_004"
+
+
+def test_max_cycles_is_the_budget_in_steps():
+    e = make(max_cycles=7)
+    e.reset(seed=0)
+    steps = 0
+    while e.agents:
+        _, _, term, trunc, _ = e.step({})
+        steps += 1
+    assert steps == 7 and all(trunc.values()) and not any(term.values())
+    with pytest.raises(ValueError, match="not both"):
+        make(max_cycles=7, time_budget=3.0)
+    with pytest.raises(ValueError, match="max_cycles must be an integer >= 1"):
+        make(max_cycles=0)
+
+
+def test_reset_info_key_scenario_leaves_episode_to_gymnasium():
+    _, infos = make().reset(seed=0)
+    for info in infos.values():
+        assert "episode" not in info  # RecordEpisodeStatistics writes info["episode"]
+        assert set(info["scenario"]) >= {"id", "suite", "town", "goal", "target", "uav_start"}
+
+
+# -- rendering -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "suite, cameras",
+    [
+        ("town10hd", {}),
+        # odd sizes before the fix: overview 860x645, camera column 491 px wide
+        ("procedural:7", {"raster_resolution": 0.5}),
+    ],
+    ids=["town10hd", "procedural-7"],
+)
+def test_frames_have_even_sides(suite, cameras):
+    e = make(suite=suite, render_mode="rgb_array", config_overrides=cameras)
+    e.reset(seed=0)
+    h, w, c = e.render().shape
+    assert (h % 2, w % 2, c) == (0, 0, 3)
+
+
+def test_render_mode_argument_and_no_mode():
+    e = make()  # no render_mode
+    e.reset(seed=0)
+    with pytest.warns(UserWarning, match="without specifying any render mode"):
+        assert e.render() is None
+    frame = e.render(mode="rgb_array")  # RLlib's spelling
+    assert frame.dtype == np.uint8 and frame.ndim == 3
+    with pytest.raises(ValueError, match="render mode must be one of"):
+        e.render(mode="ansi")
+    with pytest.raises(ValueError, match="render_mode must be one of"):
+        make(render_mode="rgb")
+
+
+def test_human_mode_shows_each_step():
+    pytest.importorskip("matplotlib")
+    e = make(render_mode="human")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", 'render_mode="human": matplotlib backend')
+        e.reset(seed=0)
+        e.step({})
+        assert e.render() is None
+    window = e.viewer
+    assert window.frames == 3  # reset, step, render
+    shown = np.asarray(window.figure.axes[0].images[0].get_array())
+    np.testing.assert_array_equal(shown, e.render(mode="rgb_array"))
+    e.close()
+    assert window.figure is None

@@ -57,7 +57,7 @@ def test_compose_frame_layout():
     uav = np.full((960, 1280, 3), 200, np.uint8)
     ugv = np.full((540, 960, 3), 100, np.uint8)
     fr = compose_frame(ov, uav, ugv, labels=False)
-    w = round(860 / (0.75 + 0.5625))
+    w = 2 * round(860 / (0.75 + 0.5625) / 2)  # even: video encoders refuse odd frames
     assert fr.shape == (860, 860 + w, 3) and fr.dtype == np.uint8
     h1 = round(w * 0.75)
     assert (fr[:, :860] == 10).all()
