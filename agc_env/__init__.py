@@ -1,6 +1,6 @@
 """agc_env: a 2D town simulator for air-ground collaborative vision-and-language navigation.
 
-``agc_env.parallel_env(suite="town10hd", episode=0)`` gives a PettingZoo ParallelEnv with a
+``agc_env.parallel_env(suite="town10hd", episodes=0)`` gives a PettingZoo ParallelEnv with a
 drone (``"uav"``) and a car (``"ugv"``); ``agc_env.env(...)`` the same through the AEC API;
 ``agc_env.load_town(...)`` a town; ``agc_env.load_suite(...)`` a suite's scenarios.
 

@@ -27,11 +27,12 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def write_section(name: str, body: str, doc: Path = DOC) -> None:
-    """Replace (or append) section ``name`` of ``doc`` with ``body``."""
+def write_section(name: str, body: str, doc: Path = DOC, header: str = HEADER) -> None:
+    """Replace (or append) section ``name`` of ``doc`` with ``body`` (a new ``doc``
+    starts with ``header``)."""
     start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
     block = f"{start}\n{body.strip()}\n{end}"
-    text = doc.read_text("utf-8") if doc.is_file() else HEADER
+    text = doc.read_text("utf-8") if doc.is_file() else header
     pattern = re.compile(re.escape(start) + r".*?" + re.escape(end), re.S)
     text = (
         pattern.sub(lambda _: block, text)
