@@ -99,8 +99,7 @@ def main() -> None:
     while env.agents:
         t = infos["uav"]["time"]
         if video is not None and t >= next_frame - 1e-9:
-            frame = env.render()
-            video.append_data(frame[: frame.shape[0] // 2 * 2, : frame.shape[1] // 2 * 2])
+            video.append_data(env.render())  # even sides: yuv420 takes it as it is
             next_frame += 1.0 / args.fps
         observations, rewards, terminations, truncations, infos = env.step(
             team.act(observations, infos)
