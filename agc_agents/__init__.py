@@ -2,6 +2,7 @@
 
 ``make_team("agc-vln", vlm=...)`` builds a :class:`TeamPolicy` (names: :func:`list_teams`);
 :class:`Policy` is the per-agent interface and :class:`Team` combines any two.
+:func:`register_team` adds a team of your own to ``make_team`` and ``agc-vln bench``.
 
 Names are imported on first use, so ``import agc_agents.vlm`` stays light.
 """
@@ -16,6 +17,7 @@ _EXPORTS = {
     "Team": "agc_agents.policy",
     "make_team": "agc_agents.team",
     "list_teams": "agc_agents.team",
+    "register_team": "agc_agents.team",
     "team_config": "agc_agents.team",
 }
 

@@ -1,5 +1,13 @@
 """The ``agc-vln`` command: ``bench``, ``ablate``, ``report``, ``episodes``, ``serve``.
 
+Each subcommand is an ``add_<name>(subparsers)`` function that declares its arguments
+and sets ``func``; :data:`SUBCOMMANDS` lists them in the order ``--help`` shows.
+
+Exit codes: 0 done; 1 every episode of the run failed; 2 bad input (nothing was run and
+no results folder is left behind) or a remote model that cannot be used; 3 the batch
+was stopped early (circuit breaker, corrupt cache) or most VLM calls failed; 130
+interrupted (Ctrl-C; the command to resume is printed).
+
 ``--set key=value`` routing (repeatable):
 
 - ``env.KEY=VALUE``: an :class:`agc_env.config.EnvConfig` field, dotted for nested
@@ -18,14 +26,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
+import math
 import os
+import shlex
+import signal
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 SET_PREFIXES = ("env", "team", "vlm")
+MAX_EPISODE_INDICES = 100_000
 
 
 class UsageError(ValueError):
@@ -41,16 +55,23 @@ def parse_episodes(text: str | None) -> tuple[int, ...] | None:
         part = part.strip()
         if not part:
             continue
-        if "-" in part:
-            a, b = part.split("-", 1)
-            lo, hi = int(a), int(b)
-            if hi < lo:
-                raise ValueError(f"bad episode range {part!r}")
-            out.update(range(lo, hi + 1))
-        else:
-            out.add(int(part))
-    if any(i < 0 for i in out):
-        raise ValueError("episode indices must be >= 0")
+        lo, dash, hi = part.partition("-")
+        try:
+            a, b = int(lo), int(hi) if dash else int(lo)
+        except ValueError:
+            raise ValueError(
+                f"--episodes: {part!r} is not an index or a range; "
+                'use e.g. "0-9", "3,7,12" or "all"'
+            ) from None
+        if b < a:
+            raise ValueError(f"--episodes: bad episode range {part!r} (end before start)")
+        if a < 0:
+            raise ValueError("--episodes: episode indices must be >= 0")
+        if b - a >= MAX_EPISODE_INDICES:
+            raise ValueError(f"--episodes: range {part!r} is too long")
+        out.update(range(a, b + 1))
+    if not out:
+        raise ValueError(f"--episodes: no index in {text!r}")
     return tuple(sorted(out))
 
 
@@ -59,6 +80,32 @@ def parse_value(text: str) -> Any:
         return json.loads(text)
     except json.JSONDecodeError:
         return text
+
+
+def check_finite(key: str, value: Any) -> None:
+    """Raise ``ValueError`` if ``value`` is (or holds) NaN or an infinity, as a number or
+    as text such as ``"nan"`` or ``"inf"``."""
+    if isinstance(value, (list, tuple)):
+        for v in value:
+            check_finite(key, v)
+        return
+    if isinstance(value, dict):
+        for k, v in value.items():
+            check_finite(f"{key}.{k}", v)
+        return
+    if isinstance(value, bool):
+        return
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            return
+    elif isinstance(value, (int, float)):
+        number = float(value)
+    else:
+        return
+    if not math.isfinite(number):
+        raise ValueError(f"--set {key}={value}: must be a finite number")
 
 
 def route_settings(items: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -73,10 +120,12 @@ def route_settings(items: Sequence[str]) -> dict[str, dict[str, Any]]:
         if not sep or not key:
             raise ValueError(f"--set wants key=value, got {item!r}")
         head, dot, rest = key.partition(".")
+        parsed = parse_value(value)
+        check_finite(key, parsed)
         if head in SET_PREFIXES and dot and rest:
-            out[head][rest] = parse_value(value)
+            out[head][rest] = parsed
         elif head in env_fields:
-            out["env"][key] = parse_value(value)
+            out["env"][key] = parsed
         else:
             raise ValueError(
                 f"--set {key}: unknown key; use env.<EnvConfig field>, team.<make_team "
@@ -96,7 +145,8 @@ def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
     p.add_argument(
         "--methods",
         default=default_methods,
-        help=f"comma-separated method names (default: {default_methods})",
+        help=f"comma-separated team names, or a factory of your own as module:function "
+        f"(default: {default_methods}; see agc_agents.register_team)",
     )
     p.add_argument("--runs", type=int, default=2, help="runs per episode (default 2)")
     p.add_argument("--episodes", default=None, help='indices: "0-9", "3,7,12" (default: all)')
@@ -127,7 +177,11 @@ def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
         choices=("local", "processes", "threads", "serial", "ray"),
         help="local (default): processes, or threads for a remote VLM",
     )
-    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        help="with --executor ray: a Ray cluster's address (default: start a local Ray)",
+    )
     p.add_argument(
         "--max-in-flight", type=int, default=4, help="remote VLM: most requests at once (default 4)"
     )
@@ -136,6 +190,26 @@ def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
         type=float,
         default=None,
         help="remote VLM: most requests per minute (default: unlimited)",
+    )
+    p.add_argument(
+        "--episode-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="wall-time limit of one episode; past it the episode is an error record "
+        "(default 1800; 0: none)",
+    )
+    p.add_argument(
+        "--max-failures",
+        type=int,
+        default=None,
+        metavar="N",
+        help="remote VLM: stop the batch after N consecutive failed calls (default 10)",
+    )
+    p.add_argument(
+        "--no-preflight",
+        action="store_true",
+        help="remote VLM: skip the test query sent before the first episode",
     )
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument(
@@ -158,6 +232,14 @@ def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
         help="env.KEY=V, team.KEY=V or vlm.KEY=V (repeatable)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--progress-every",
+        type=int,
+        default=None,
+        metavar="N",
+        help="when stderr is not a terminal: a progress line every N episodes "
+        "(default: about 20 lines per run)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip matplotlib figures")
 
 
@@ -166,35 +248,87 @@ def _config_from_args(args: argparse.Namespace, variants=()) -> Any:
         return _build_config(args, variants)
     except UsageError:
         raise
-    except ValueError as e:  # includes agc_env.config.ConfigError
+    except ValueError as e:  # includes agc_env's ConfigError and SuiteError
         raise UsageError(str(e)) from None
 
 
-def _build_config(args: argparse.Namespace, variants=()) -> Any:
-    from agc_agents.bench.batch import BenchConfig, default_out
-    from agc_agents.bench.runner import VLMSpec
-
+def _check_counts(args: argparse.Namespace) -> None:
     if args.runs < 1:
         raise ValueError("--runs must be >= 1")
     if args.video < 0:
         raise ValueError("--video must be >= 0")
     if args.workers is not None and args.workers < 1:
         raise ValueError("--workers must be >= 1")
+    if args.max_in_flight < 1:
+        raise ValueError("--max-in-flight must be >= 1")
+    if args.rpm is not None and not (math.isfinite(args.rpm) and args.rpm > 0):
+        raise ValueError("--rpm must be a number > 0")
+    if args.episode_timeout is not None and not (
+        math.isfinite(args.episode_timeout) and args.episode_timeout >= 0
+    ):
+        raise ValueError("--episode-timeout must be a number of seconds >= 0 (0: no limit)")
+    if args.max_failures is not None and args.max_failures < 1:
+        raise ValueError("--max-failures must be >= 1")
+    if args.progress_every is not None and args.progress_every < 1:
+        raise ValueError("--progress-every must be >= 1")
     if args.cache and args.replay:
         raise ValueError("--cache and --replay are exclusive")
+    if args.ray_address and args.executor != "ray":
+        raise ValueError("--ray-address needs --executor ray")
+    if args.video and importlib.util.find_spec("imageio") is None:
+        raise ValueError("--video needs imageio: pip install 'agc-vln[video]'")
+    if args.executor == "ray" and importlib.util.find_spec("ray") is None:
+        raise ValueError("--executor ray needs Ray: pip install 'agc-vln[ray]'")
+
+
+def _check_methods(methods: tuple[str, ...], team_options: list[dict[str, Any]]) -> None:
+    """Every method is a known team (or an importable ``module:function``) that takes
+    the given options."""
+    from agc_agents.team import check_team_options, list_teams
+
+    known = list_teams()
+    for m in methods:
+        if m not in known and ":" not in m:
+            raise ValueError(f"unknown method {m!r}; known: {', '.join(known)}")
+        for options in team_options:
+            try:
+                check_team_options(m, options)
+            except ValueError as e:
+                raise ValueError(f"--methods {m} / --set team.*: {e}") from None
+
+
+def _build_config(args: argparse.Namespace, variants=()) -> Any:
+    from agc_agents.bench.batch import (
+        DEFAULT_WALL_LIMIT_S,
+        BenchConfig,
+        check_episodes,
+        default_out,
+        suite_size,
+    )
+    from agc_agents.bench.remote import DEFAULT_BREAKER_THRESHOLD, check_options
+    from agc_agents.bench.runner import VLMSpec
+
+    _check_counts(args)
     settings = route_settings(args.set)
     suite = args.suite
     if os.path.exists(suite):
         suite = str(Path(suite).resolve())
+    episodes = parse_episodes(args.episodes)
+    size = suite_size(suite)  # an unknown suite fails here, before anything is written
+    if episodes is not None:
+        check_episodes(episodes, size, args.suite)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if not methods:
         raise ValueError("--methods is empty")
-    from agc_agents.bench.runner import METHOD_AGENTS
+    _check_methods(
+        methods, [{**settings["team"], **v.team_options} for v in variants] or [settings["team"]]
+    )
+    for model in {args.vlm, *(v.model for v in variants if v.model)}:
+        check_options(model, settings["vlm"])
+    for v in variants:  # an ablation's env values (e.g. altitudes) must be valid too
+        from agc_env.config import EnvConfig
 
-    known = _team_names() or tuple(METHOD_AGENTS)
-    unknown = [m for m in methods if m not in known]
-    if unknown:
-        raise ValueError(f"unknown methods {unknown}; known: {', '.join(known)}")
+        EnvConfig.from_dict({**settings["env"], **v.env_options})
     vlm = VLMSpec(
         model=args.vlm,
         api_base=args.api_base,
@@ -202,12 +336,13 @@ def _build_config(args: argparse.Namespace, variants=()) -> Any:
         replay=str(Path(args.replay).resolve()) if args.replay else None,
         options=settings["vlm"],
     )
+    timeout = DEFAULT_WALL_LIMIT_S if args.episode_timeout is None else args.episode_timeout
     return BenchConfig(
         out=args.out or default_out(),
         suite=suite,
         methods=methods,
         runs=args.runs,
-        episodes=parse_episodes(args.episodes),
+        episodes=episodes,
         vlm=vlm,
         workers=args.workers,
         executor=args.executor,
@@ -221,15 +356,11 @@ def _build_config(args: argparse.Namespace, variants=()) -> Any:
         progress=not args.no_progress,
         ray_address=args.ray_address,
         figures=not args.no_figures,
+        wall_limit_s=timeout or None,
+        breaker_threshold=args.max_failures or DEFAULT_BREAKER_THRESHOLD,
+        preflight=not args.no_preflight,
+        progress_every=args.progress_every,
     )
-
-
-def _team_names() -> tuple[str, ...]:
-    try:
-        from agc_agents import list_teams
-    except ImportError:
-        return ()
-    return tuple(list_teams())
 
 
 def _print_result(report: Any, out: str) -> None:
@@ -243,27 +374,57 @@ def _print_result(report: Any, out: str) -> None:
         print("Failure attribution (jointly failed episodes):")
         print(attribution_markdown(report.attribution))
     if report.errors:
-        print(f"\n{len(report.errors)} episode(s) raised; see {out}/summary.md", file=sys.stderr)
+        print(f"\n{len(report.errors)} episode(s) failed; see {out}/summary.md", file=sys.stderr)
+    for note in report.notes:
+        print(f"note: {note}", file=sys.stderr)
     print(f"\nresults: {out}/summary.md, summary.csv, summary.json, episodes.jsonl")
+
+
+def resume_command(argv: Sequence[str], out: str) -> str:
+    """The command line that resumes a run: ``argv`` with ``--out`` set to ``out``."""
+    args = list(argv)
+    for i, a in enumerate(args):
+        if a == "--out" and i + 1 < len(args):
+            args[i + 1] = out
+            break
+        if a.startswith("--out="):
+            args[i] = f"--out={out}"
+            break
+    else:
+        args += ["--out", out]
+    return shlex.join(["agc-vln", *args])
 
 
 def cmd_bench(args: argparse.Namespace, variants=()) -> int:
     from agc_agents.bench.batch import run_benchmark
     from agc_agents.bench.records import ProtocolMismatch
+    from agc_agents.bench.remote import PreflightError
 
     config = _config_from_args(args, variants)
-    print(f"agc-vln bench -> {config.out}", file=sys.stderr)
+    resume = resume_command(getattr(args, "argv", ["bench"]), config.out)
+    print(f"agc-vln {args.command} -> {config.out}", file=sys.stderr)
     try:
         report = run_benchmark(config)
-    except ProtocolMismatch as e:
+    except (ProtocolMismatch, PreflightError) as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:
-        print(f"\ninterrupted; rerun with --out {config.out} to resume", file=sys.stderr)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C changes nothing now
+        print(
+            f"\ninterrupted; the records so far are kept. Resume with:\n  {resume}",
+            file=sys.stderr,
+        )
         return 130
     _print_result(report, config.out)
+    if report.stopped:
+        print(
+            f"\nagc-vln {args.command}: stopped early: {report.stopped}\n"
+            f"fix the cause, then resume with:\n  {resume}",
+            file=sys.stderr,
+        )
+        return 3
     if report.errors and not any(s.episodes for s in report.summaries.values()):
         return 1
-    return 0
+    return 3 if report.vlm_mostly_failed else 0
 
 
 def cmd_ablate(args: argparse.Namespace) -> int:
@@ -335,17 +496,17 @@ def cmd_episodes(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from agc_agents.bench.batch import ABLATIONS, DEFAULT_METHODS
+def add_bench(sub: Any) -> None:
+    from agc_agents.bench.batch import DEFAULT_METHODS
 
-    ap = argparse.ArgumentParser(
-        prog="agc-vln",
-        description="Air-ground collaborative VLN: benchmark, ablations, reports.",
-    )
-    sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("bench", help="run methods x episodes x runs and print the table")
     _add_run_options(p, ",".join(DEFAULT_METHODS))
     p.set_defaults(func=cmd_bench)
+
+
+def add_ablate(sub: Any) -> None:
+    from agc_agents.bench.batch import ABLATIONS
+
     p = sub.add_parser("ablate", help="the paper's sweeps: altitude, annotation, backbone")
     p.add_argument("axis", choices=ABLATIONS)
     p.add_argument(
@@ -358,6 +519,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_run_options(p, "agc-vln")
     p.set_defaults(func=cmd_ablate)
+
+
+def add_report(sub: Any) -> None:
     p = sub.add_parser("report", help="rebuild summary, tables and figures from records")
     p.add_argument("dir")
     p.add_argument("--no-figures", action="store_true")
@@ -373,13 +537,54 @@ def build_parser() -> argparse.ArgumentParser:
         help="also publish the summary as PATH (e.g. docs/results.md) with its figures",
     )
     p.set_defaults(func=cmd_report)
+
+
+def add_episodes(sub: Any) -> None:
     p = sub.add_parser("episodes", help="list a suite's episodes")
     p.add_argument("--suite", default="town10hd")
     p.set_defaults(func=cmd_episodes)
+
+
+def add_serve(sub: Any) -> None:
+    # parsed by agc_agents.vlm.server itself (see main); listed here for --help
     sub.add_parser(
         "serve", help="OpenAI-compatible offline VLM server (agc-vln serve -h)", add_help=False
     )
+
+
+SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (
+    add_bench,
+    add_ablate,
+    add_report,
+    add_episodes,
+    add_serve,
+)
+"""The subcommands' parser builders, in ``--help`` order; add one to add a subcommand."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="agc-vln",
+        description="Air-ground collaborative VLN: benchmark, ablations, reports.",
+        epilog="exit codes: 0 done, 1 every episode failed, 2 bad input or unusable model, "
+        "3 stopped early or most VLM calls failed, 130 interrupted",
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+    for add in SUBCOMMANDS:
+        add(sub)
     return ap
+
+
+_format_warning = warnings.formatwarning
+
+
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """The records' warnings as one line for the user; others as Python shows them."""
+    from agc_agents.bench.records import CorruptRecordWarning
+
+    if issubclass(category, CorruptRecordWarning):
+        return f"agc-vln: warning: {message}\n"
+    return _format_warning(message, category, filename, lineno, line)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -390,11 +595,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(serve_main(argv[1:]) or 0)
     ap = build_parser()
     args = ap.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except UsageError as e:
-        print(f"agc-vln {args.command}: {e}", file=sys.stderr)
-        return 2
+    args.argv = argv
+    with warnings.catch_warnings():
+        warnings.formatwarning = _one_line_warning  # restored on exit by catch_warnings
+        try:
+            return int(args.func(args) or 0)
+        except UsageError as e:
+            print(f"agc-vln {args.command}: {e}", file=sys.stderr)
+            return 2
 
 
 if __name__ == "__main__":

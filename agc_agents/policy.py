@@ -16,7 +16,7 @@ Policies keep their own clock from ``info["time"]``; the env has no notion of de
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -73,16 +73,49 @@ class Park:
         return np.array([0.0, 0.0, 1.0], dtype=np.float32)
 
 
+class FunctionPolicy:
+    """A plain function ``fn(observation, info) -> action`` as a :class:`Policy`."""
+
+    def __init__(self, fn: Callable[[Observation, Info], Any]):
+        self.fn = fn
+
+    def reset(self, info: Info) -> None:
+        pass
+
+    def act(self, observation: Observation, info: Info) -> np.ndarray:
+        return self.fn(observation, info)
+
+    def episode_log(self) -> dict[str, Any]:
+        return {"policy": getattr(self.fn, "__qualname__", type(self.fn).__name__)}
+
+
+def as_policy(policy: Any, agent: str = "") -> Any:
+    """``policy`` as something with ``act(observation, info)``: an object that has
+    ``act`` as it is (its ``reset(info)`` is optional), a plain callable wrapped in
+    :class:`FunctionPolicy` (as the Gymnasium views take a teammate)."""
+    if callable(getattr(policy, "act", None)):
+        return policy
+    if callable(policy):
+        return FunctionPolicy(policy)
+    who = f" for {agent!r}" if agent else ""
+    raise TypeError(
+        f"the policy{who} must be callable as fn(observation, info) or have an "
+        f"act(observation, info) method, got {policy!r}"
+    )
+
+
 class Team:
-    """A :class:`TeamPolicy` made of one :class:`Policy` per agent.
+    """A :class:`TeamPolicy` made of one policy per agent: a :class:`Policy`, any object
+    with ``act(observation, info)`` (``reset(info)`` optional), or a plain function
+    ``fn(observation, info) -> action``.
 
     ``episode_log`` collects each policy's ``episode_log()`` (if it has one) under the
     agent's name; ``extra_log`` adds fields of the team's own. ``active_agents`` are the
     agents not left idle (:class:`Hover` / :class:`Park`): those whose arrival counts.
     """
 
-    def __init__(self, policies: Mapping[str, Policy], name: str = "team"):
-        self.policies = dict(policies)
+    def __init__(self, policies: Mapping[str, Any], name: str = "team"):
+        self.policies = {agent: as_policy(p, agent) for agent, p in policies.items()}
         self.name = name
         self.active_agents = tuple(
             a for a, p in self.policies.items() if not isinstance(p, (Hover, Park))
@@ -90,7 +123,9 @@ class Team:
 
     def reset(self, infos: Mapping[str, Info]) -> None:
         for agent, policy in self.policies.items():
-            policy.reset(infos.get(agent, {}))
+            reset = getattr(policy, "reset", None)
+            if callable(reset):
+                reset(infos.get(agent, {}))
 
     def act(
         self, observations: Mapping[str, Observation], infos: Mapping[str, Info]

@@ -15,7 +15,7 @@ original protocol (docs/protocol.md lists each switch that departs from it).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -203,10 +203,128 @@ TEAMS: dict[str, tuple[type, type]] = {
 }
 """Team name -> (team class, its config class)."""
 
+TeamFactory = Callable[..., Any]
+"""``factory(vlm=None, **options)`` returning a :class:`TeamPolicy` (or a mapping of
+per-agent policies, made a :class:`Team`)."""
+
+ENTRY_POINT_GROUP = "agc_vln.teams"
+"""Installed packages can name their teams here: ``[project.entry-points."agc_vln.teams"]``
+``myteam = "mypkg.teams:make"``."""
+
+_REGISTERED: dict[str, TeamFactory] = {}
+
+
+def register_team(name: str, factory: TeamFactory, *, replace: bool = False) -> None:
+    """Make ``factory`` available as team ``name`` to :func:`make_team` and
+    ``agc-vln bench --methods name``.
+
+    ``factory(vlm=None, **options)`` gets the benchmark's VLM client (it may ignore it)
+    and the ``--set team.KEY=VALUE`` options, and returns a :class:`TeamPolicy`, or a
+    mapping of per-agent policies (``{"uav": ..., "ugv": ...}``; functions allowed), which
+    becomes a :class:`Team`. The built-in names cannot be replaced; another registered
+    name can with ``replace=True``. Process workers rebuild a registered team from the
+    factory's ``module:qualname``, so define the factory at the top level of a module.
+    """
+    if not isinstance(name, str) or not name.strip() or any(c in name for c in ",@ "):
+        raise ValueError(f"a team name is a non-empty string without ',', '@' or spaces: {name!r}")
+    if name in TEAMS:
+        raise ValueError(f"{name!r} is a built-in team; register yours under another name")
+    if name in _REGISTERED and not replace and _REGISTERED[name] is not factory:
+        raise ValueError(f"team {name!r} is already registered (pass replace=True)")
+    if not callable(factory):
+        raise TypeError(f"a team factory must be callable, got {factory!r}")
+    _REGISTERED[name] = factory
+
+
+def resolve_factory(ref: str) -> TeamFactory:
+    """The callable named by ``"package.module:attr"`` (``attr`` may be dotted). The
+    current directory is importable, as for ``python -m``."""
+    import importlib
+    import os
+    import sys
+
+    module, sep, attr = ref.partition(":")
+    if not sep or not module or not attr:
+        raise ValueError(f"a team factory is named 'package.module:function', got {ref!r}")
+    if "" not in sys.path and os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())
+    try:
+        obj: Any = importlib.import_module(module)
+    except ImportError as e:
+        raise ValueError(f"team {ref!r}: cannot import {module!r} ({e})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"team {ref!r}: module {module!r} has no {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ValueError(f"team {ref!r} is not callable")
+    return obj
+
+
+def _entry_point(name: str) -> TeamFactory | None:
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name == name:
+            return ep.load()
+    return None
+
 
 def list_teams() -> list[str]:
-    """The registered team names."""
-    return list(TEAMS)
+    """The team names: built-in, registered, and named by installed packages."""
+    from importlib.metadata import entry_points
+
+    names = list(TEAMS) + [n for n in _REGISTERED if n not in TEAMS]
+    names += [ep.name for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name not in names]
+    return names
+
+
+def team_factory(name: str, factory: str | None = None) -> TeamFactory:
+    """The factory of a user team: registered as ``name``, named by an installed
+    package, ``name`` itself as ``module:attr``, or ``factory`` (a ``module:attr``)."""
+    fn = _REGISTERED.get(name)
+    if fn is None and factory:
+        fn = resolve_factory(factory)
+    if fn is None and ":" in name:
+        fn = resolve_factory(name)
+    if fn is None:
+        fn = _entry_point(name)
+    if fn is None:
+        raise KeyError(f"unknown team {name!r}; known: {', '.join(list_teams())}")
+    return fn
+
+
+def factory_path(name: str) -> str | None:
+    """``module:qualname`` of a registered team's factory, if a worker process can import
+    it by that name (None for built-in names and for nested or lambda factories)."""
+    fn = _REGISTERED.get(name)
+    module, qualname = getattr(fn, "__module__", None), getattr(fn, "__qualname__", "")
+    if fn is None or not module or "<" in qualname:
+        return None
+    return f"{module}:{qualname}"
+
+
+def check_team_options(name: str, options: dict[str, Any], factory: str | None = None) -> None:
+    """Raise ``ValueError`` if team ``name`` does not take ``options`` (checked without
+    building the team: the config for a built-in team, the signature for a factory)."""
+    import inspect
+
+    if name in TEAMS:
+        try:
+            team_config(name, **options)
+        except ConfigError as e:
+            raise ValueError(f"{name}: {e}") from None
+        return
+    try:
+        fn = team_factory(name, factory)
+    except KeyError as e:
+        raise ValueError(str(e.args[0])) from None
+    try:
+        inspect.signature(fn).bind(vlm=None, **options)
+    except TypeError as e:
+        raise ValueError(f"team {name!r} does not take options {sorted(options)}: {e}") from None
+    except ValueError:  # no signature to inspect (a builtin): let the call decide
+        pass
 
 
 def team_config(name: str, **options: Any):
@@ -222,10 +340,29 @@ def make_team(
     *,
     uav_vlm: VLMClient | None = None,
     ugv_vlm: VLMClient | None = None,
+    factory: str | None = None,
     **options: Any,
 ) -> TeamPolicy:
     """Build team ``name`` (see :func:`list_teams`) answering with ``vlm`` (default: the
     offline VLM); ``uav_vlm`` / ``ugv_vlm`` override it per agent; ``options`` set config
-    fields (dotted keys for nested ones, e.g. ``"ugv.tracking.reach_radius"``)."""
-    config = team_config(name, **options)
-    return TEAMS[name][0](vlm, config, uav_vlm=uav_vlm, ugv_vlm=ugv_vlm)
+    fields (dotted keys for nested ones, e.g. ``"ugv.tracking.reach_radius"``).
+
+    ``name`` may also be a team registered with :func:`register_team`, one an installed
+    package names (entry point group :data:`ENTRY_POINT_GROUP`), or a factory's
+    ``"module:attr"``; ``factory`` is the ``module:attr`` to fall back on when ``name``
+    is not registered in this process.
+    """
+    if name in TEAMS:
+        config = team_config(name, **options)
+        return TEAMS[name][0](vlm, config, uav_vlm=uav_vlm, ugv_vlm=ugv_vlm)
+    fn = team_factory(name, factory)
+    extra = {k: v for k, v in (("uav_vlm", uav_vlm), ("ugv_vlm", ugv_vlm)) if v is not None}
+    team = fn(vlm=vlm, **extra, **options)
+    if isinstance(team, Mapping):
+        team = Team(team, name=name)
+    if not (callable(getattr(team, "act", None)) and callable(getattr(team, "reset", None))):
+        raise TypeError(
+            f"team {name!r}: the factory returned {team!r}, which is neither a team "
+            "(reset(infos) and act(observations, infos)) nor a mapping of per-agent policies"
+        )
+    return team

@@ -12,12 +12,20 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
-from agc_agents.bench.executors import LimitedClient, default_workers, run_batch
+from agc_agents.bench.errors import STOPPING_KINDS
+from agc_agents.bench.executors import default_workers, run_batch
 from agc_agents.bench.progress import Progress
 from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
+from agc_agents.bench.remote import (
+    DEFAULT_BREAKER_THRESHOLD,
+    CircuitBreaker,
+    LimitedClient,
+    preflight,
+)
 from agc_agents.bench.report import Report, build_report
 from agc_agents.bench.runner import EpisodeSpec, VLMSpec, derive_seed, run_episode
 
@@ -25,6 +33,9 @@ DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
 ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")
 ALTITUDES = (30.0, 60.0, 90.0, 120.0)
 ABLATIONS = ("altitude", "annotation", "backbone")
+DEFAULT_WALL_LIMIT_S = 1800.0
+"""Default wall-time limit of one episode: far above a healthy one (seconds offline, a few
+minutes against a remote model), low enough that a stuck one cannot hold a batch."""
 
 
 @dataclass(frozen=True)
@@ -71,7 +82,13 @@ class BenchConfig:
     (processes) or ``2 * max_in_flight`` (threads, for a remote VLM). ``executor``:
     ``local`` (processes for the offline VLM, threads for a remote one), ``processes``,
     ``threads``, ``serial`` or ``ray``. ``video``: MP4s of the first N episodes of
-    each method (run 0) under ``out/videos``."""
+    each method (run 0) under ``out/videos``.
+
+    Guards (none changes a result): ``wall_limit_s`` per episode (None: no limit);
+    ``breaker_threshold`` consecutive failed remote VLM calls stop the batch;
+    ``preflight`` sends one test query to a remote model before the first episode;
+    ``progress_every`` episodes per progress line when stderr is not a terminal (None:
+    about 20 lines per run)."""
 
     out: str
     suite: str = "town10hd"
@@ -92,6 +109,10 @@ class BenchConfig:
     ray_address: str | None = None
     start_method: str = "spawn"
     figures: bool = True
+    wall_limit_s: float | None = DEFAULT_WALL_LIMIT_S
+    breaker_threshold: int = DEFAULT_BREAKER_THRESHOLD
+    preflight: bool = True
+    progress_every: int | None = None
 
     def protocol(self) -> dict[str, Any]:
         """What must not change between a run and its resumption."""
@@ -143,14 +164,27 @@ def suite_size(suite: str) -> int:
     return len(load_suite(suite))
 
 
+def check_episodes(episodes: Sequence[int], size: int, suite: str) -> None:
+    """Raise ``SuiteError`` for an index outside the suite (``0 .. size - 1``)."""
+    from agc_env.scenario import SuiteError
+
+    bad = [i for i in episodes if not 0 <= int(i) < size]
+    if bad:
+        shown = ", ".join(map(str, bad[:5])) + (", ..." if len(bad) > 5 else "")
+        raise SuiteError(
+            f"episode {shown} out of range: suite {suite!r} has {size} episodes (0-{size - 1})"
+        )
+
+
 def make_specs(config: BenchConfig) -> list[EpisodeSpec]:
     """All episode specs, ordered run-major then episode then method, so a partial run
     covers every method evenly."""
-    episodes = (
-        list(config.episodes)
-        if config.episodes is not None
-        else list(range(suite_size(config.suite)))
-    )
+    from agc_agents.team import factory_path
+
+    size = suite_size(config.suite)
+    episodes = list(config.episodes) if config.episodes is not None else list(range(size))
+    check_episodes(episodes, size, config.suite)
+    factories = {m: factory_path(m) for m in config.methods}
     variants: Sequence[Variant | None] = config.variants or (None,)
     first_video = set(episodes[: max(0, config.video)])
     specs = []
@@ -177,6 +211,8 @@ def make_specs(config: BenchConfig) -> list[EpisodeSpec]:
                             vlm=vlm,
                             variant={"axis": v.axis, "value": v.value} if v else {},
                             video=video,
+                            wall_limit_s=config.wall_limit_s,
+                            factory=factories[method],
                         )
                     )
     return specs
@@ -189,14 +225,28 @@ def run_benchmark(
 ) -> Report:
     """Run what ``out`` does not hold yet, then rebuild and return the report.
 
-    ``episode_fn(spec, vlm=None)`` runs one episode (default :func:`run_episode`; a
-    replacement must be picklable for process executors).
+    The specs are built (suite, episode indices) and a remote model is checked
+    (:func:`~agc_agents.bench.remote.preflight`) before ``out`` is created, so a bad
+    suite or model leaves nothing behind. ``episode_fn(spec, vlm=None)`` runs one episode
+    (default :func:`run_episode`; a replacement must be picklable for process executors).
+
+    An error record of a stopping kind (the circuit breaker opened, a corrupt cache) stops
+    the batch: nothing new starts, and the report's ``stopped`` says why.
     """
+    specs = make_specs(config)
+    warnings: list[str] = []
+    if config.preflight:
+        for vlm in {repr(s.vlm): s.vlm for s in specs}.values():
+            note = preflight(vlm)
+            if note:
+                warnings.append(note)
     rd = RunDir(config.out)
     rd.open(config.to_dict(), protocol_keys=("protocol",))
     done = rd.done_keys()
-    todo = [s for s in make_specs(config) if s.key not in done]
-    progress = Progress(len(todo), enabled=config.progress)
+    todo = [s for s in specs if s.key not in done]
+    progress = Progress(len(todo), enabled=config.progress, every=config.progress_every)
+    for note in warnings:
+        progress.write(f"warning: {note}")
 
     remote = any(s.vlm.remote for s in todo)
     executor = config.executor
@@ -207,19 +257,23 @@ def run_benchmark(
     if executor == "threads":
         # one shared client per VLM, bounding requests in flight across all threads
         workers = workers or 2 * config.max_in_flight
-        clients: dict[str, LimitedClient] = {}
+        clients: dict[str, Any] = {}
         for s in todo:
             if repr(s.vlm) not in clients:
-                clients[repr(s.vlm)] = LimitedClient(
-                    s.vlm.build(), config.max_in_flight, config.rpm
-                )
+                client: Any = LimitedClient(s.vlm.build(), config.max_in_flight, config.rpm)
+                if s.vlm.remote:
+                    client = CircuitBreaker(client, config.breaker_threshold)
+                clients[repr(s.vlm)] = client
 
         def fn(spec: EpisodeSpec) -> EpisodeRecord:
             return episode_fn(spec, vlm=clients[repr(spec.vlm)])
 
     else:
         workers = workers or default_workers()
+        if remote:
+            fn = partial(guarded_episode, episode_fn, config.breaker_threshold)
 
+    stopped: list[str] = []
     with rd.writer() as writer:
 
         def handle(record: EpisodeRecord) -> None:
@@ -227,7 +281,12 @@ def run_benchmark(
             progress.update(record)
             if on_record is not None:
                 on_record(record)
+            if record.error_kind in STOPPING_KINDS and not stopped:
+                stopped.append(error_line(record))
 
+        # a hung episode is cut by the runner at its limit; a worker that cannot even
+        # get there (stuck in C code) is killed a little later
+        hard_limit = config.wall_limit_s * 1.1 + 30.0 if config.wall_limit_s else None
         try:
             run_batch(
                 todo,
@@ -237,10 +296,37 @@ def run_benchmark(
                 workers=min(workers, max(1, len(todo))),
                 ray_address=config.ray_address,
                 start_method=config.start_method,
+                should_stop=lambda: bool(stopped),
+                time_limit_s=hard_limit,
             )
         finally:
             progress.close()
-    return build_report(rd.path, figures=config.figures)
+    report = build_report(rd.path, figures=config.figures)
+    report.stopped = stopped[0] if stopped else None
+    report.notes = warnings + report.notes
+    return report
+
+
+_BREAKERS: dict[str, CircuitBreaker] = {}
+
+
+def guarded_episode(
+    episode_fn: Callable[..., EpisodeRecord], threshold: int, spec: EpisodeSpec
+) -> EpisodeRecord:
+    """``episode_fn`` with this process's circuit breaker around a remote model (one
+    breaker per VLM per worker process, kept across its episodes)."""
+    if not spec.vlm.remote:
+        return episode_fn(spec)
+    key = repr(spec.vlm)
+    if key not in _BREAKERS:
+        _BREAKERS[key] = CircuitBreaker(spec.vlm.build(), threshold)
+    return episode_fn(spec, vlm=_BREAKERS[key])
+
+
+def error_line(record: EpisodeRecord) -> str:
+    """The last line of a record's error text (the exception's message)."""
+    lines = (record.error or "").strip().splitlines()
+    return lines[-1] if lines else (record.error_kind or "error")
 
 
 def default_out() -> str:

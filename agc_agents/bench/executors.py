@@ -3,46 +3,56 @@
 Every executor calls ``fn(spec)`` for each spec and hands each finished
 :class:`~agc_agents.bench.records.EpisodeRecord` to ``on_record`` in the calling process
 (one writer, so lines never interleave). An episode that raises becomes an error record
-(``spec.error_record(traceback_text)``) and the batch goes on; a worker process that dies
-turns the episodes it may have been running into error records and the pool is rebuilt.
+(``spec.error_record(traceback_text, kind)``, see :mod:`agc_agents.bench.errors`) and the
+batch goes on; a worker process that dies costs the one episode it was running.
 
-- ``processes``: a :class:`concurrent.futures.ProcessPoolExecutor` (CPU-bound offline
-  runs; ``fn`` and the specs must pickle).
-- ``threads``: a thread pool, for real-model runs whose episodes wait on the network;
-  wrap the shared VLM client in :class:`LimitedClient` to bound the requests in flight
-  and honour rate limits.
+- ``processes``: hardened worker processes (:mod:`agc_agents.bench.workers`: they ignore
+  Ctrl-C and die with the parent) for CPU-bound offline runs; ``fn`` and the specs must
+  pickle.
+- ``threads``: daemon threads, for real-model runs whose episodes wait on the network;
+  share one :class:`~agc_agents.bench.remote.LimitedClient` to bound the requests in
+  flight.
 - ``ray``: Ray tasks (``pip install agc-vln[ray]``), imported only when asked for.
+
+Every executor asks ``should_stop()`` between episodes (the batch's circuit breaker) and
+ends its workers within a few seconds when interrupted.
 """
 
 from __future__ import annotations
 
 import collections
-import concurrent.futures as cf
-import multiprocessing as mp
+import contextlib
 import os
+import queue
 import re
 import sys
 import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable
-from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
-import numpy as np
-
+from agc_agents.bench.errors import error_kind_of
 from agc_agents.bench.records import EpisodeRecord
-from agc_agents.vlm.types import RateLimited, VLMClient, VLMReply
+from agc_agents.bench.workers import WorkerPool
 
 EXECUTORS = ("local", "processes", "threads", "serial", "ray")
+STOP_GRACE_S = 5.0
+"""Once a batch is told to stop, how long episodes in flight get to finish."""
 
 
 class Spec(Protocol):
-    def error_record(self, text: str) -> EpisodeRecord: ...
+    def error_record(self, text: str, kind: str = "exception") -> EpisodeRecord: ...
 
 
 EpisodeFn = Callable[[Any], EpisodeRecord]
 OnRecord = Callable[[EpisodeRecord], None]
+StopFn = Callable[[], bool]
+
+
+def _never() -> bool:
+    return False
+
 
 _SECRET_ENV = re.compile(r"(KEY|TOKEN|SECRET|PASSWORD|CREDENTIAL)", re.I)
 _SECRET_PATTERNS = (
@@ -64,11 +74,12 @@ def scrub(text: str) -> str:
 
 
 def safe_call(fn: EpisodeFn, spec: Any) -> EpisodeRecord:
-    """``fn(spec)``, or the spec's error record with the (scrubbed) traceback."""
+    """``fn(spec)``, or the spec's error record with the (scrubbed) traceback and the
+    error kind (:func:`agc_agents.bench.errors.error_kind_of`)."""
     try:
         return fn(spec)
-    except Exception:
-        return spec.error_record(scrub(traceback.format_exc()))
+    except Exception as e:
+        return spec.error_record(scrub(traceback.format_exc()), kind=error_kind_of(e))
 
 
 def default_workers() -> int:
@@ -79,9 +90,17 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_serial(specs: Iterable[Any], fn: EpisodeFn, on_record: OnRecord) -> int:
+def run_serial(
+    specs: Iterable[Any],
+    fn: EpisodeFn,
+    on_record: OnRecord,
+    should_stop: StopFn = _never,
+) -> int:
+    """Run in this process, one episode after the other."""
     n = 0
     for spec in specs:
+        if should_stop():
+            break
         on_record(safe_call(fn, spec))
         n += 1
     return n
@@ -94,95 +113,114 @@ def run_processes(
     workers: int,
     start_method: str = "spawn",
     initializer: Callable[[], None] | None = None,
+    should_stop: StopFn = _never,
+    time_limit_s: float | None = None,
 ) -> int:
-    """Run in ``workers`` processes, at most ``2 * workers`` episodes queued at a time.
+    """Run in ``workers`` processes (:class:`~agc_agents.bench.workers.WorkerPool`), one
+    episode per worker at a time, so a worker that dies costs exactly its episode (an
+    error record) and a fresh worker takes its place. ``time_limit_s``: a worker still on
+    one episode after that many seconds is killed and the episode recorded as overdue.
 
-    When a worker dies, which in-flight episode killed it is unknown: those episodes are
-    rerun one at a time in a one-process pool, where a crash is attributed for certain
-    (an error record) and the others finish normally; then the parallel pool resumes.
+    Workers ignore Ctrl-C and die with this process; on ``KeyboardInterrupt`` (or any
+    exception from ``on_record``) every worker is ended within a few seconds.
     """
-    if workers <= 1:
-        return run_serial(specs, fn, on_record)
-    ctx = mp.get_context(start_method)
+    if workers <= 1 and time_limit_s is None:
+        return run_serial(specs, fn, on_record, should_stop)
     todo = collections.deque(specs)
-    suspects: collections.deque[Any] = collections.deque()
     n = 0
-    while todo or suspects:
-        if suspects:
-            n += _run_isolated(suspects, fn, on_record, ctx, initializer)
-            continue
-        pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=initializer)
-        pending: dict[cf.Future, Any] = {}
-        broken = False
-        try:
-            while (todo and not broken) or pending:
-                while todo and len(pending) < 2 * workers and not broken:
+    pool = WorkerPool(max(1, min(workers, len(todo))), start_method, initializer, time_limit_s)
+    stop_at: float | None = None
+    try:
+        while True:
+            if stop_at is None and should_stop():
+                stop_at = time.monotonic() + STOP_GRACE_S
+            if stop_at is None:
+                for w in pool.idle(len(todo)):
                     spec = todo.popleft()
                     try:
-                        pending[pool.submit(safe_call, fn, spec)] = spec
-                    except BrokenProcessPool:
-                        todo.appendleft(spec)
-                        broken = True
-                if not pending:
-                    break
-                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    spec = pending.pop(fut)
-                    try:
-                        rec = fut.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        suspects.append(spec)
-                        continue
-                    except Exception:
-                        rec = spec.error_record(scrub(traceback.format_exc()))
-                    on_record(rec)
-                    n += 1
-        finally:
-            pool.shutdown(wait=not broken, cancel_futures=True)
+                        w.send(spec, safe_call, (fn, spec))
+                    except Exception:  # the call does not pickle: that episode's error
+                        on_record(spec.error_record(scrub(traceback.format_exc())))
+                        n += 1
+            if not pool.busy:
+                break
+            timeout = None if stop_at is None else max(0.0, stop_at - time.monotonic())
+            if stop_at is not None and timeout == 0.0:
+                break  # in-flight episodes past the grace period are dropped (rerun on resume)
+            for kind, w, value in pool.wait(timeout):
+                spec = w.task
+                if kind == "done":
+                    rec = value
+                elif kind == "died":
+                    rec = spec.error_record(
+                        f"worker process died (exit code {value}) in this episode: killed, "
+                        "out of memory or crashed",
+                        kind="worker_died",
+                    )
+                else:
+                    rec = spec.error_record(
+                        f"episode exceeded its wall-time limit of {time_limit_s:.0f} s "
+                        f"({value:.0f} s); its worker was killed",
+                        kind="deadline",
+                    )
+                on_record(rec)
+                n += 1
+    except BaseException:
+        pool.close(graceful=False)
+        raise
+    pool.close(graceful=True)
     return n
 
 
-def _run_isolated(suspects, fn, on_record, ctx, initializer) -> int:
-    """Run ``suspects`` one by one in a one-process pool (rebuilt after each crash)."""
-    n = 0
-    pool = None
-    try:
-        while suspects:
-            spec = suspects.popleft()
-            if pool is None:
-                pool = cf.ProcessPoolExecutor(1, mp_context=ctx, initializer=initializer)
+def run_threads(
+    specs: Iterable[Any],
+    fn: EpisodeFn,
+    on_record: OnRecord,
+    workers: int,
+    should_stop: StopFn = _never,
+) -> int:
+    """Run in ``workers`` daemon threads of this process (I/O-bound episodes).
+
+    Daemon threads, so that an interrupted batch exits at once instead of waiting for
+    episodes blocked on the network; records are handed to ``on_record`` by the calling
+    thread only.
+    """
+    tasks: queue.SimpleQueue[Any] = queue.SimpleQueue()
+    for spec in specs:
+        tasks.put(spec)
+    total = tasks.qsize()
+    results: queue.SimpleQueue[EpisodeRecord] = queue.SimpleQueue()
+    halt = threading.Event()
+
+    def work() -> None:
+        while not halt.is_set():
             try:
-                rec = pool.submit(safe_call, fn, spec).result()
-            except BrokenProcessPool:
-                rec = spec.error_record("worker process died (killed or crashed) in this episode")
-                pool.shutdown(wait=False, cancel_futures=True)
-                pool = None
-            except Exception:
-                rec = spec.error_record(scrub(traceback.format_exc()))
+                spec = tasks.get_nowait()
+            except queue.Empty:
+                return
+            results.put(safe_call(fn, spec))
+
+    for i in range(max(1, min(workers, total))):
+        threading.Thread(target=work, name=f"episode-{i}", daemon=True).start()
+    n = 0
+    stop_at: float | None = None
+    started = total
+    try:
+        while n < started:
+            if stop_at is None and should_stop():
+                halt.set()
+                stop_at = time.monotonic() + STOP_GRACE_S
+                started = total - tasks.qsize()  # episodes already taken by a thread
+            if stop_at is not None and time.monotonic() >= stop_at:
+                break
+            try:
+                rec = results.get(timeout=0.2)
+            except queue.Empty:
+                continue
             on_record(rec)
             n += 1
     finally:
-        if pool is not None:
-            pool.shutdown(wait=True)
-    return n
-
-
-def run_threads(specs: Iterable[Any], fn: EpisodeFn, on_record: OnRecord, workers: int) -> int:
-    """Run in ``workers`` threads of this process (I/O-bound episodes)."""
-    n = 0
-    todo = collections.deque(specs)
-    with cf.ThreadPoolExecutor(max(1, workers), thread_name_prefix="episode") as pool:
-        pending: dict[cf.Future, Any] = {}
-        while todo or pending:
-            while todo and len(pending) < 2 * max(1, workers):
-                spec = todo.popleft()
-                pending[pool.submit(safe_call, fn, spec)] = spec
-            done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-            for fut in done:
-                pending.pop(fut)
-                on_record(fut.result())
-                n += 1
+        halt.set()
     return n
 
 
@@ -192,11 +230,13 @@ def run_ray(
     on_record: OnRecord,
     workers: int,
     address: str | None = None,
+    should_stop: StopFn = _never,
 ) -> int:
     """Run as Ray tasks (one CPU each); connects to ``address`` or starts a local Ray.
 
     At most ``2 * workers`` tasks are in flight, so a huge batch does not flood the
-    object store and finished records reach ``on_record`` as they come.
+    object store and finished records reach ``on_record`` as they come. On an interrupt
+    the tasks in flight are cancelled and a Ray started here is shut down.
     """
     try:
         import ray
@@ -218,21 +258,32 @@ def run_ray(
     todo = collections.deque(specs)
     pending: dict[Any, Any] = {}
     n = 0
+    stop_at: float | None = None
     try:
-        while todo or pending:
-            while todo and len(pending) < 2 * max(1, workers):
+        while (todo and stop_at is None) or pending:
+            if stop_at is None and should_stop():
+                stop_at = time.monotonic() + STOP_GRACE_S
+            while todo and stop_at is None and len(pending) < 2 * max(1, workers):
                 spec = todo.popleft()
                 pending[remote.remote(fn, spec)] = spec
-            ready, _ = ray.wait(list(pending), num_returns=1)
+            timeout = None if stop_at is None else max(0.0, stop_at - time.monotonic())
+            if stop_at is not None and timeout == 0.0:
+                break
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=timeout)
             for ref in ready:
                 spec = pending.pop(ref)
                 try:
                     rec = ray.get(ref)
-                except Exception:
-                    rec = spec.error_record(scrub(traceback.format_exc()))
+                except Exception as e:
+                    kind = "worker_died" if type(e).__name__ == "WorkerCrashedError" else None
+                    text = scrub(traceback.format_exc())
+                    rec = spec.error_record(text, kind=kind) if kind else spec.error_record(text)
                 on_record(rec)
                 n += 1
     finally:
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
     return n
@@ -246,91 +297,24 @@ def run_batch(
     workers: int | None = None,
     ray_address: str | None = None,
     start_method: str = "spawn",
+    should_stop: StopFn = _never,
+    time_limit_s: float | None = None,
 ) -> int:
-    """Run every spec with the named executor; returns the number of records produced."""
+    """Run every spec with the named executor; returns the number of records produced.
+
+    ``should_stop()`` is asked between episodes: once it is true no episode is started,
+    those in flight get :data:`STOP_GRACE_S` to finish, the rest are dropped (a resume
+    reruns them). ``time_limit_s`` is the process executor's hard per-episode limit.
+    """
     workers = workers or default_workers()
     if executor in ("processes", "local"):
-        return run_processes(specs, fn, on_record, workers, start_method)
+        return run_processes(
+            specs, fn, on_record, workers, start_method, None, should_stop, time_limit_s
+        )
     if executor == "threads":
-        return run_threads(specs, fn, on_record, workers)
+        return run_threads(specs, fn, on_record, workers, should_stop)
     if executor == "serial":
-        return run_serial(specs, fn, on_record)
+        return run_serial(specs, fn, on_record, should_stop)
     if executor == "ray":
-        return run_ray(specs, fn, on_record, workers, ray_address)
+        return run_ray(specs, fn, on_record, workers, ray_address, should_stop)
     raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
-
-
-class LimitedClient:
-    """A VLM client shared by threads: at most ``max_in_flight`` requests at once, at
-    most ``rpm`` requests per minute (None: unlimited), and rate-limited replies retried
-    after a wait (``retry_after`` from the reply if it gives one, else exponential
-    backoff), up to ``rate_limit_retries`` times."""
-
-    def __init__(
-        self,
-        inner: VLMClient,
-        max_in_flight: int = 4,
-        rpm: float | None = None,
-        rate_limit_retries: int = 3,
-        backoff_s: float = 2.0,
-        max_backoff_s: float = 60.0,
-        sleep: Callable[[float], None] = time.sleep,
-    ):
-        if max_in_flight < 1:
-            raise ValueError("max_in_flight must be >= 1")
-        self.inner = inner
-        self.model = inner.model
-        self.max_in_flight = max_in_flight
-        self.rpm = rpm
-        self.rate_limit_retries = rate_limit_retries
-        self.backoff_s = backoff_s
-        self.max_backoff_s = max_backoff_s
-        self._sleep = sleep
-        self._sem = threading.BoundedSemaphore(max_in_flight)
-        self._lock = threading.Lock()
-        self._next_slot = 0.0
-        self.in_flight = 0
-        self.peak_in_flight = 0
-        self.rate_limited = 0
-
-    def _pace(self) -> None:
-        if not self.rpm:
-            return
-        with self._lock:
-            now = time.monotonic()
-            slot = max(now, self._next_slot)
-            self._next_slot = slot + 60.0 / self.rpm
-        if slot > now:
-            self._sleep(slot - now)
-
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
-        attempt = 0
-        while True:
-            self._pace()
-            with self._sem:
-                with self._lock:
-                    self.in_flight += 1
-                    self.peak_in_flight = max(self.peak_in_flight, self.in_flight)
-                try:
-                    reply = self.inner.query(task, prompt, images)
-                finally:
-                    with self._lock:
-                        self.in_flight -= 1
-            if not isinstance(reply.error, RateLimited) or attempt >= self.rate_limit_retries:
-                return reply
-            with self._lock:
-                self.rate_limited += 1
-            wait = reply.extra.get("retry_after") if isinstance(reply.extra, dict) else None
-            try:
-                wait = float(wait) if wait is not None else None
-            except (TypeError, ValueError):
-                wait = None
-            if wait is None:
-                wait = min(self.max_backoff_s, self.backoff_s * 2**attempt)
-            self._sleep(wait)
-            attempt += 1
-
-    def __getattr__(self, name: str) -> Any:
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)

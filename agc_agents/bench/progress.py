@@ -1,6 +1,8 @@
 """The progress display: episodes done, joint success so far, time left.
 
-Uses tqdm when it is installed, else a single rewritten stderr line. Wall-clock time is
+On a terminal: a tqdm bar (or, without tqdm, one rewritten line). Anywhere else (a log
+file, a pipe, CI): whole lines, one every ``every`` episodes (default about 20 per run)
+and at least one a minute, so logs get no carriage-return floods. Wall-clock time is
 used here only, for the display; it never reaches a record.
 """
 
@@ -26,7 +28,9 @@ class Progress:
     """Counts finished episodes and their joint success; ``update(record)`` per episode.
 
     ``total`` is the number of episodes this invocation runs (resumed ones excluded).
-    ``enabled=False`` shows nothing (the counts are still kept).
+    ``enabled=False`` shows nothing (the counts are still kept). ``use_tqdm``: None uses
+    tqdm when ``stream`` is a terminal and tqdm is installed. ``every``: episodes per line
+    when not on a terminal (None: ``total // 20``, at least 1).
     """
 
     def __init__(
@@ -36,6 +40,7 @@ class Progress:
         enabled: bool = True,
         stream: TextIO | None = None,
         use_tqdm: bool | None = None,
+        every: int | None = None,
     ):
         self.total = total
         self.done = 0
@@ -46,8 +51,12 @@ class Progress:
         self.stream = stream or sys.stderr
         self._t0 = time.monotonic()
         self._bar = None
-        self._last = 0.0
-        if enabled and use_tqdm is not False:
+        self._last = time.monotonic()
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every = max(1, int(every)) if every else max(1, total // 20)
+        if use_tqdm is None:
+            use_tqdm = self.tty
+        if enabled and use_tqdm:
             try:
                 from tqdm import tqdm
             except ImportError:
@@ -101,24 +110,30 @@ class Progress:
             self._bar.update(1)
             return
         now = time.monotonic()
-        tty = getattr(self.stream, "isatty", lambda: False)()
-        if tty and (now - self._last >= 0.5 or self.done == self.total):
+        if self.tty and (now - self._last >= 0.5 or self.done == self.total):
             self._last = now
             self.stream.write("\r" + self.line() + "\x1b[K")
             self.stream.flush()
-        elif not tty and (
-            self.done == self.total
-            or self.done % max(1, self.total // 10) == 0
-            or now - self._last >= 30.0
+        elif not self.tty and (
+            self.done == self.total or self.done % self.every == 0 or now - self._last >= 60.0
         ):
-            # a log file gets whole lines, about ten per run
             self._last = now
             self.stream.write(self.line() + "\n")
             self.stream.flush()
 
+    def write(self, text: str) -> None:
+        """A message on its own line, without breaking the bar (shown even when disabled)."""
+        if self._bar is not None:
+            self._bar.write(text, file=self.stream)
+            return
+        if self.tty and self.enabled and self.done:
+            text = "\r\x1b[K" + text
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-        elif self.enabled and self.done and getattr(self.stream, "isatty", lambda: False)():
+        elif self.enabled and self.done and self.tty:
             self.stream.write("\n")
             self.stream.flush()

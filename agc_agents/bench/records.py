@@ -14,6 +14,7 @@ import dataclasses
 import json
 import math
 import os
+import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,7 +85,8 @@ class EpisodeRecord:
     ``method`` is the label the summary groups by (a method name such as ``"agc-vln"``
     or an ablation variant such as ``"agc-vln@altitude=30"``); ``team`` is the name given
     to :func:`agc_agents.make_team`. ``status`` is ``"ok"`` or ``"error"`` (the episode
-    raised; ``error`` holds the traceback and the record counts for no metric).
+    produced no result: ``error`` says why, ``error_kind`` is one of
+    :data:`agc_agents.bench.errors.ERROR_KINDS`, and the record counts for no metric).
     """
 
     method: str
@@ -111,6 +113,7 @@ class EpisodeRecord:
     failure_stage: str | None = None
     failure_detail: str = ""
     error: str | None = None
+    error_kind: str | None = None
     version: int = SCHEMA_VERSION
 
     @property
@@ -129,6 +132,8 @@ class EpisodeRecord:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> EpisodeRecord:
+        if not isinstance(d, dict) or not all(k in d for k in ("method", "suite", "episode")):
+            raise ValueError("an episode record is an object with method, suite and episode")
         d = dict(d)
         agents = {}
         for name, a in (d.pop("agents", None) or {}).items():
@@ -212,17 +217,37 @@ class RecordWriter:
         self.close()
 
 
+class CorruptRecordWarning(UserWarning):
+    """A line of a records file is not a record; it was skipped."""
+
+
 def iter_records(path: str | os.PathLike) -> Iterator[EpisodeRecord]:
-    """The records of a JSON-lines file in file order; a torn last line is skipped."""
+    """The records of a JSON-lines file in file order.
+
+    A torn last line (a write cut by a kill) is skipped silently; any other line that is
+    not a record is skipped with a :class:`CorruptRecordWarning` naming the file and line.
+    """
     path = Path(path)
     if not path.exists():
         return
-    with path.open(encoding="utf-8") as f:
+    with path.open(encoding="utf-8", errors="replace") as f:
         lines = f.read().split("\n")
     # the last element is "" after a final newline, or a torn fragment: never a record
-    for line in lines[:-1]:
-        if line.strip():
-            yield EpisodeRecord.from_json(line)
+    for number, line in enumerate(lines[:-1], start=1):
+        if not line.strip():
+            continue
+        try:
+            record = EpisodeRecord.from_json(line)
+            record.key  # noqa: B018 - the key's fields must be numbers
+        except (ValueError, TypeError, AttributeError) as e:
+            warnings.warn(
+                f"{path}:{number}: not an episode record ({type(e).__name__}: "
+                f"{str(e)[:120]}); line skipped",
+                CorruptRecordWarning,
+                stacklevel=2,
+            )
+            continue
+        yield record
 
 
 def latest(records: Iterable[EpisodeRecord]) -> list[EpisodeRecord]:

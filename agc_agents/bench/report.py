@@ -140,13 +140,71 @@ def ablation_groups(
 
 @dataclass
 class Report:
-    """What :func:`build_report` wrote."""
+    """What :func:`build_report` wrote.
+
+    ``vlm`` is :func:`vlm_health` of the records; ``notes`` are messages for the user
+    (figures skipped, most VLM calls failed); ``stopped`` is set by
+    :func:`~agc_agents.bench.batch.run_benchmark` when the batch was stopped early.
+    """
 
     summaries: dict[str, MethodSummary]
     attribution: dict[str, dict[str, Any]]
     table: str
     files: list[Path] = field(default_factory=list)
     errors: list[EpisodeRecord] = field(default_factory=list)
+    vlm: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    stopped: str | None = None
+
+    @property
+    def vlm_mostly_failed(self) -> bool:
+        """Whether more than half of the run's VLM calls failed."""
+        return bool(self.vlm.get("calls")) and 2 * self.vlm["failed"] > self.vlm["calls"]
+
+
+def vlm_health(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
+    """VLM calls of the controlled agents over all records that have them (including
+    ``vlm_unavailable`` error records): ``calls``, ``failed``, ``failures`` by kind and
+    ``transport`` (failures of :data:`~agc_agents.bench.remote.TRANSPORT_KINDS`)."""
+    from agc_agents.bench.remote import TRANSPORT_KINDS
+
+    calls = failed = 0
+    kinds: dict[str, int] = {}
+    for r in records:
+        for a in r.active_agents():
+            v = r.agents[a].vlm or {}
+            n = int(v.get("calls") or 0)
+            calls += n
+            failed += int(v.get("failed", n - int(v.get("ok") or 0)) or 0)
+            for k, c in (v.get("failures") or {}).items():
+                kinds[k] = kinds.get(k, 0) + int(c)
+    transport = sum(c for k, c in kinds.items() if k in TRANSPORT_KINDS)
+    return {
+        "calls": calls,
+        "failed": failed,
+        "failures": dict(sorted(kinds.items(), key=lambda kv: -kv[1])),
+        "transport": transport,
+    }
+
+
+def vlm_note(health: dict[str, Any]) -> str | None:
+    """A warning when most VLM calls failed, saying whether the model was unreachable or
+    answered unusably (so the numbers are not read as the method's)."""
+    calls, failed = health.get("calls", 0), health.get("failed", 0)
+    if not calls or 2 * failed <= calls:
+        return None
+    kinds = ", ".join(f"{k} {c}" for k, c in health["failures"].items())
+    head = f"{failed} of {calls} VLM calls failed ({100 * failed / calls:.0f}%: {kinds}): "
+    if 2 * health["transport"] > failed:
+        return head + (
+            "the model was mostly unavailable (transport failures); episodes where most "
+            "calls failed are error records (vlm_unavailable), not the method's failures, "
+            "and a resume reruns them"
+        )
+    return head + (
+        "the model answered, but mostly not in a usable form; these results measure "
+        "that backbone's replies"
+    )
 
 
 def _write(path: Path, text: str) -> None:
@@ -173,6 +231,7 @@ def build_report(
     summaries = summarize(records)
     attr = attribution_table(records)
     errors = [r for r in records if not r.ok]
+    health = vlm_health(records)
     table = markdown_table(summaries)
     files: list[Path] = []
 
@@ -184,7 +243,11 @@ def build_report(
     details = {
         "methods": {m: s.to_dict() for m, s in summaries.items()},
         "attribution": attr,
-        "errors": [{"key": list(r.key), "error": (r.error or "")[-2000:]} for r in errors],
+        "errors": [
+            {"key": list(r.key), "kind": r.error_kind, "error": (r.error or "")[-2000:]}
+            for r in errors
+        ],
+        "vlm": health,
         "published": {
             "label": published.LABEL,
             "source": published.SOURCE,
@@ -209,10 +272,18 @@ def build_report(
             w.writerow({k: ("" if row.get(k) is None else row[k]) for k in fields})
     files.append(p)
 
+    notes: list[str] = []
+    note = vlm_note(health)
+    if note:
+        notes.append(note)
     figure_files: list[Path] = []
     if figures:
         from agc_agents.bench import plots
 
+        if not plots.available():
+            notes.append(
+                "figures skipped: matplotlib is not installed (pip install 'agc-vln[plots]')"
+            )
         if plots.available():
             for axis, teams in ablation_groups(summaries).items():
                 for team, rows_ in teams.items():
@@ -271,8 +342,14 @@ def build_report(
                         f"{_fmt_rate(s.SR_UGV)} | {_fmt_rate(s.SR_joint)} | {_fmt_rate(s.SPL)} |"
                     )
                 md.append("")
+    if notes:
+        md += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     if errors:
-        md += ["", f"## Errors ({len(errors)} episodes, not counted)", ""]
+        by_kind: dict[str, int] = {}
+        for r in errors:
+            by_kind[r.error_kind or "exception"] = by_kind.get(r.error_kind or "exception", 0) + 1
+        kinds = ", ".join(f"{k}: {c}" for k, c in sorted(by_kind.items()))
+        md += ["", f"## Errors ({len(errors)} episodes, not counted; {kinds})", ""]
         for r in errors[:20]:
             last = (r.error or "").strip().splitlines()[-1:] or [""]
             md.append(f"- {r.method} / {r.suite} / episode {r.episode} / run {r.run}: `{last[0]}`")
@@ -282,7 +359,7 @@ def build_report(
     p = rd.path / "summary.md"
     _write(p, "\n".join(md) + "\n")
     files.insert(0, p)
-    return Report(summaries, attr, table, files, errors)
+    return Report(summaries, attr, table, files, errors, health, notes)
 
 
 def _safe(name: str) -> str:

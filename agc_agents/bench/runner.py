@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import hashlib
 import math
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from agc_agents.bench.attribution import annotate_localisation, attribute, check_path
+from agc_agents.bench.errors import EpisodeTimeout
 from agc_agents.bench.metrics import first_arrival, joint_success
 from agc_agents.bench.records import AGENTS, AgentOutcome, EpisodeRecord, jsonable
 
@@ -93,7 +95,11 @@ class EpisodeSpec:
     ``method`` is the record's label (``"agc-vln"`` or a variant such as
     ``"agc-vln@altitude=30"``); ``team`` the name for :func:`agc_agents.make_team`;
     ``env_options`` :class:`agc_env.config.EnvConfig` keys (dotted for nested);
-    ``team_options`` keyword arguments of ``make_team``; ``video`` an MP4 path or None.
+    ``team_options`` keyword arguments of ``make_team``; ``video`` an MP4 path or None;
+    ``wall_limit_s`` the episode's wall-time limit (past it the episode is an error record
+    of kind ``deadline``; it changes no result that finishes in time); ``factory`` the
+    ``module:attr`` of a team registered with :func:`agc_agents.register_team`, so
+    workers that never saw the registration can build it.
     """
 
     method: str
@@ -109,6 +115,8 @@ class EpisodeSpec:
     video: str | None = None
     video_fps: float = 4.0
     trajectory_hz: float = 1.0
+    wall_limit_s: float | None = None
+    factory: str | None = None
 
     @property
     def key(self) -> tuple[str, str, int, int]:
@@ -146,13 +154,15 @@ class EpisodeSpec:
             **fields,
         )
 
-    def error_record(self, text: str) -> EpisodeRecord:
-        """The record of an episode that raised: status ``"error"`` and the traceback."""
+    def error_record(self, text: str, kind: str = "exception") -> EpisodeRecord:
+        """The record of an episode that produced no result: status ``"error"``, the
+        reason (a traceback for ``kind="exception"``) and its
+        :mod:`~agc_agents.bench.errors` kind."""
         try:
             config = self.config()
         except Exception:  # a bad option may be what failed; keep the raw spec
             config = jsonable(asdict(self))
-        return self.base_record(status="error", error=text, config=config)
+        return self.base_record(status="error", error=text, error_kind=kind, config=config)
 
 
 def camera_options(team_name: str, team: Any, env_options: dict[str, Any]) -> dict[str, Any]:
@@ -267,10 +277,13 @@ def run_episode(spec: EpisodeSpec, vlm: Any = None) -> EpisodeRecord:
     into error records). ``vlm`` overrides the client built from ``spec.vlm`` (threads
     share one rate-limited client)."""
     import agc_env
-    from agc_agents import make_team
+    from agc_agents.bench.remote import FailureTally
+    from agc_agents.team import make_team
 
+    started = time.monotonic()
     client = vlm if vlm is not None else spec.vlm.build()
-    team = make_team(spec.team, vlm=client, **spec.team_options)
+    tally = FailureTally(client)
+    team = make_team(spec.team, vlm=tally, factory=spec.factory, **spec.team_options)
     env_options = camera_options(spec.team, team, spec.env_options)
     env = agc_env.parallel_env(
         suite=spec.suite,
@@ -280,8 +293,9 @@ def run_episode(spec: EpisodeSpec, vlm: Any = None) -> EpisodeRecord:
         config_overrides=env_options,
     )
     video = _Video(spec.video, spec.video_fps) if spec.video else None
+    deadline = started + spec.wall_limit_s if spec.wall_limit_s else None
     try:
-        return _loop(spec, env, team, video, env_options)
+        record = _loop(spec, env, team, video, env_options, deadline)
     finally:
         if video is not None:
             video.close()
@@ -289,10 +303,19 @@ def run_episode(spec: EpisodeSpec, vlm: Any = None) -> EpisodeRecord:
         close = getattr(client, "close", None)
         if vlm is None and callable(close):
             close()
+    verdict = tally.verdict()
+    if verdict is not None:  # the episode measured the server, not the method
+        record.status, record.error_kind, record.error = "error", "vlm_unavailable", verdict
+    return record
 
 
 def _loop(
-    spec: EpisodeSpec, env: Any, team: Any, video: _Video | None, env_options: dict[str, Any]
+    spec: EpisodeSpec,
+    env: Any,
+    team: Any,
+    video: _Video | None,
+    env_options: dict[str, Any],
+    deadline: float | None,
 ) -> EpisodeRecord:
     observations, infos = env.reset(seed=spec.seed)
     sim = env.unwrapped.sim
@@ -317,9 +340,15 @@ def _loop(
                 path_at_arrival[a] = sim.path_length(a)
         if active and all(sim.success(a) for a in active):
             break
+        if deadline is not None and time.monotonic() > deadline:
+            raise EpisodeTimeout(
+                f"episode exceeded its wall-time limit of {spec.wall_limit_s:g} s at sim "
+                f"time {sim.time:.1f} s of {sim.time_budget:g} s"
+            )
     if video is not None:
         video.add(env.render())
-    log = jsonable(team.episode_log() or {})
+    episode_log = getattr(team, "episode_log", None)  # optional for a user's own team
+    log = jsonable((episode_log() if callable(episode_log) else None) or {})
     goal = np.asarray(sim.scenario.goal, dtype=float)
 
     agents: dict[str, AgentOutcome] = {}

@@ -110,8 +110,8 @@ def test_route_settings():
     [
         (["--set", "nonsense=1"], "unknown key"),
         (["--set", "env.dt=5"], "dt"),
-        (["--methods", "agc-vlnx"], "unknown methods"),
-        (["--episodes", "x"], "invalid literal"),
+        (["--methods", "agc-vlnx"], "unknown method"),
+        (["--episodes", "x"], "not an index or a range"),
     ],
 )
 def test_bad_arguments_exit_2(tmp_path, capsys, args, msg):

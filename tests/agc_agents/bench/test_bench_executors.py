@@ -10,8 +10,9 @@ import time
 
 import pytest
 
-from agc_agents.bench.executors import LimitedClient, run_batch, scrub
+from agc_agents.bench.executors import run_batch, scrub
 from agc_agents.bench.records import AgentOutcome
+from agc_agents.bench.remote import LimitedClient
 from agc_agents.bench.runner import EpisodeSpec, derive_seed
 from agc_agents.vlm.types import RateLimited, VLMReply
 
@@ -136,13 +137,15 @@ def test_limited_client_bounds_in_flight():
     assert inner.peak <= 2 and client.peak_in_flight == inner.peak
 
 
-def test_limited_client_retries_rate_limits():
+def test_limited_client_cools_down_after_a_rate_limit_without_retrying():
     waits = []
-    inner = SlowClient(rate_limit_first=2)
+    inner = SlowClient(rate_limit_first=1)
     client = LimitedClient(inner, max_in_flight=1, sleep=waits.append)
-    reply = client.query("locate", "p", [])
-    assert reply.ok and inner.calls == 3 and client.rate_limited == 2
-    assert waits == [0.01, 0.01]  # the server's retry_after, honoured
+    first = client.query("locate", "p", [])
+    assert not first.ok and inner.calls == 1 and client.rate_limited == 1  # no retry here
+    second = client.query("locate", "p", [])
+    assert second.ok and inner.calls == 2
+    assert len(waits) == 1 and 0 < waits[0] <= 0.01  # the server's retry_after, for everyone
 
 
 def test_limited_client_paces_requests():

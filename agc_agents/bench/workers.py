@@ -1,0 +1,220 @@
+"""Benchmark worker processes that ignore Ctrl-C, die with their parent and stop on time.
+
+Ctrl-C in a terminal sends SIGINT to the whole foreground process group, workers
+included. A worker that took it would raise ``KeyboardInterrupt`` wherever it was (a
+traceback on the terminal, a half-sent result, a lock left held), so workers ignore it:
+the parent alone decides, and stops them. A parent that is killed outright (SIGKILL, the
+OOM killer) runs no cleanup, so each worker also watches its parent: on Linux the kernel
+sends it SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``), and everywhere a
+watchdog thread exits the worker once its parent process is gone.
+
+:class:`WorkerPool` runs one task at a time per worker over a pipe, so the parent always
+knows which episode each worker holds: a worker that dies or overruns its wall-time
+limit costs exactly that episode, and :meth:`WorkerPool.close` ends every worker within
+a bounded time (SIGTERM, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import multiprocessing as mp
+import multiprocessing.connection as mpc
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+PR_SET_PDEATHSIG = 1
+WATCHDOG_INTERVAL_S = 0.5
+STOP_TIMEOUT_S = 2.0
+"""How long :meth:`WorkerPool.close` waits for workers after SIGTERM before SIGKILL."""
+
+
+def _set_parent_death_signal(sig: int) -> bool:
+    """Ask the Linux kernel to send ``sig`` to this process when its parent dies."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int, interval: float) -> None:
+    while True:
+        time.sleep(interval)
+        if os.getppid() != parent_pid:
+            os._exit(1)  # orphaned: the parent is gone and nobody reads our results
+
+
+def harden_worker(parent_pid: int, interval: float = WATCHDOG_INTERVAL_S) -> None:
+    """Make the calling process a well-behaved worker of ``parent_pid``: SIGINT ignored,
+    killed when the parent dies (PR_SET_PDEATHSIG on Linux, a watchdog thread anywhere)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _set_parent_death_signal(signal.SIGKILL)
+    if os.getppid() != parent_pid:  # the parent died before the death signal was armed
+        os._exit(1)
+    threading.Thread(
+        target=_watch_parent, args=(parent_pid, interval), daemon=True, name="parent-watchdog"
+    ).start()
+
+
+def _worker_main(conn: Any, parent_pid: int, initializer: Callable[[], None] | None) -> None:
+    harden_worker(parent_pid)
+    if initializer is not None:
+        initializer()
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        func, args = task
+        result = func(*args)
+        try:
+            conn.send(result)
+        except (BrokenPipeError, OSError):
+            return
+
+
+class Worker:
+    """One worker process and the task it holds (``task`` is None when idle)."""
+
+    def __init__(self, ctx: Any, initializer: Callable[[], None] | None, name: str):
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(
+            target=_worker_main,
+            args=(child, os.getpid(), initializer),
+            name=name,
+            daemon=True,
+        )
+        self.process.start()
+        child.close()
+        self.task: Any = None
+        self.started = 0.0
+
+    @property
+    def busy(self) -> bool:
+        return self.task is not None
+
+    def send(self, task: Any, func: Callable[..., Any], args: tuple) -> None:
+        """Hand ``func(*args)`` to the worker; ``task`` is what the caller tracks it by.
+        Raises if the call cannot be pickled (nothing is sent then)."""
+        self.conn.send((func, args))
+        self.task = task
+        self.started = time.monotonic()
+
+    def elapsed(self) -> float:
+        return time.monotonic() - self.started if self.busy else 0.0
+
+
+class WorkerPool:
+    """Up to ``size`` hardened worker processes, started on demand.
+
+    The caller sends one task per idle worker (:meth:`idle`, :meth:`Worker.send`) and
+    collects with :meth:`wait`, which reports each busy worker as ``("done", worker,
+    result)``, ``("died", worker, exitcode)`` or ``("overdue", worker, seconds)``
+    (running longer than ``time_limit_s``; the worker is killed). Dead and killed
+    workers are replaced on the next :meth:`idle`.
+    """
+
+    def __init__(
+        self,
+        size: int,
+        start_method: str = "spawn",
+        initializer: Callable[[], None] | None = None,
+        time_limit_s: float | None = None,
+    ):
+        if size < 1:
+            raise ValueError("a worker pool needs at least one worker")
+        self.size = size
+        self.ctx = mp.get_context(start_method)
+        self.initializer = initializer
+        self.time_limit_s = time_limit_s
+        self.workers: list[Worker] = []
+        self._started = 0
+
+    def idle(self, wanted: int) -> list[Worker]:
+        """Idle workers, starting new ones (up to the pool size) until ``wanted`` are idle."""
+        out = [w for w in self.workers if not w.busy]
+        while len(out) < wanted and len(self.workers) < self.size:
+            self._started += 1
+            w = Worker(self.ctx, self.initializer, name=f"agc-bench-worker-{self._started}")
+            self.workers.append(w)
+            out.append(w)
+        return out[:wanted]
+
+    @property
+    def busy(self) -> list[Worker]:
+        return [w for w in self.workers if w.busy]
+
+    def wait(self, timeout: float | None = None) -> list[tuple[str, Worker, Any]]:
+        """Events of busy workers, waiting up to ``timeout`` s (None: until one happens)."""
+        busy = self.busy
+        if not busy:
+            return []
+        if self.time_limit_s is not None:
+            left = min(self.time_limit_s - w.elapsed() for w in busy)
+            timeout = max(0.0, left) if timeout is None else max(0.0, min(timeout, left))
+        handles = [w.conn for w in busy] + [w.process.sentinel for w in busy]
+        ready = set(mpc.wait(handles, timeout))
+        events = []
+        for w in busy:
+            if w.conn in ready or w.process.sentinel in ready:
+                try:
+                    # a result sent just before the worker died is still in the pipe
+                    if w.conn.poll():
+                        events.append(("done", w, w.conn.recv()))
+                        continue
+                except (EOFError, OSError):
+                    pass
+                w.process.join(0.5)
+                events.append(("died", w, w.process.exitcode))
+                self._discard(w)
+            elif self.time_limit_s is not None and w.elapsed() >= self.time_limit_s:
+                events.append(("overdue", w, w.elapsed()))
+                self._discard(w)
+        for kind, w, _ in events:
+            if kind == "done":
+                w.task = None
+        return events
+
+    def _discard(self, w: Worker) -> None:
+        _stop([w], graceful=False)
+        self.workers.remove(w)
+
+    def close(self, graceful: bool = True) -> None:
+        """End every worker: idle ones are asked to exit (``graceful``), the rest get
+        SIGTERM and, after :data:`STOP_TIMEOUT_S`, SIGKILL. Returns within a few seconds."""
+        workers, self.workers = self.workers, []
+        _stop(workers, graceful)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close(graceful=exc[0] is None)
+
+
+def _stop(workers: list[Worker], graceful: bool) -> None:
+    for w in workers:
+        if graceful and not w.busy:
+            with contextlib.suppress(OSError, ValueError):
+                w.conn.send(None)
+        elif w.process.is_alive():
+            w.process.terminate()
+    deadline = time.monotonic() + STOP_TIMEOUT_S
+    for w in workers:
+        w.process.join(max(0.0, deadline - time.monotonic()))
+    for w in workers:
+        if w.process.is_alive():
+            w.process.kill()
+            w.process.join(1.0)
+        w.conn.close()
