@@ -575,34 +575,44 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-_format_warning = warnings.formatwarning
-
-
-def _one_line_warning(message, category, filename, lineno, line=None) -> str:
-    """The records' warnings as one line for the user; others as Python shows them."""
+def _show_user_warnings() -> None:
+    """Show the records' warnings as one line each on stderr (inside a
+    ``catch_warnings`` block); other warnings as Python shows them."""
     from agc_agents.bench.records import CorruptRecordWarning
 
-    if issubclass(category, CorruptRecordWarning):
-        return f"agc-vln: warning: {message}\n"
-    return _format_warning(message, category, filename, lineno, line)
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, CorruptRecordWarning):
+            print(f"agc-vln: warning: {message}", file=sys.stderr)
+        else:
+            previous(message, category, filename, lineno, file, line)
+
+    warnings.simplefilter("default", CorruptRecordWarning)
+    warnings.showwarning = show
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] == "serve":
-        from agc_agents.vlm.server import main as serve_main
+    try:
+        if argv and argv[0] == "serve":
+            from agc_agents.vlm.server import main as serve_main
 
-        return int(serve_main(argv[1:]) or 0)
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    args.argv = argv
-    with warnings.catch_warnings():
-        warnings.formatwarning = _one_line_warning  # restored on exit by catch_warnings
-        try:
-            return int(args.func(args) or 0)
-        except UsageError as e:
-            print(f"agc-vln {args.command}: {e}", file=sys.stderr)
-            return 2
+            return int(serve_main(argv[1:]) or 0)
+        ap = build_parser()
+        args = ap.parse_args(argv)
+        args.argv = argv
+        with warnings.catch_warnings():  # restores the warning settings on exit
+            _show_user_warnings()
+            try:
+                return int(args.func(args) or 0)
+            except UsageError as e:
+                print(f"agc-vln {args.command}: {e}", file=sys.stderr)
+                return 2
+    except KeyboardInterrupt:  # before a run started (a run prints how to resume)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print("\nagc-vln: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -10,11 +10,11 @@
 - :class:`CircuitBreaker`: after ``threshold`` consecutive calls failed in transport,
   every query raises :class:`~agc_agents.bench.errors.CircuitOpen` with the last error,
   which ends the episode and stops the batch.
-- :class:`FailureTally`: one episode's transport failures, so that an episode whose calls
+- :class:`FailureTally`: one episode's calls that got no answer, so that an episode whose calls
   mostly failed is recorded as ``vlm_unavailable`` instead of as the method's failure.
 
-Only the transport counts here (:data:`TRANSPORT_KINDS`): a reply the model got wrong
-(no JSON, a point off the image) is the method's result and is scored as such.
+Only calls that got no answer count here (:func:`transport_failure`): a reply the model
+got wrong (no JSON, a point off the image) is the method's result and is scored as such.
 """
 
 from __future__ import annotations
@@ -41,15 +41,15 @@ TRANSPORT_KINDS = frozenset(
         "server",
         "bad_request",
         "auth",
+        "not_found",
+        "malformed",
+        "too_large",
+        "missing_dependency",
     }
 )
-"""Error kinds of a call that never reached a usable answer from the model: no answer in
-time, refused or dropped, 5xx, 4xx (bad key, unknown model). ``rate_limit``,
-``unreachable`` and ``auth`` are the VLM layer's finer names for the same failures."""
-
-UNAVAILABLE_KINDS = TRANSPORT_KINDS | {"replay_miss"}
-"""Failures that say nothing about the method: transport, and a replay cache without the
-request (it was recorded under another configuration)."""
+"""Error kinds of a call that got no answer from the model: no reply in time, refused or
+dropped, 5xx, 4xx (bad key, unknown model), a response that is no chat completion, no
+backend installed. Used where a reply does not say itself (``reply.answered``)."""
 
 DEFAULT_BREAKER_THRESHOLD = 10
 PREFLIGHT_TIMEOUT_S = 30.0
@@ -60,6 +60,20 @@ def failure_kind(reply: VLMReply) -> str | None:
     if reply.error is None:
         return None if reply.parsed is not None else "no_parse"
     return str(getattr(reply.error, "kind", "error"))
+
+
+def transport_failure(reply: VLMReply) -> str | None:
+    """The error kind of a call that got no answer from the model (see
+    :data:`TRANSPORT_KINDS`), or None: a usable reply, or one the model got wrong (no JSON,
+    a point off the image), which is the method's result. A replay-cache miss counts as
+    no answer (the request was not recorded)."""
+    kind = failure_kind(reply)
+    if kind is None:
+        return None
+    answered = getattr(reply, "answered", None)  # the VLM layer's own verdict, if it gives one
+    if isinstance(answered, bool):
+        return None if answered else kind
+    return kind if kind in TRANSPORT_KINDS or kind == "replay_miss" else None
 
 
 def error_text(reply: VLMReply, limit: int = 300) -> str:
@@ -173,8 +187,9 @@ class CircuitBreaker(_Wrapper):
         if self.open_message is not None:
             raise CircuitOpen(self.open_message)
         reply = self.inner.query(task, prompt, images)
+        kind = transport_failure(reply)
         with self._lock:
-            if failure_kind(reply) in TRANSPORT_KINDS:
+            if kind is not None and kind != "replay_miss":
                 self.consecutive += 1
                 self.last_error = error_text(reply)
                 if self.consecutive >= self.threshold and self.open_message is None:
@@ -190,8 +205,8 @@ class CircuitBreaker(_Wrapper):
 
 
 class FailureTally(_Wrapper):
-    """Counts one episode's calls and their failures that say nothing about the method
-    (:data:`UNAVAILABLE_KINDS`), keeping the last such error's text."""
+    """Counts one episode's calls and those that got no answer from the model
+    (:func:`transport_failure`), keeping the last such error's text."""
 
     def __init__(self, inner: VLMClient):
         self.inner = inner
@@ -203,10 +218,10 @@ class FailureTally(_Wrapper):
 
     def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
         reply = self.inner.query(task, prompt, images)
-        kind = failure_kind(reply)
+        kind = transport_failure(reply)
         with self._lock:
             self.calls += 1
-            if kind in UNAVAILABLE_KINDS:
+            if kind is not None:
                 self.unavailable[kind] = self.unavailable.get(kind, 0) + 1
                 self.last_error = error_text(reply)
         return reply
@@ -309,15 +324,15 @@ def preflight(spec: Any, timeout_s: float = PREFLIGHT_TIMEOUT_S) -> str | None:
         raise PreflightError(f"--vlm {spec.model}: {e}") from None
     image = _probe_image()
     reply = client.query("locate_planar", prompts.locate_planar(None, (128, 96)), [image])
-    kind = failure_kind(reply)
+    kind = transport_failure(reply)
     where = f" at {spec.api_base}" if spec.api_base else ""
-    if kind in TRANSPORT_KINDS - {"rate_limited", "rate_limit"}:
+    if kind is not None and kind not in ("rate_limited", "rate_limit"):
         hint = _HINTS.get(kind, "")
         raise PreflightError(
             f"--vlm {spec.model}{where} cannot be used: a test query failed "
             f"({error_text(reply)}){'; ' + hint if hint else ''}"
         )
-    if kind is not None:
+    if failure_kind(reply) is not None:
         return (
             f"--vlm {spec.model}{where}: the test query's reply was not usable "
             f"({error_text(reply)})"

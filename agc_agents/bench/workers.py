@@ -218,3 +218,26 @@ def _stop(workers: list[Worker], graceful: bool) -> None:
             w.process.kill()
             w.process.join(1.0)
         w.conn.close()
+
+
+def processes_in_session(sid: int) -> list[int]:
+    """Live (non-zombie) processes of session ``sid`` (Linux ``/proc``; empty elsewhere):
+    a run started with ``start_new_session=True`` has its pid as session id, so this
+    lists whatever of it outlived it."""
+    out = []
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return out
+    for name in entries:
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat", "rb") as f:
+                stat = f.read().decode("ascii", "replace")
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2 :].split()
+        if len(fields) > 3 and fields[0] != "Z" and int(fields[3]) == sid:
+            out.append(int(name))
+    return sorted(out)

@@ -86,8 +86,9 @@ def test_parse_episodes():
     assert parse_episodes("3,7,12") == (3, 7, 12)
     assert parse_episodes("5,0-1,5") == (0, 1, 5)
     assert parse_episodes(None) is None and parse_episodes("all") is None
-    with pytest.raises(ValueError):
-        parse_episodes("4-2")
+    for bad in ("4-2", "abc", "1-", "-3", "1.5", ",", "0-99999999"):
+        with pytest.raises(ValueError, match="--episodes"):
+            parse_episodes(bad)
 
 
 def test_route_settings():
@@ -110,13 +111,67 @@ def test_route_settings():
     [
         (["--set", "nonsense=1"], "unknown key"),
         (["--set", "env.dt=5"], "dt"),
+        (["--set", "env.no_such_field=1"], "no_such_field"),
+        (["--set", "env.time_budget=NaN"], "finite"),
+        (["--set", "env.success_radius=inf"], "finite"),
+        (["--set", "env.uav_camera.rate_hz=-Infinity"], "finite"),
+        (["--set", "team.anotation=goal"], "anotation"),
+        (["--set", "team.annotation=sideways"], "annotation"),
+        (["--methods", "uav-3dspf", "--set", "team.ugv.tracker=rule"], "uav-3dspf"),
+        (["--set", "vlm.temprature=0"], "vlm.temprature"),
+        (["--vlm", "openai/x", "--set", "vlm.temprature=0"], "LiteLLMClient"),
         (["--methods", "agc-vlnx"], "unknown method"),
+        (["--methods", "no_such_module_x:make"], "cannot import"),
         (["--episodes", "x"], "not an index or a range"),
+        (["--episodes", "abc"], "not an index or a range"),
+        (["--episodes", "0-999"], "out of range"),
+        (["--episodes", "50"], "has 50 episodes (0-49)"),
+        (["--episodes", "4-2"], "end before start"),
+        (["--suite", "nope"], "unknown suite"),
+        (["--suite", "procedural:x"], "procedural"),
+        (["--max-in-flight", "0"], "--max-in-flight"),
+        (["--rpm", "0"], "--rpm"),
+        (["--rpm", "nan"], "--rpm"),
+        (["--runs", "0"], "--runs"),
+        (["--workers", "0"], "--workers"),
+        (["--episode-timeout", "-1"], "--episode-timeout"),
+        (["--max-failures", "0"], "--max-failures"),
+        (["--ray-address", "auto"], "--executor ray"),
+        (["--cache", "a.sqlite", "--replay", "b.sqlite"], "exclusive"),
     ],
 )
-def test_bad_arguments_exit_2(tmp_path, capsys, args, msg):
-    assert main(["bench", "--out", str(tmp_path / "r"), *args]) == 2
-    assert msg in capsys.readouterr().err
+def test_bad_arguments_exit_2_before_anything_is_written(tmp_path, capsys, args, msg):
+    out = tmp_path / "r"
+    assert main(["bench", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert msg in err and err.count("\n") == 1, err  # one clear line
+    assert "Traceback" not in err
+    assert not out.exists()  # no results folder left behind
+
+
+def test_video_without_imageio_exits_2(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda n, *a: None if n == "imageio" else real(n, *a)
+    )
+    out = tmp_path / "r"
+    assert main(["bench", "--video", "1", "--out", str(out)]) == 2
+    assert "pip install 'agc-vln[video]'" in capsys.readouterr().err and not out.exists()
+
+
+def test_replay_of_a_missing_or_corrupt_cache_exits_2(tmp_path, capsys):
+    out = tmp_path / "r"
+    common = ["bench", "--episodes", "0", "--runs", "1", "--methods", "uav-3dspf"]
+    assert main([*common, "--replay", str(tmp_path / "none.sqlite"), "--out", str(out)]) == 2
+    assert "no such cache file" in capsys.readouterr().err
+    bad = tmp_path / "bad.sqlite"
+    bad.write_bytes(b"this is not a database" * 100)
+    assert main([*common, "--cache", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "unreadable" in err
+    assert not out.exists()
 
 
 def test_ablate_altitude(tmp_path):

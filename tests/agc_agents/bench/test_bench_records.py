@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from agc_agents.bench.records import (
+    CorruptRecordWarning,
     EpisodeRecord,
     RecordWriter,
     RunDir,
@@ -74,3 +75,19 @@ def test_rundir_refuses_other_protocol(tmp_path):
     assert rd.read_config()["methods"] == ["a", "b"]
     with pytest.raises(ValueError, match="another protocol"):
         rd.open({"protocol": {"seed": 1}, "methods": ["a"]}, protocol_keys=("protocol",))
+
+
+@pytest.mark.parametrize(
+    "garbage",
+    ["{not json", "[1, 2, 3]", '{"method": "m"}', '{"method": "m", "suite": "s", "episode": "x"}'],
+)
+def test_a_garbage_line_is_named_and_skipped(tmp_path, paper_like_records, garbage):
+    path = tmp_path / "episodes.jsonl"
+    with RecordWriter(path) as w:
+        for r in paper_like_records[:2]:
+            w.write(r)
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0], garbage, lines[1]]) + "\n")
+    with pytest.warns(CorruptRecordWarning, match=rf"{path}:2: not an episode record"):
+        got = list(iter_records(path))
+    assert [r.episode for r in got] == [0, 1]

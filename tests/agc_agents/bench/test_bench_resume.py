@@ -90,3 +90,57 @@ def test_kill_and_resume(tmp_path):
     assert _lines(records) == after  # a complete run is not rerun
     assert len(list(iter_records(records))) == 20
     assert RunDir(out).read_config()["methods"] == ["uav-3dspf", "uav-spf"]
+
+
+def test_resume_past_a_garbage_line_warns_with_file_and_line(tmp_path, capsys):
+    """A line corrupted in the middle of episodes.jsonl is skipped with a warning naming
+    the file and line; its episode is rerun, the other records are kept."""
+    from agc_agents.cli import main
+
+    out = tmp_path / "run"
+    argv = ["bench", "--methods", "uav-spf", "--episodes", "0-2", "--runs", "1"]
+    argv += ["--set", "env.time_budget=3", "--executor", "serial", "--no-progress"]
+    argv += ["--no-figures", "--out", str(out)]
+    assert main(argv) == 0
+    path = out / "episodes.jsonl"
+    lines = _lines(path)
+    path.write_text("\n".join([lines[0], "}}garbage{{", lines[2]]) + "\n")
+    capsys.readouterr()
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert f"agc-vln: warning: {path}:2: not an episode record" in err
+    episodes = sorted(json.loads(x)["episode"] for x in _lines(path) if x.startswith("{"))
+    assert episodes == [0, 1, 2]  # the lost episode 1 ran again; 0 and 2 were kept
+
+
+def test_a_corrupt_cache_stops_the_batch_at_once(tmp_path):
+    """An error that no later episode can get past (an unreadable VLM cache) stops the
+    batch with its message: no further episode starts."""
+    from agc_agents.bench.batch import BenchConfig, run_benchmark
+
+    config = BenchConfig(
+        out=str(tmp_path / "run"),
+        methods=("uav-3dspf",),
+        runs=1,
+        episodes=tuple(range(6)),
+        executor="serial",
+        progress=False,
+        figures=False,
+    )
+    report = run_benchmark(config, episode_fn=corrupt_after_first)
+    assert report.stopped and "file is not a database" in report.stopped
+    rs = [json.loads(x) for x in _lines(tmp_path / "run" / "episodes.jsonl")]
+    assert [(r["episode"], r["status"], r["error_kind"]) for r in rs] == [
+        (0, "ok", None),
+        (1, "error", "fatal"),
+    ]
+
+
+def corrupt_after_first(spec, vlm=None):
+    import sqlite3
+
+    from agc_agents.bench.records import AgentOutcome
+
+    if spec.episode >= 1:
+        raise sqlite3.DatabaseError("file is not a database")
+    return spec.base_record(agents={"uav": AgentOutcome(), "ugv": AgentOutcome(active=False)})
