@@ -3,11 +3,12 @@
 Any object with ``reset(info)`` and ``act(observation, info) -> action`` is a policy;
 :class:`agc_agents.Team` combines one per agent into a team.
 
-    python examples/custom_policy.py
+    python examples/custom_policy.py [--episode 3]
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 
 import numpy as np
@@ -34,10 +35,14 @@ class TowardsGoal:
         return np.array([min(1.0, distance / 20), steer, 0.0], np.float32)
 
 
-def main() -> None:
-    env = agc_env.parallel_env(suite="town10hd", episode=3, seed=0)
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episode", type=int, default=3, help="Town10HD episode (default 3)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    env = agc_env.parallel_env(suite="town10hd", episode=args.episode, seed=args.seed)
     team = Team({"uav": ThreeDSPF(OfflineVLM()), "ugv": TowardsGoal()}, name="3dspf+greedy")
-    observations, infos = env.reset(seed=0)
+    observations, infos = env.reset(seed=args.seed)
     team.reset(infos)
     while env.agents:
         observations, rewards, terminations, truncations, infos = env.step(

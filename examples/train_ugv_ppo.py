@@ -16,7 +16,7 @@ procedural town never seen in training.
     python examples/train_ugv_ppo.py --eval-only results/ugv_ppo/ugv_ppo.zip
 
 The saved model drops into the AGC-VLN team:
-``agc-vln bench --set ugv.tracker=ppo:results/ugv_ppo/ugv_ppo.zip``.
+``agc-vln bench --methods agc-vln --set team.ugv.tracker=ppo:results/ugv_ppo/ugv_ppo.zip``.
 Needs the ``rl`` extra (stable-baselines3, torch).
 """
 
@@ -41,6 +41,16 @@ import agc_env
 from agc_agents.learned import load_tracker, save_tracker
 from agc_agents.ugv import PathTracker
 from agc_env.gym import UGVNavEnv, road_plan
+
+
+def bench_command(model: Path) -> str:
+    """The ``agc-vln bench`` command that runs AGC-VLN with ``model`` as the car's tracker
+    (a team option: ``team.ugv.tracker``; only AGC-VLN's car follows planned paths)."""
+    import shlex
+
+    return shlex.join(
+        ["agc-vln", "bench", "--methods", "agc-vln", "--set", f"team.ugv.tracker=ppo:{model}"]
+    )
 
 
 def parse_range(text: str) -> list[int]:
@@ -308,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     model = Path(args.eval_only) if args.eval_only else train(args, out)
     print(f"model: {model}")
     evaluate(model, args, out)
-    print(f"in the team: agc-vln bench --set ugv.tracker=ppo:{model}")
+    print(f"in the team: {bench_command(model)}")
     return 0
 
 

@@ -2,8 +2,9 @@
 
 Ctrl-C in a terminal sends SIGINT to the whole foreground process group, workers
 included. A worker that took it would raise ``KeyboardInterrupt`` wherever it was (a
-traceback on the terminal, a half-sent result, a lock left held), so workers ignore it:
-the parent alone decides, and stops them. A parent that is killed outright (SIGKILL, the
+traceback on the terminal, a half-sent result, a lock left held), so workers ignore it
+from their first instruction (they are started with SIGINT blocked, and ignore it before
+unblocking): the parent alone decides, and stops them. A parent that is killed outright (SIGKILL, the
 OOM killer) runs no cleanup, so each worker also watches its parent: on Linux the kernel
 sends it SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``), and everywhere a
 watchdog thread exits the worker once its parent process is gone.
@@ -57,6 +58,8 @@ def harden_worker(parent_pid: int, interval: float = WATCHDOG_INTERVAL_S) -> Non
     """Make the calling process a well-behaved worker of ``parent_pid``: SIGINT ignored,
     killed when the parent dies (PR_SET_PDEATHSIG on Linux, a watchdog thread anywhere)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # blocked since spawn (see Worker): now ignored
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _set_parent_death_signal(signal.SIGKILL)
     if os.getppid() != parent_pid:  # the parent died before the death signal was armed
         os._exit(1)
@@ -84,6 +87,19 @@ def _worker_main(conn: Any, parent_pid: int, initializer: Callable[[], None] | N
             return
 
 
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT blocked in this thread for the block (a Ctrl-C meanwhile is delivered after)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 class Worker:
     """One worker process and the task it holds (``task`` is None when idle)."""
 
@@ -95,7 +111,8 @@ class Worker:
             name=name,
             daemon=True,
         )
-        self.process.start()
+        with _sigint_blocked():  # the child inherits the mask: no Ctrl-C while it starts
+            self.process.start()
         child.close()
         self.task: Any = None
         self.started = 0.0
