@@ -32,6 +32,10 @@ from typing import Any
 
 PR_SET_PDEATHSIG = 1
 WATCHDOG_INTERVAL_S = 0.5
+STARTED = "agc-bench-worker:started"
+"""What a worker sends when it begins a task."""
+STARTUP_LIMIT_S = 300.0
+"""How long a new worker may take to begin its first task before it counts as stuck."""
 STOP_TIMEOUT_S = 2.0
 """How long :meth:`WorkerPool.close` waits for workers after SIGTERM before SIGKILL."""
 
@@ -80,8 +84,9 @@ def _worker_main(conn: Any, parent_pid: int, initializer: Callable[[], None] | N
         if task is None:
             return
         func, args = task
-        result = func(*args)
         try:
+            conn.send(STARTED)  # the time limit counts from here, not from our start-up
+            result = func(*args)
             conn.send(result)
         except (BrokenPipeError, OSError):
             return
@@ -100,6 +105,9 @@ def _sigint_blocked():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+_NOTHING = object()
+
+
 class Worker:
     """One worker process and the task it holds (``task`` is None when idle)."""
 
@@ -115,6 +123,7 @@ class Worker:
             self.process.start()
         child.close()
         self.task: Any = None
+        self.begun = False
         self.started = 0.0
 
     @property
@@ -126,6 +135,7 @@ class Worker:
         Raises if the call cannot be pickled (nothing is sent then)."""
         self.conn.send((func, args))
         self.task = task
+        self.begun = False  # set by the worker's start notice
         self.started = time.monotonic()
 
     def elapsed(self) -> float:
@@ -138,7 +148,8 @@ class WorkerPool:
     The caller sends one task per idle worker (:meth:`idle`, :meth:`Worker.send`) and
     collects with :meth:`wait`, which reports each busy worker as ``("done", worker,
     result)``, ``("died", worker, exitcode)`` or ``("overdue", worker, seconds)``
-    (running longer than ``time_limit_s``; the worker is killed). Dead and killed
+    (running one task longer than ``time_limit_s``, counted from when the worker began it;
+    the worker is killed). Dead and killed
     workers are replaced on the next :meth:`idle`.
     """
 
@@ -178,30 +189,50 @@ class WorkerPool:
         if not busy:
             return []
         if self.time_limit_s is not None:
-            left = min(self.time_limit_s - w.elapsed() for w in busy)
+            left = min(self._limit(w) - w.elapsed() for w in busy)
             timeout = max(0.0, left) if timeout is None else max(0.0, min(timeout, left))
         handles = [w.conn for w in busy] + [w.process.sentinel for w in busy]
         ready = set(mpc.wait(handles, timeout))
         events = []
         for w in busy:
             if w.conn in ready or w.process.sentinel in ready:
-                try:
-                    # a result sent just before the worker died is still in the pipe
-                    if w.conn.poll():
-                        events.append(("done", w, w.conn.recv()))
-                        continue
-                except (EOFError, OSError):
-                    pass
+                result = self._receive(w)
+                if result is not _NOTHING:
+                    events.append(("done", w, result))
+                    continue
+                if w.process.sentinel not in ready and w.process.is_alive():
+                    continue  # only the start notice came
                 w.process.join(0.5)
                 events.append(("died", w, w.process.exitcode))
                 self._discard(w)
-            elif self.time_limit_s is not None and w.elapsed() >= self.time_limit_s:
+            elif self.time_limit_s is not None and w.elapsed() >= self._limit(w):
                 events.append(("overdue", w, w.elapsed()))
                 self._discard(w)
         for kind, w, _ in events:
             if kind == "done":
                 w.task = None
         return events
+
+    def _limit(self, w: Worker) -> float:
+        """The task's time limit; a worker still starting up (imports, under load) has at
+        least :data:`STARTUP_LIMIT_S` to begin it."""
+        assert self.time_limit_s is not None
+        return self.time_limit_s if w.begun else max(self.time_limit_s, STARTUP_LIMIT_S)
+
+    @staticmethod
+    def _receive(w: Worker) -> Any:
+        """The worker's result if one is in the pipe (a result sent just before the worker
+        died is still there), noting start notices on the way; else ``_NOTHING``."""
+        try:
+            while w.conn.poll():
+                msg = w.conn.recv()
+                if isinstance(msg, str) and msg == STARTED:
+                    w.started, w.begun = time.monotonic(), True
+                    continue
+                return msg
+        except (EOFError, OSError):
+            pass
+        return _NOTHING
 
     def _discard(self, w: Worker) -> None:
         _stop([w], graceful=False)

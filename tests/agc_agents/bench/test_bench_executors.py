@@ -13,7 +13,7 @@ import pytest
 from agc_agents.bench.executors import run_batch, scrub
 from agc_agents.bench.records import AgentOutcome
 from agc_agents.bench.remote import LimitedClient
-from agc_agents.bench.runner import EpisodeSpec, derive_seed
+from agc_agents.bench.runner import EpisodeSpec, derive_seed, run_episode
 from agc_agents.vlm.types import RateLimited, VLMReply
 
 
@@ -157,3 +157,44 @@ def test_limited_client_paces_requests():
     # after the first (the fake sleep does not advance the clock)
     assert len(waits) == 2
     assert 0 < waits[0] <= 0.1 and waits[0] < waits[1] <= 0.2
+
+
+def sleepy_episode(spec: EpisodeSpec):
+    """Episode 1 hangs (as in C code that never returns); the others succeed."""
+    if spec.episode == 1:
+        time.sleep(120)
+    return trivial_episode(spec)
+
+
+def test_an_overdue_worker_is_killed_and_the_batch_goes_on():
+    got = []
+    t0 = time.monotonic()
+    n = run_batch(
+        specs(4), sleepy_episode, got.append, executor="processes", workers=2, time_limit_s=3.0
+    )
+    assert n == 4 and time.monotonic() - t0 < 100
+    by_ep = {r.episode: r for r in got}
+    assert by_ep[1].error_kind == "deadline" and "wall-time limit of 3 s" in by_ep[1].error
+    assert by_ep[0].ok and by_ep[2].ok, [by_ep[i].error for i in (0, 2)]
+    assert by_ep[3].error_kind == "exception"  # trivial_episode's episode 3 raises
+
+
+def test_an_episode_past_its_wall_time_limit_is_an_error_record():
+    from dataclasses import replace
+
+    spec = replace(
+        specs(1)[0], team="uav-3dspf", method="uav-3dspf", suite="town10hd", wall_limit_s=1e-6
+    )
+    got = []
+    run_batch([spec], run_episode, got.append, executor="serial")
+    (rec,) = got
+    assert rec.status == "error" and rec.error_kind == "deadline"
+    assert "exceeded its wall-time limit" in rec.error
+
+
+def test_should_stop_ends_the_batch_between_episodes():
+    got = []
+    n = run_batch(
+        specs(6), trivial_episode, got.append, executor="serial", should_stop=lambda: len(got) >= 2
+    )
+    assert n == 2 and [r.episode for r in got] == [0, 1]

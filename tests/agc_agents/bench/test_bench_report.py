@@ -133,3 +133,12 @@ def test_figures(run_dir, make_record, make_agent):
     fig = run_dir.path / "figures" / "ablation_altitude_agc-vln.png"
     assert fig in report.files and fig.stat().st_size > 5000
     assert "### agc-vln: altitude" in (run_dir.path / "summary.md").read_text()
+
+
+def test_missing_matplotlib_is_said(tmp_path, paper_like_records, monkeypatch):
+    from agc_agents.bench import plots
+
+    monkeypatch.setattr(plots, "available", lambda: False)
+    report = build_report(tmp_path, records=paper_like_records)
+    assert any("matplotlib is not installed" in n for n in report.notes)
+    assert "pip install 'agc-vln[plots]'" in (tmp_path / "summary.md").read_text()
