@@ -20,7 +20,6 @@ import collections
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
-import re
 import sys
 import threading
 import time
@@ -32,6 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from agc_agents.bench.records import EpisodeRecord
+from agc_agents.vlm.redact import scrub
 from agc_agents.vlm.types import RateLimited, VLMClient, VLMReply
 
 EXECUTORS = ("local", "processes", "threads", "serial", "ray")
@@ -43,24 +43,6 @@ class Spec(Protocol):
 
 EpisodeFn = Callable[[Any], EpisodeRecord]
 OnRecord = Callable[[EpisodeRecord], None]
-
-_SECRET_ENV = re.compile(r"(KEY|TOKEN|SECRET|PASSWORD|CREDENTIAL)", re.I)
-_SECRET_PATTERNS = (
-    re.compile(r"\b(sk|rk|pk)-[A-Za-z0-9_\-]{12,}"),
-    re.compile(r"\bAIza[0-9A-Za-z_\-]{20,}"),
-    re.compile(r"(?i)(bearer\s+)[A-Za-z0-9._\-]{12,}"),
-    re.compile(r"(?i)((api[_-]?key|token|secret)\s*[=:]\s*)['\"]?[^\s'\",]{8,}"),
-)
-
-
-def scrub(text: str) -> str:
-    """``text`` with credential-looking strings and secret env values replaced."""
-    for name, value in os.environ.items():
-        if _SECRET_ENV.search(name) and value and len(value) >= 8:
-            text = text.replace(value, f"<{name}>")
-    for pat in _SECRET_PATTERNS:
-        text = pat.sub(lambda m: (m.group(1) if m.lastindex else "") + "<redacted>", text)
-    return text
 
 
 def safe_call(fn: EpisodeFn, spec: Any) -> EpisodeRecord:
@@ -264,7 +246,8 @@ class LimitedClient:
     """A VLM client shared by threads: at most ``max_in_flight`` requests at once, at
     most ``rpm`` requests per minute (None: unlimited), and rate-limited replies retried
     after a wait (``retry_after`` from the reply if it gives one, else exponential
-    backoff), up to ``rate_limit_retries`` times."""
+    backoff), up to ``rate_limit_retries`` times, unless the reply is ``final`` (its
+    client, e.g. ``LiteLLMClient``, retried within its own budget already)."""
 
     def __init__(
         self,
@@ -316,7 +299,11 @@ class LimitedClient:
                 finally:
                     with self._lock:
                         self.in_flight -= 1
-            if not isinstance(reply.error, RateLimited) or attempt >= self.rate_limit_retries:
+            if (
+                not isinstance(reply.error, RateLimited)
+                or reply.extra.get("final")  # the client spent its own retry budget
+                or attempt >= self.rate_limit_retries
+            ):
                 return reply
             with self._lock:
                 self.rate_limited += 1

@@ -6,11 +6,20 @@ bytes with its shape and dtype, and the inner client's answer-changing parameter
 api_base are never part of a key or a row. A row stores the raw text, the parsed JSON,
 usage, cost, the original latency and the error kind.
 
-Modes: ``"off"`` (pass through), ``"rw"`` (serve hits, query and store misses; a stored
-transport failure such as a timeout is re-queried, not served), ``"replay"`` (serve hits
-as stored, failures included; a miss is a :class:`ReplayMiss` reply and nothing is
-queried). SQLite in WAL mode with a busy timeout: safe for parallel worker processes
-and threads sharing one file.
+Only answers are stored: usable replies and the model's unusable ones (no JSON, bad
+schema, a refusal, ...: replaying them reproduces the run). Failures of the transport
+or the account (timeouts, rate limits, a bad key, an unknown model, an oversized reply)
+are never stored, so a run with a broken key replays nothing against a working server.
+Text is scrubbed of credentials (:func:`~agc_agents.vlm.redact.scrub`) before it is
+written, and a reply longer than :data:`~agc_agents.vlm.parsing.MAX_REPLY_CHARS` is not
+stored.
+
+Modes: ``"off"`` (pass through), ``"rw"`` (serve hits, query and store misses),
+``"replay"`` (serve hits as stored; a miss is a :class:`ReplayMiss` reply and nothing
+is queried). SQLite in WAL mode with a busy timeout: safe for parallel worker processes
+and threads sharing one file. A file that is not a readable cache raises
+:class:`CacheError` naming it (at construction or on the query that finds it broken):
+a batch should stop there rather than run every episode against it.
 """
 
 from __future__ import annotations
@@ -25,9 +34,11 @@ from typing import Any
 
 import numpy as np
 
+from agc_agents.vlm.parsing import MAX_REPLY_CHARS
+from agc_agents.vlm.redact import scrub
 from agc_agents.vlm.types import (
+    ANSWER_KINDS,
     ERROR_TYPES,
-    TRANSIENT_KINDS,
     ReplayMiss,
     VLMClient,
     VLMError,
@@ -36,6 +47,20 @@ from agc_agents.vlm.types import (
 
 MODES = ("off", "rw", "replay")
 
+_COLUMNS = [
+    "key",
+    "model",
+    "task",
+    "raw",
+    "parsed",
+    "prompt_tokens",
+    "completion_tokens",
+    "cost_usd",
+    "latency_s",
+    "error_kind",
+    "error_message",
+    "extra",
+]
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS replies (
     key TEXT PRIMARY KEY,
@@ -52,6 +77,31 @@ CREATE TABLE IF NOT EXISTS replies (
     extra TEXT NOT NULL
 )
 """
+
+
+class CacheError(RuntimeError):
+    """The cache file cannot be used (corrupt, not a cache, unreadable). ``path`` names it."""
+
+    def __init__(self, path: str, reason: str):
+        super().__init__(path, reason)
+        self.path = path
+        self.reason = reason
+
+    def __str__(self) -> str:
+        return (
+            f"VLM cache {self.path} is unusable ({self.reason}); move or delete it to start "
+            "a new cache"
+        )
+
+
+def storable(reply: VLMReply) -> bool:
+    """Whether a reply is an answer the cache keeps: usable, or the model's own unusable
+    answer (an :data:`~agc_agents.vlm.types.ANSWER_KINDS` error), within the size cap."""
+    if reply.error is not None and reply.error.kind not in ANSWER_KINDS:
+        return False
+    if reply.error is None and reply.parsed is None:
+        return False
+    return len(reply.raw) <= MAX_REPLY_CHARS
 
 
 def cache_key(
@@ -90,19 +140,41 @@ class CachedClient:
         self._local = threading.local()
         if mode != "off":
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._conn()
+            self._sql("SELECT COUNT(*) FROM replies")  # a broken file fails here, named
 
     def _conn(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
         if conn is None or getattr(self._local, "pid", None) != os.getpid():
             conn = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
-            conn.execute("PRAGMA busy_timeout = 60000")
-            conn.execute("PRAGMA journal_mode = WAL")
-            conn.execute("PRAGMA synchronous = NORMAL")
-            conn.execute(_SCHEMA)
+            try:
+                conn.execute("PRAGMA busy_timeout = 60000")
+                conn.execute("PRAGMA journal_mode = WAL")
+                conn.execute("PRAGMA synchronous = NORMAL")
+                conn.execute(_SCHEMA)
+                self._check_columns(conn)
+            except BaseException:
+                conn.close()
+                raise
             self._local.conn = conn
             self._local.pid = os.getpid()
         return conn
+
+    @staticmethod
+    def _check_columns(conn: sqlite3.Connection) -> None:
+        have = [r[1] for r in conn.execute("PRAGMA table_info(replies)")]
+        if have != _COLUMNS:
+            raise sqlite3.DatabaseError(f"table 'replies' has columns {have}, not {_COLUMNS}")
+
+    def _sql(self, statement: str, args: tuple = ()) -> list[tuple]:
+        """Run one statement; a broken file becomes a :class:`CacheError` naming it."""
+        try:
+            return self._conn().execute(statement, args).fetchall()
+        except sqlite3.OperationalError as e:
+            if "locked" in str(e) or "busy" in str(e):
+                raise CacheError(str(self.path), f"still locked after 60 s: {e}") from e
+            raise CacheError(str(self.path), f"{type(e).__name__}: {e}") from e
+        except sqlite3.DatabaseError as e:  # not a database, malformed, ...
+            raise CacheError(str(self.path), f"{type(e).__name__}: {e}") from e
 
     def _params(self) -> dict[str, Any]:
         fn = getattr(self.inner, "cache_params", None)
@@ -115,7 +187,7 @@ class CachedClient:
     def __len__(self) -> int:
         if self.mode == "off":
             return 0
-        return int(self._conn().execute("SELECT COUNT(*) FROM replies").fetchone()[0])
+        return int(self._sql("SELECT COUNT(*) FROM replies")[0][0])
 
     def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
         """A stored reply (``cached=True``, ``latency_s=0``, the original latency in
@@ -123,20 +195,18 @@ class CachedClient:
         if self.mode == "off":
             return self.inner.query(task, prompt, images)
         key = self.key(task, prompt, images)
-        row = (
-            self._conn()
-            .execute(
-                "SELECT raw, parsed, prompt_tokens, completion_tokens, cost_usd, latency_s, "
-                "error_kind, error_message, extra FROM replies WHERE key = ?",
-                (key,),
-            )
-            .fetchone()
+        rows = self._sql(
+            "SELECT raw, parsed, prompt_tokens, completion_tokens, cost_usd, latency_s, "
+            "error_kind, error_message, extra FROM replies WHERE key = ?",
+            (key,),
         )
-        if row is not None and (self.mode == "replay" or row[6] not in TRANSIENT_KINDS):
+        row = rows[0] if rows else None
+        if row is not None and (row[6] is None or row[6] in ANSWER_KINDS):
             self.hits += 1
             return self._reply(task, row)
+        # (a row holding anything else was left by an older version: never served)
+        self.misses += 1
         if self.mode == "replay":
-            self.misses += 1
             return VLMReply(
                 task=task,
                 model=self.model,
@@ -147,28 +217,28 @@ class CachedClient:
                     "(record with mode='rw')"
                 ),
             )
-        self.misses += 1
         reply = self.inner.query(task, prompt, images)
-        self._store(key, reply)
+        if storable(reply):
+            self._store(key, reply)
         return reply
 
     def _store(self, key: str, r: VLMReply) -> None:
         extra = {k: v for k, v in r.extra.items() if _jsonable(v)}
-        self._conn().execute(
+        self._sql(
             "INSERT OR REPLACE INTO replies VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (
                 key,
                 r.model or self.model,
                 r.task,
-                r.raw,
+                scrub(r.raw),
                 None if r.parsed is None else json.dumps(r.parsed),
                 int(r.prompt_tokens),
                 int(r.completion_tokens),
                 float(r.cost_usd),
                 float(r.latency_s),
                 None if r.error is None else r.error.kind,
-                None if r.error is None else str(r.error),
-                json.dumps(extra, sort_keys=True),
+                None if r.error is None else scrub(str(r.error)),
+                scrub(json.dumps(extra, sort_keys=True)),
             ),
         )
 
@@ -177,11 +247,15 @@ class CachedClient:
         error = None
         if kind is not None:
             error = ERROR_TYPES.get(kind, VLMError)(msg or kind, raw)
-        ex = json.loads(extra)
+        try:
+            ex = json.loads(extra)
+            parsed = None if parsed is None else json.loads(parsed)
+        except (TypeError, ValueError) as e:
+            raise CacheError(str(self.path), f"a row does not decode: {e}") from e
         ex["latency_s_original"] = lat
         return VLMReply(
             task=task,
-            parsed=None if parsed is None else json.loads(parsed),
+            parsed=parsed,
             raw=raw,
             latency_s=0.0,
             prompt_tokens=pt,

@@ -1,38 +1,61 @@
 """Any vision-language model litellm reaches: Gemini, OpenAI, vLLM, Ollama, ...
 
 litellm is imported lazily on the first query (it takes seconds to import), with the
-remote cost-map fetch off and its own retries off: this client retries rate limits,
-timeouts, 5xx and connection failures itself, a bounded number of times with
-exponential backoff, so ``timeout`` is the limit of one attempt and the worst case of a
-query is ``(retries + 1) * timeout + sum(backoffs)``. API keys come only from the
-environment variables litellm reads (``GEMINI_API_KEY``, ``OPENAI_API_KEY``, ...); this
-module never logs or stores them.
+remote cost-map fetch off and its own retries off. One budget bounds a whole query: at
+most ``retries + 1`` attempts of at most ``timeout`` seconds each, all within
+``deadline_s`` seconds including the waits between them (exponential backoff, or the
+provider's ``Retry-After``). Only transient failures are retried (``timeout``,
+``rate_limit``, ``server``, ``connection``, ``unreachable``); wrappers such as the
+bench's ``LimitedClient`` add no retries of their own.
+
+Every failure is classified into a stable ``kind`` on ``reply.error`` (see
+:data:`~agc_agents.vlm.types.ERROR_KINDS`): ``auth`` (bad or missing key), ``unreachable``
+(refused, DNS), ``connection`` (dropped), ``timeout``, ``rate_limit`` (429), ``server``
+(5xx), ``not_found`` (unknown model), ``bad_request`` (other 4xx), ``too_large`` (413,
+context window, or a reply over the cap), ``malformed`` (the response is not a chat
+completion), ``missing_dependency`` (no litellm), ``refusal``, and the parser's kinds.
+API keys come only from the environment variables litellm reads (``GEMINI_API_KEY``,
+``OPENAI_API_KEY``, ...); this module never logs or stores them, and scrubs every reply
+text and error message it returns (:func:`~agc_agents.vlm.redact.scrub`).
 """
 
 from __future__ import annotations
 
 import base64
+import copy
 import os
+import socket
 import threading
 import time
 from typing import Any
 
 import numpy as np
 
-from agc_agents.vlm.parsing import parse_reply
+from agc_agents.vlm.parsing import MAX_REPLY_CHARS, parse_reply
 from agc_agents.vlm.prompts import parse_prompt
+from agc_agents.vlm.redact import is_secret_param, scrub
 from agc_agents.vlm.types import (
     TASKS,
+    TRANSIENT_KINDS,
+    AuthError,
     BadRequest,
     ConnectionFailed,
+    Malformed,
+    MissingDependency,
+    ModelNotFound,
     RateLimited,
+    Refusal,
     ServerError,
     Timeout,
+    TooLarge,
+    Unreachable,
     VLMError,
     VLMReply,
 )
 
-_SECRET_WORDS = ("key", "token", "secret", "auth", "password", "credential", "header")
+__all__ = ["LiteLLMClient", "classify_exception", "encode_image", "is_secret_param"]
+
+INSTALL_HINT = 'pip install "agc-vln[vlm]"'
 _import_lock = threading.Lock()
 _litellm: Any = None
 
@@ -64,38 +87,77 @@ def encode_image(image: np.ndarray, quality: int = 85) -> str:
     return "data:image/jpeg;base64," + base64.b64encode(buf.tobytes()).decode("ascii")
 
 
-def is_secret_param(name: str) -> bool:
-    """Whether a parameter name looks like a credential (never cached, never logged)."""
-    n = name.lower()
-    if n.endswith("_tokens"):  # max_tokens, max_completion_tokens: sampling limits
-        return False
-    return any(w in n for w in _SECRET_WORDS) or n in ("api_base", "base_url")
+def _chain(exc: BaseException) -> list[BaseException]:
+    """The exception and its causes (litellm wraps openai wraps httpx wraps the socket)."""
+    out: list[BaseException] = []
+    e: BaseException | None = exc
+    while e is not None and len(out) < 12 and e not in out:
+        out.append(e)
+        e = e.__cause__ or e.__context__
+    return out
+
+
+def _named(chain: list[BaseException], *names: str) -> bool:
+    return any(type(e).__name__ in names for e in chain)
 
 
 def classify_exception(exc: BaseException) -> VLMError:
-    """Map a litellm/openai exception to this package's error types."""
-    lit = _import_litellm()
-    ex = lit.exceptions
-    msg = f"{type(exc).__name__}: {exc}"[:500]
-    if isinstance(exc, ex.Timeout):
-        return Timeout(msg)
-    if isinstance(exc, ex.RateLimitError):
-        return RateLimited(msg)
-    if isinstance(exc, ex.APIConnectionError) or "connection error" in str(exc).lower():
-        return ConnectionFailed(msg)
-    status = getattr(exc, "status_code", None)
-    low = str(exc).lower()
-    if "missing credentials" in low or "api_key" in low and "environment variable" in low:
-        return BadRequest(msg)  # no key configured: retrying cannot help
-    if isinstance(exc, (ex.InternalServerError, ex.ServiceUnavailableError)) or (
-        isinstance(status, int) and status >= 500
+    """Map a litellm / openai / httpx exception to this package's error types (the
+    message is scrubbed of credentials and shortened)."""
+    text = str(exc).split("Traceback (most recent call last)")[0].strip()  # litellm adds one
+    msg = scrub(f"{type(exc).__name__}: {text}")[:500]
+    if isinstance(exc, ImportError):
+        return MissingDependency(f"litellm is not installed ({exc}): {INSTALL_HINT}")
+    chain = _chain(exc)
+    low = msg.lower()
+    if any(isinstance(e, (ConnectionRefusedError, socket.gaierror)) for e in chain) or _named(
+        chain, "ConnectError", "ConnectTimeout"
     ):
+        return Unreachable(msg)
+    status = getattr(exc, "status_code", None)
+    status = status if isinstance(status, int) else None
+    if _named(chain, "Timeout", "APITimeoutError", "ReadTimeout", "WriteTimeout", "PoolTimeout"):
+        return Timeout(msg)
+    if _named(chain, "RateLimitError") or status == 429:
+        return RateLimited(msg)
+    if _named(chain, "AuthenticationError", "PermissionDeniedError") or status in (401, 403):
+        return AuthError(msg)
+    if "missing credentials" in low or ("api_key" in low and "environment variable" in low):
+        return AuthError(msg)  # no key configured
+    if _named(chain, "NotFoundError") or status == 404:
+        return ModelNotFound(msg)
+    if _named(chain, "ContextWindowExceededError") or status == 413:
+        return TooLarge(msg)
+    if _named(chain, "ContentPolicyViolationError"):
+        return Refusal(msg)
+    if _named(chain, "JSONDecodeError", "APIResponseValidationError", "ValidationError"):
+        return Malformed(msg)
+    if _named(chain, "RemoteProtocolError", "ReadError", "WriteError", "APIConnectionError") or any(
+        isinstance(e, (ConnectionError, EOFError)) for e in chain
+    ):
+        return ConnectionFailed(msg)
+    if status is not None and status >= 500:
         return ServerError(msg)
-    if isinstance(status, int) and 400 <= status < 500:
+    if status is not None and 400 <= status < 500:
         return BadRequest(msg)
-    if isinstance(exc, (ex.BadRequestError, ex.AuthenticationError, ex.NotFoundError)):
+    if _named(chain, "BadRequestError", "UnprocessableEntityError", "UnsupportedParamsError"):
         return BadRequest(msg)
     return ServerError(msg)
+
+
+def _retry_after(exc: BaseException) -> float | None:
+    """Seconds from a ``Retry-After`` header (delta-seconds form), if the error has one."""
+    for e in _chain(exc):
+        resp = getattr(e, "response", None)
+        headers = getattr(resp, "headers", None)
+        if headers is None:
+            continue
+        try:
+            value = headers.get("retry-after")
+            return max(0.0, float(value)) if value is not None else None
+        except (TypeError, ValueError, AttributeError):
+            return None
+    return None
 
 
 def _needs_placeholder_key(model: str, api_base: str) -> bool:
@@ -104,9 +166,6 @@ def _needs_placeholder_key(model: str, api_base: str) -> bool:
     host = (urlparse(api_base).hostname or "").lower()
     local = host in ("127.0.0.1", "localhost", "::1") or host.startswith("127.")
     return local and model.startswith("openai/") and not os.environ.get("OPENAI_API_KEY")
-
-
-_RETRYABLE = (Timeout, RateLimited, ConnectionFailed, ServerError)
 
 
 class LiteLLMClient:
@@ -120,15 +179,21 @@ class LiteLLMClient:
         temperature, max_tokens: sampling parameters.
         timeout: seconds per attempt.
         retries: extra attempts after a transient failure (rate limit, timeout, 5xx,
-            connection); 0 = one attempt only.
+            dropped or refused connection); 0 = one attempt only.
+        deadline_s: seconds for the whole query, every attempt and wait included: an
+            attempt gets at most what remains, and no retry starts that could not
+            finish in it.
         backoff_s: the first wait before a retry; doubled each time, capped at
-            ``max_backoff_s``.
+            ``max_backoff_s`` (a provider's ``Retry-After`` is honoured within the cap).
         jpeg_quality: JPEG quality of the images sent.
         json_mode: ask for a JSON object (``response_format``); ``None`` = where litellm
             says the provider supports it.
         extra: more keyword arguments for ``litellm.completion`` (``top_p``, ``seed``,
             ...). Credentials do not belong here: set the provider's environment variable.
         mock_response: litellm's own mock (a reply text): no network; for tests.
+
+    ``reply.extra`` holds ``attempts``, ``final=True`` (the retry budget is spent: a
+    wrapper must not retry again) and, after a 429 that said, ``retry_after``.
     """
 
     def __init__(
@@ -139,6 +204,7 @@ class LiteLLMClient:
         max_tokens: int = 1024,
         timeout: float = 60.0,
         retries: int = 2,
+        deadline_s: float = 90.0,
         backoff_s: float = 1.0,
         max_backoff_s: float = 20.0,
         jpeg_quality: int = 85,
@@ -148,8 +214,8 @@ class LiteLLMClient:
     ):
         if not model:
             raise ValueError("model must be a litellm model string such as 'openai/gpt-4o'")
-        if timeout <= 0 or retries < 0 or backoff_s < 0:
-            raise ValueError("timeout must be > 0, retries and backoff_s >= 0")
+        if not (timeout > 0 and deadline_s > 0) or retries < 0 or backoff_s < 0:
+            raise ValueError("timeout and deadline_s must be > 0, retries and backoff_s >= 0")
         if not 1 <= jpeg_quality <= 100:
             raise ValueError(f"jpeg_quality must be in [1, 100], got {jpeg_quality}")
         self.model = model
@@ -158,6 +224,7 @@ class LiteLLMClient:
         self.max_tokens = int(max_tokens)
         self.timeout = float(timeout)
         self.retries = int(retries)
+        self.deadline_s = float(deadline_s)
         self.backoff_s = float(backoff_s)
         self.max_backoff_s = float(max_backoff_s)
         self.jpeg_quality = int(jpeg_quality)
@@ -170,6 +237,20 @@ class LiteLLMClient:
             )
         self.mock_response = mock_response
         self._json_supported: bool | None = None
+
+    def with_budget(
+        self,
+        timeout: float | None = None,
+        retries: int | None = None,
+        deadline_s: float | None = None,
+    ) -> LiteLLMClient:
+        """A copy of this client with another retry budget (e.g. a quick preflight)."""
+        out = copy.copy(self)
+        out.timeout = float(timeout) if timeout is not None else self.timeout
+        out.retries = int(retries) if retries is not None else self.retries
+        out.deadline_s = float(deadline_s) if deadline_s is not None else self.deadline_s
+        out.extra = dict(self.extra)
+        return out
 
     def cache_params(self) -> dict[str, Any]:
         """The parameters that change the answer (for cache keys): no credentials and no
@@ -208,14 +289,14 @@ class LiteLLMClient:
             )
         return [{"role": "user", "content": content}]
 
-    def _completion(self, messages: list[dict[str, Any]]) -> Any:
+    def _completion(self, messages: list[dict[str, Any]], timeout: float) -> Any:
         lit = _import_litellm()
         kwargs: dict[str, Any] = dict(
             model=self.model,
             messages=messages,
             temperature=self.temperature,
             max_tokens=self.max_tokens,
-            timeout=self.timeout,
+            timeout=timeout,
             num_retries=0,
             max_retries=0,
             **self.extra,
@@ -231,44 +312,68 @@ class LiteLLMClient:
         return lit.completion(**kwargs)
 
     def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
-        """Ask the model; parse the reply. Never raises for model or network failures."""
+        """Ask the model; parse the reply. Never raises for model or network failures
+        (``ValueError`` only for an unknown task)."""
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; expected one of {TASKS}")
         reply = VLMReply(task=task, model=self.model)
-        t0 = time.perf_counter()
+        t0 = time.monotonic()
+        try:
+            self._ask(reply, prompt, images, t0)
+        except Exception as e:  # a bug or a surprise from a dependency: still a reply
+            reply.error = Malformed(f"unexpected {type(e).__name__} handling the reply: {e}")
+        if reply.error is not None:
+            reply.error = _scrubbed(reply.error)
+        reply.latency_s = time.monotonic() - t0
+        return reply
+
+    def _ask(self, reply: VLMReply, prompt: str, images: list[np.ndarray], t0: float) -> None:
         try:
             messages = self.messages(prompt, images)
         except ValueError as e:
             reply.error = BadRequest(f"cannot encode the images: {e}")
-            return reply
-        attempts, waits = 0, []
-        resp = None
+            return
+        deadline = t0 + self.deadline_s
+        attempts, resp = 0, None
         while True:
             attempts += 1
+            left = deadline - time.monotonic()
+            # the configured timeout keeps litellm's cached HTTP client (and its
+            # kept-alive connections); only a last, shortened attempt differs
+            timeout = self.timeout if left >= self.timeout else max(left, 0.05)
             try:
-                resp = self._completion(messages)
+                resp = self._completion(messages, timeout)
                 reply.error = None
                 break
             except Exception as exc:  # litellm raises many types; classify them all
                 err = classify_exception(exc)
                 reply.error = err
-                if not isinstance(err, _RETRYABLE) or attempts > self.retries:
+                after = _retry_after(exc) if isinstance(err, RateLimited) else None
+                if after is not None:
+                    reply.extra["retry_after"] = after
+                if err.kind not in TRANSIENT_KINDS or attempts > self.retries:
                     break
                 wait = min(self.max_backoff_s, self.backoff_s * 2 ** (attempts - 1))
-                waits.append(wait)
+                if after is not None:
+                    wait = min(self.max_backoff_s, max(wait, after))
+                # retry only if the wait leaves time for a useful attempt
+                if time.monotonic() + wait + min(1.0, self.timeout) > deadline:
+                    break
                 time.sleep(wait)
         reply.extra["attempts"] = attempts
+        reply.extra["final"] = True  # retried within this budget: wrappers add none
         if resp is not None:
             self._fill(reply, resp, prompt, images)
-        reply.latency_s = time.perf_counter() - t0
-        return reply
 
     def _fill(self, reply: VLMReply, resp: Any, prompt: str, images: list[np.ndarray]) -> None:
         try:
-            raw = resp.choices[0].message.content or ""
+            message = resp.choices[0].message
+            raw = message.content or ""
+            refusal = getattr(message, "refusal", None)
         except (AttributeError, IndexError, TypeError):
-            raw = ""
-        reply.raw = raw if isinstance(raw, str) else str(raw)
+            reply.error = Malformed("the response has no choices[0].message")
+            return
+        raw = raw if isinstance(raw, str) else str(raw)
         usage = getattr(resp, "usage", None)
         reply.prompt_tokens = int(getattr(usage, "prompt_tokens", 0) or 0)
         reply.completion_tokens = int(getattr(usage, "completion_tokens", 0) or 0)
@@ -276,6 +381,18 @@ class LiteLLMClient:
             reply.cost_usd = float(_import_litellm().completion_cost(completion_response=resp))
         except Exception:
             reply.cost_usd = 0.0
+        if len(raw) > MAX_REPLY_CHARS:
+            reply.raw = scrub(raw[:1000])
+            reply.error = TooLarge(
+                f"the reply has {len(raw)} characters, over the limit of {MAX_REPLY_CHARS}",
+                reply.raw,
+            )
+            return
+        reply.raw = scrub(raw)
+        if not raw.strip() and isinstance(refusal, str) and refusal.strip():
+            reply.raw = scrub(refusal)
+            reply.error = Refusal(f"the model refused: {reply.raw[:200]}", reply.raw)
+            return
         size = (images[0].shape[1], images[0].shape[0]) if images else None
         try:
             reply.parsed = parse_reply(
@@ -283,3 +400,12 @@ class LiteLLMClient:
             )
         except VLMError as e:
             reply.error = e
+
+
+def _scrubbed(err: VLMError) -> VLMError:
+    """The same error with its message and raw text scrubbed of credentials."""
+    msg, raw = str(err), err.raw
+    clean_msg, clean_raw = scrub(msg), scrub(raw)
+    if clean_msg == msg and clean_raw == raw:
+        return err
+    return type(err)(clean_msg, clean_raw)

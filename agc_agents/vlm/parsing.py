@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from dataclasses import dataclass, field
 from typing import Any
 
 from agc_agents.vlm.types import (
@@ -23,6 +24,7 @@ from agc_agents.vlm.types import (
     EmptyReply,
     NoJSON,
     OutOfImage,
+    TooLarge,
     VLMError,
     WrongCount,
 )
@@ -80,62 +82,143 @@ _ACTION_SYNONYMS = {
 _NUMBER_RE = re.compile(r"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 
 
+MAX_REPLY_CHARS = 100_000
+"""Longest reply parsed: a longer one is :class:`TooLarge` (this project's answers are a
+few hundred characters; prose around them a few thousand)."""
+
+MAX_DEPTH = 16
+"""Deepest bracket nesting decoded as one JSON value (the tasks' answers nest 3 deep);
+deeper groups are searched for shallower values inside them instead."""
+
+MAX_DECODE_CHARS = 8 * MAX_REPLY_CHARS
+"""Budget of characters handed to the JSON decoder per reply: with the reply cap, parsing
+takes bounded, linear time whatever the text."""
+
+MAX_DECODES = 200
+"""Most bracket groups decoded per reply, the last ones first."""
+
+_PAIRS = {"}": "{", "]": "["}
+_SPECIAL_RE = re.compile(r"[{}\[\]\"'\\\n]")
+
+
+@dataclass
+class _Group:
+    start: int
+    end: int
+    opener: str
+    depth: int = 1  # nesting depth inside, this group's brackets included
+    children: list[int] = field(default_factory=list)
+
+
+def _bracket_groups(text: str) -> tuple[list[_Group], list[int]]:
+    """Every balanced ``{...}`` / ``[...]`` group of ``text`` and the indices of the
+    outermost ones, in one pass (quotes inside groups are honoured; a string ends at a
+    newline; a closer without its opener is skipped; an unclosed opener is dropped and its
+    closed children belong to the group around it, or are outermost)."""
+    groups: list[_Group] = []
+    group_frame: list[int] = []
+    # one frame per opener: the frame it was opened in, the group it closed as (-1: never)
+    f_parent: list[int] = []
+    f_group: list[int] = []
+    f_start: list[int] = []
+    stack: list[int] = []  # open frames
+    s_depth: list[int] = []  # nesting depth inside each open frame so far
+    open_count = {"{": 0, "[": 0}
+    openers: list[str] = []
+    quote = ""
+    skip = -1  # the position an escaping backslash consumes
+    for m in _SPECIAL_RE.finditer(text):
+        k, c = m.start(), m.group()
+        if quote:
+            if c == "\n":  # JSON strings hold no raw newline, escaped or not
+                quote = ""
+            elif k == skip:
+                continue
+            elif c == "\\":
+                skip = k + 1
+            elif c == quote:
+                quote = ""
+            continue
+        if c == "{" or c == "[":
+            f_parent.append(stack[-1] if stack else -1)
+            f_group.append(-1)
+            f_start.append(k)
+            openers.append(c)
+            stack.append(len(f_group) - 1)
+            s_depth.append(0)
+            open_count[c] += 1
+        elif c == "}" or c == "]":
+            want = _PAIRS[c]
+            if not open_count[want]:
+                continue
+            while True:
+                f, depth = stack.pop(), s_depth.pop()
+                open_count[openers[f]] -= 1
+                if openers[f] == want:
+                    break
+                s_depth[-1] = max(s_depth[-1], depth + 1)  # an unclosed opener inside
+            f_group[f] = len(groups)
+            groups.append(_Group(f_start[f], k, want, depth + 1))
+            group_frame.append(f)
+            if s_depth:
+                s_depth[-1] = max(s_depth[-1], depth + 1)
+        elif stack and c != "\n" and c != "\\":
+            quote = c
+    # Each group's parent: the nearest enclosing opener that closed (path-compressed walk).
+    roots: list[int] = []
+    for idx, f in enumerate(group_frame):
+        p = f_parent[f]
+        path = []
+        while p >= 0 and f_group[p] < 0:
+            path.append(p)
+            p = f_parent[p]
+        for q in path:
+            f_parent[q] = p
+        if p < 0:
+            roots.append(idx)
+        else:
+            groups[f_group[p]].children.append(idx)
+    roots.sort(key=lambda i: groups[i].start)
+    return groups, roots
+
+
 def extract_json_values(text: str, arrays: bool = False) -> list[Any]:
-    """Every top-level JSON object found in ``text``, in order, after light repairs
-    (unparseable brace groups are skipped); with ``arrays``, top-level arrays when there
-    is no object (a bare waypoint list)."""
-    objs = [v for v in _decode_groups(text, "{", "}") if isinstance(v, dict)]
+    """The outermost JSON objects found in ``text``, in order, after light repairs (a
+    group that does not decode is searched for objects inside it); with ``arrays``, the
+    outermost arrays when there is no object (a bare waypoint list). Linear in the text:
+    at most :data:`MAX_REPLY_CHARS` are read and the last :data:`MAX_DECODES` candidate
+    groups decoded. Never raises."""
+    text = text[:MAX_REPLY_CHARS]
+    groups, roots = _bracket_groups(text)
+    objs = [v for v in _decode(text, groups, roots, "{") if isinstance(v, dict)]
     if objs or not arrays:
         return objs
-    return [v for v in _decode_groups(text, "[", "]") if isinstance(v, list)]
+    return [v for v in _decode(text, groups, roots, "[") if isinstance(v, list)]
 
 
-def _decode_groups(text: str, open_c: str, close_c: str) -> list[Any]:
-    out = []
-    i, n = 0, len(text)
-    while i < n:
-        start = text.find(open_c, i)
-        if start < 0:
-            break
-        end = _match(text, start, open_c, close_c)
-        if end < 0:
-            # Unbalanced: try the rest as is (a truncated reply may still close later).
-            break
-        value = _loads_lenient(text[start : end + 1])
-        if value is not None:
-            out.append(value)
-            i = end + 1
-        else:
-            i = start + 1
+def _decode(text: str, groups: list[_Group], roots: list[int], opener: str) -> list[Any]:
+    # From the end backwards (the last answer matters most), depth first, within budgets.
+    out: list[Any] = []
+    chars, tries = MAX_DECODE_CHARS, MAX_DECODES
+    todo = list(roots)
+    while todo and tries > 0:
+        g = groups[todo.pop()]
+        if g.opener == opener and g.depth <= MAX_DEPTH and g.end - g.start < chars:
+            chars -= g.end - g.start + 1
+            tries -= 1
+            value = _loads_lenient(text[g.start : g.end + 1])
+            if value is not None:
+                out.append(value)
+                continue
+        todo.extend(g.children)
+    out.reverse()
     return out
-
-
-def _match(text: str, start: int, open_c: str, close_c: str) -> int:
-    depth, in_str, quote, esc = 0, False, "", False
-    for k in range(start, len(text)):
-        c = text[k]
-        if in_str:
-            if esc:
-                esc = False
-            elif c == "\\":
-                esc = True
-            elif c == quote:
-                in_str = False
-        elif c in "\"'":
-            in_str, quote = True, c
-        elif c == open_c:
-            depth += 1
-        elif c == close_c:
-            depth -= 1
-            if depth == 0:
-                return k
-    return -1
 
 
 def _loads_lenient(s: str) -> Any:
     try:
         return json.loads(s)
-    except ValueError:
+    except (ValueError, RecursionError):
         pass
     t = re.sub(r",\s*([}\]])", r"\1", s)  # trailing commas
     t = re.sub(r"([{,]\s*)([A-Za-z_][A-Za-z0-9_]*)\s*:", r'\1"\2":', t)  # unquoted keys
@@ -148,7 +231,7 @@ def _loads_lenient(s: str) -> Any:
     t = re.sub(r"\(\s*(-?[\d.]+)\s*,\s*(-?[\d.]+)\s*\)", r"[\1, \2]", t)  # (u, v)
     try:
         return json.loads(t)
-    except ValueError:
+    except (ValueError, RecursionError):
         return None
 
 
@@ -169,15 +252,22 @@ def _find_key(obj: Any, keys: tuple[str, ...], depth: int = 2) -> Any:
 def _number(x: Any, what: str, raw: str) -> float:
     if isinstance(x, bool):
         raise BadSchema(f"{what} is a boolean, not a number", raw)
+    if isinstance(x, int) and abs(x) > 1 << 64:
+        raise BadSchema(f"{what} is out of range: {_short(x)}", raw)
     if isinstance(x, (int, float)):
         val = float(x)
     elif isinstance(x, str) and _NUMBER_RE.fullmatch(x.strip()):
         val = float(x.strip())
     else:
-        raise BadSchema(f"{what} is not a number: {x!r}", raw)
+        raise BadSchema(f"{what} is not a number: {_short(x)}", raw)
     if not math.isfinite(val):
-        raise BadSchema(f"{what} is not finite: {x!r}", raw)
+        raise BadSchema(f"{what} is not finite: {_short(x)}", raw)
     return val
+
+
+def _short(x: Any, n: int = 80) -> str:
+    text = repr(x)
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def _point(x: Any, what: str, raw: str) -> list[float]:
@@ -186,17 +276,17 @@ def _point(x: Any, what: str, raw: str) -> list[float]:
         for ku, kv in (("u", "v"), ("x", "y")):
             if ku in lower and kv in lower:
                 return [_number(lower[ku], what, raw), _number(lower[kv], what, raw)]
-        raise BadSchema(f"{what} is an object without u/v or x/y: {x!r}", raw)
+        raise BadSchema(f"{what} is an object without u/v or x/y: {_short(x)}", raw)
     if isinstance(x, str):
         nums = _NUMBER_RE.findall(x)
         if len(nums) != 2:
-            raise BadSchema(f"{what} is a string without exactly two numbers: {x!r}", raw)
-        return [float(nums[0]), float(nums[1])]
+            raise BadSchema(f"{what} is a string without exactly two numbers: {_short(x)}", raw)
+        return [_number(nums[0], what, raw), _number(nums[1], what, raw)]
     if isinstance(x, (list, tuple)):
         if len(x) != 2:
             raise BadSchema(f"{what} must have 2 coordinates, got {len(x)}", raw)
         return [_number(x[0], what, raw), _number(x[1], what, raw)]
-    raise BadSchema(f"{what} is not a point: {x!r}", raw)
+    raise BadSchema(f"{what} is not a point: {_short(x)}", raw)
 
 
 def _in_image(p: list[float], image_size, tolerance: float, what: str, raw: str) -> list[float]:
@@ -217,17 +307,17 @@ def _height(x: Any, raw: str) -> int:
             return _HEIGHT_WORDS[word]
     val = _number(x, "height", raw)
     if val != round(val) or not -1 <= val <= 1:
-        raise BadSchema(f"height must be -1, 0 or 1, got {x!r}", raw)
+        raise BadSchema(f"height must be -1, 0 or 1, got {_short(x)}", raw)
     return int(round(val))
 
 
 def _action(x: Any, raw: str) -> str:
     if not isinstance(x, str):
-        raise BadSchema(f"action must be a string, got {x!r}", raw)
+        raise BadSchema(f"action must be a string, got {_short(x)}", raw)
     key = re.sub(r"[\s-]+", "_", x.strip().lower())
     if key in _ACTION_SYNONYMS:
         return _ACTION_SYNONYMS[key]
-    raise BadSchema(f"action {x!r} is not one of {DRIVE_ACTIONS}", raw)
+    raise BadSchema(f"action {_short(x)} is not one of {DRIVE_ACTIONS}", raw)
 
 
 def validate(
@@ -308,11 +398,18 @@ def parse_reply(
     ``image_size`` is ``(W, H)``; points farther than ``tolerance`` x size outside the
     image raise :class:`OutOfImage`, nearer ones are clipped. Paths need >= 2 waypoints;
     with ``strict_count`` exactly ``n_waypoints``. Raises a :class:`VLMError` subclass
-    (with ``.raw`` = the text) on failure; ``ValueError`` for an unknown task.
+    (with ``.raw`` = the text) on failure, nothing else whatever the text (a reply over
+    :data:`MAX_REPLY_CHARS` is :class:`TooLarge`); ``ValueError`` for an unknown task.
+    Time is linear in the reply's length.
     """
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; expected one of {TASKS}")
-    text = raw or ""
+    text = raw if isinstance(raw, str) else ""
+    if len(text) > MAX_REPLY_CHARS:
+        raise TooLarge(
+            f"the reply has {len(text)} characters, over the limit of {MAX_REPLY_CHARS}",
+            text[:1000],
+        )
     if not text.strip():
         raise EmptyReply("the model sent an empty reply", text)
     values = extract_json_values(text, arrays=task == "plan_path")
@@ -328,5 +425,9 @@ def parse_reply(
             # Keep the error of the latest object that had the task's key: most telling.
             if last_err is None or isinstance(last_err, BadSchema) and not isinstance(e, BadSchema):
                 last_err = e
+        except (TypeError, ValueError, OverflowError, RecursionError) as e:
+            # a value shape no rule above foresaw: a schema failure, never a crash
+            if last_err is None:
+                last_err = BadSchema(f"unusable JSON ({type(e).__name__}: {e})", text)
     assert last_err is not None
     raise last_err

@@ -29,7 +29,11 @@ DRIVE_ACTIONS = (
 
 
 class VLMError(Exception):
-    """Base of every VLM failure. ``raw`` keeps the model's text (may be empty)."""
+    """Base of every VLM failure. ``raw`` keeps the model's text (may be empty).
+
+    ``kind`` is a stable short name (see :data:`ERROR_KINDS`), what statistics, records
+    and circuit breakers count by.
+    """
 
     kind = "error"
 
@@ -37,60 +41,118 @@ class VLMError(Exception):
         super().__init__(message)
         self.raw = raw
 
+    def __reduce__(self):  # picklable across worker processes with its raw text
+        return (type(self), (str(self), self.raw))
 
-class EmptyReply(VLMError):
+
+class AnswerError(VLMError):
+    """The model answered, but not usably: the answer is kept (cached, replayed)."""
+
+
+class EmptyReply(AnswerError):
     kind = "empty"
 
 
-class NoJSON(VLMError):
+class NoJSON(AnswerError):
     kind = "no_json"
 
 
-class BadSchema(VLMError):
+class BadSchema(AnswerError):
     """JSON was found but lacks the task's fields or has wrong types."""
 
     kind = "bad_schema"
 
 
-class OutOfImage(VLMError):
+class OutOfImage(AnswerError):
     """A point lies outside the image (beyond the tolerance the parser allows)."""
 
     kind = "out_of_image"
 
 
-class WrongCount(VLMError):
+class WrongCount(AnswerError):
     """A path has too few waypoints to use."""
 
     kind = "wrong_count"
 
 
+class Refusal(AnswerError):
+    """The model declined to answer (an OpenAI-style ``refusal``, a content-policy block)."""
+
+    kind = "refusal"
+
+
 class Timeout(VLMError):
+    """No reply within the attempt's timeout (or the query's budget ran out)."""
+
     kind = "timeout"
 
 
 class RateLimited(VLMError):
-    kind = "rate_limited"
+    """HTTP 429: the provider asks to slow down (``extra["retry_after"]`` when it said)."""
+
+    kind = "rate_limit"
+
+
+class Unreachable(VLMError):
+    """No connection at all: refused, DNS failure, no route (a wrong ``api_base``)."""
+
+    kind = "unreachable"
 
 
 class ConnectionFailed(VLMError):
+    """The connection was made but broke: dropped or reset before a full reply."""
+
     kind = "connection"
 
 
 class ServerError(VLMError):
+    """HTTP 5xx."""
+
     kind = "server"
+
+
+class AuthError(VLMError):
+    """Bad or missing credentials (HTTP 401 / 403, no key in the environment)."""
+
+    kind = "auth"
+
+
+class ModelNotFound(VLMError):
+    """The provider does not know the model (HTTP 404)."""
+
+    kind = "not_found"
+
+
+class BadRequest(VLMError):
+    """The provider refused the request (another 4xx: invalid parameters, unencodable
+    images). Not retried."""
+
+    kind = "bad_request"
+
+
+class TooLarge(VLMError):
+    """The request (HTTP 413, context window) or the reply (over
+    :data:`~agc_agents.vlm.parsing.MAX_REPLY_CHARS`) is too large."""
+
+    kind = "too_large"
+
+
+class Malformed(VLMError):
+    """The server's response is not a chat completion (not JSON, no choices)."""
+
+    kind = "malformed"
+
+
+class MissingDependency(VLMError):
+    """The backend's package is not installed (``pip install "agc-vln[vlm]"``)."""
+
+    kind = "missing_dependency"
 
 
 class ReplayMiss(VLMError):
     """Replay-only cache mode had no stored reply for this request."""
 
     kind = "replay_miss"
-
-
-class BadRequest(VLMError):
-    """The provider refused the request (4xx other than 429: bad key, unknown model,
-    invalid parameters). Not retried."""
-
-    kind = "bad_request"
 
 
 ERROR_TYPES: dict[str, type[VLMError]] = {
@@ -102,22 +164,34 @@ ERROR_TYPES: dict[str, type[VLMError]] = {
         BadSchema,
         OutOfImage,
         WrongCount,
+        Refusal,
         Timeout,
         RateLimited,
+        Unreachable,
         ConnectionFailed,
         ServerError,
-        ReplayMiss,
+        AuthError,
+        ModelNotFound,
         BadRequest,
+        TooLarge,
+        Malformed,
+        MissingDependency,
+        ReplayMiss,
     )
 }
 """Error class by ``kind`` (used to rebuild errors stored in the cache)."""
 
-TRANSIENT_KINDS = frozenset({"timeout", "rate_limited", "connection", "server"})
-"""Failure kinds of the transport, not of the model's answer: retried, and re-queried
-(not served) by a read-write cache."""
+ERROR_KINDS = tuple(ERROR_TYPES)
+"""Every ``kind`` a reply's error can have (stable names)."""
 
-PARSE_KINDS = frozenset({"empty", "no_json", "bad_schema", "out_of_image", "wrong_count"})
-"""Failure kinds of the model's answer (the raw text is kept)."""
+TRANSIENT_KINDS = frozenset({"timeout", "rate_limit", "unreachable", "connection", "server"})
+"""Failure kinds of the transport that may pass: retried within the query's budget."""
+
+ANSWER_KINDS = frozenset(cls.kind for cls in ERROR_TYPES.values() if issubclass(cls, AnswerError))
+"""Failure kinds of the model's answer (the raw text is kept; the cache stores them)."""
+
+PARSE_KINDS = ANSWER_KINDS - {"refusal"}
+"""Failure kinds of parsing the model's text."""
 
 
 @dataclass
@@ -150,6 +224,19 @@ class VLMReply:
     @property
     def ok(self) -> bool:
         return self.error is None and self.parsed is not None
+
+    @property
+    def error_kind(self) -> str | None:
+        """``None`` for a usable reply, else the error's ``kind`` (``"no_parse"`` when a
+        client left ``parsed`` empty without saying why)."""
+        if self.ok:
+            return None
+        return self.error.kind if self.error is not None else "no_parse"
+
+    @property
+    def answered(self) -> bool:
+        """Whether the model answered at all (usable or not): not a transport failure."""
+        return self.ok or isinstance(self.error, AnswerError)
 
 
 @runtime_checkable

@@ -149,4 +149,4 @@ def test_an_unreachable_vlm_runs_to_the_time_limit():
         agent = "uav" if name == "uav-3dspf" else "ugv"
         log = team.episode_log()[agent]
         assert log["vlm"]["stats"]["calls"] >= 2 and log["vlm"]["stats"]["ok"] == 0
-        assert log["failures"] and {f["error"] for f in log["failures"]} <= {"connection", "server"}
+        assert log["failures"] and {f["error"] for f in log["failures"]} <= {"unreachable"}

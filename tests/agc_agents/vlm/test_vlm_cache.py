@@ -1,4 +1,5 @@
-"""The SQLite reply cache: record, replay bit for bit, clear misses, nothing secret."""
+"""The SQLite reply cache: record, replay bit for bit, clear misses, answers only, nothing
+secret, a broken file named."""
 
 import sqlite3
 import threading
@@ -7,8 +8,18 @@ import numpy as np
 import pytest
 import vlm_synth
 
-from agc_agents.vlm import CachedClient, LiteLLMClient, OfflineVLM, prompts
+from agc_agents.vlm import (
+    MAX_REPLY_CHARS,
+    CachedClient,
+    CacheError,
+    LiteLLMClient,
+    NoJSON,
+    OfflineVLM,
+    VLMReply,
+    prompts,
+)
 from agc_agents.vlm.server import serve
+from agc_agents.vlm.testing import EXPECTED_KIND, FaultServer, closed_port_url
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +87,7 @@ def test_key_covers_images_prompt_and_params(tmp_path):
     assert k != ca.key("locate", P, [img.reshape(960, 1280 * 3)])  # same bytes, other shape
 
 
-def test_failures_stored_and_parse_errors_served(tmp_path):
+def test_unusable_answers_are_stored_and_served(tmp_path):
     bad = LiteLLMClient("openai/m", mock_response="no json here", retries=0)
     c = CachedClient(bad, tmp_path / "f.sqlite", "rw")
     r1 = c.query("locate_planar", P, [SCENE.image])
@@ -85,15 +96,93 @@ def test_failures_stored_and_parse_errors_served(tmp_path):
     assert r2.error.raw == "no json here"
 
 
-def test_transient_failures_requeried_in_rw_but_replayed_as_stored(tmp_path):
+@pytest.mark.parametrize("fault", ["auth", "not_found", "bad_request", "server_error", "huge"])
+def test_failures_are_never_stored(tmp_path, fault):
+    """A run against a broken key / server leaves nothing that a later run would replay."""
     path = tmp_path / "t.sqlite"
-    dead = LiteLLMClient("openai/m", api_base="http://127.0.0.1:9/v1", retries=0, timeout=2)
-    rw = CachedClient(dead, path, "rw")
-    assert rw.query("locate_planar", P, [SCENE.image]).error.kind == "connection"
-    second = rw.query("locate_planar", P, [SCENE.image])
-    assert not second.cached and rw.misses == 2  # asked again, not served
-    replayed = CachedClient(dead, path, "replay").query("locate_planar", P, [SCENE.image])
-    assert replayed.cached and replayed.error.kind == "connection"
+    with FaultServer(fault) as broken:
+        rw = CachedClient(LiteLLMClient("openai/m", api_base=broken.url, retries=0), path)
+        assert rw.query("locate_planar", P, [SCENE.image]).error.kind == EXPECTED_KIND[fault]
+        assert len(rw) == 0
+    replay = CachedClient(OfflineVLM(), path, "replay").query("locate_planar", P, [SCENE.image])
+    assert replay.error.kind == "replay_miss"
+    with FaultServer("ok") as working:
+        live = LiteLLMClient("openai/m", api_base=working.url, retries=0)
+        again = CachedClient(live, path).query("locate_planar", P, [SCENE.image])
+    assert again.ok and not again.cached  # asked the working server, not the old failure
+
+
+def test_unreachable_is_not_stored(tmp_path):
+    dead = LiteLLMClient("openai/m", api_base=closed_port_url(), retries=0, timeout=2)
+    rw = CachedClient(dead, tmp_path / "u.sqlite", "rw")
+    assert rw.query("locate_planar", P, [SCENE.image]).error.kind == "unreachable"
+    assert not rw.query("locate_planar", P, [SCENE.image]).cached and len(rw) == 0
+
+
+def test_echoed_secrets_are_scrubbed_before_storing(tmp_path, monkeypatch):
+    monkeypatch.setenv("OPENAI_API_KEY", "sk-echoed-secret-0123456789")
+
+    class Echo:  # hands the key back in its text, as an echoing server does
+        model = "echo"
+
+        def query(self, task, prompt, images):
+            raw = "auth: Bearer sk-echoed-secret-0123456789 and key=sk-echoed-secret-0123456789"
+            return VLMReply(task, raw=raw, error=NoJSON(f"no JSON in {raw}", raw))
+
+    c = CachedClient(Echo(), tmp_path / "e.sqlite")
+    c.query("locate_planar", P, [SCENE.image])
+    with sqlite3.connect(tmp_path / "e.sqlite") as db:
+        dump = "\n".join(db.iterdump())
+    assert "sk-echoed" not in dump and "<OPENAI_API_KEY>" in dump
+    served = c.query("locate_planar", P, [SCENE.image])
+    assert served.cached and "sk-echoed" not in served.raw + str(served.error)
+
+
+def test_oversized_replies_are_not_stored(tmp_path):
+    huge = "x" * (MAX_REPLY_CHARS + 1)
+
+    class Huge:
+        model = "huge"
+
+        def query(self, task, prompt, images):
+            return VLMReply(task, raw=huge, error=NoJSON("none", huge))
+
+    c = CachedClient(Huge(), tmp_path / "h.sqlite")
+    c.query("locate_planar", P, [SCENE.image])
+    assert len(c) == 0
+
+
+def test_a_corrupt_cache_names_its_file(tmp_path):
+    bad = tmp_path / "corrupt.sqlite"
+    bad.write_bytes(b"this is not a database at all" * 100)
+    with pytest.raises(CacheError, match="corrupt.sqlite") as e:
+        CachedClient(OfflineVLM(), bad, "rw")
+    assert e.value.path == str(bad)
+    wrong = tmp_path / "other.sqlite"
+    with sqlite3.connect(wrong) as db:
+        db.execute("CREATE TABLE replies (key TEXT, something TEXT)")
+    with pytest.raises(CacheError, match="other.sqlite.*columns"):
+        CachedClient(OfflineVLM(), wrong, "replay")
+
+
+def test_a_cache_broken_mid_run_raises_on_the_next_query(tmp_path):
+    path = tmp_path / "mid.sqlite"
+    c = CachedClient(OfflineVLM(), path, "rw")
+    assert c.query("locate_planar", P, [SCENE.image]).ok
+    c.close()
+    for suffix in ("", "-wal", "-shm"):
+        f = tmp_path / f"mid.sqlite{suffix}"
+        if f.exists():
+            f.write_bytes(b"\0garbage" * 512)
+    with pytest.raises(CacheError, match="mid.sqlite"):
+        c.query("locate_planar", P, [SCENE.image])
+
+
+def test_cache_error_survives_pickling():
+    import pickle
+
+    e = pickle.loads(pickle.dumps(CacheError("/x/c.sqlite", "broken")))
+    assert isinstance(e, CacheError) and e.path == "/x/c.sqlite" and "broken" in str(e)
 
 
 def test_nothing_secret_is_stored(tmp_path, monkeypatch):

@@ -1,11 +1,6 @@
-"""litellm for real against local HTTP servers: the offline server for every task, a server
-that hangs, a closed port, a server that rate-limits once."""
+"""litellm for real against the offline server on loopback, for every task."""
 
-import json
-import socket
 import threading
-import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 import pytest
@@ -84,126 +79,7 @@ def test_http_agrees_with_in_process(offline_url, scene):
     assert np.hypot(*np.subtract(local.parsed["point"], remote.parsed["point"])) < 4.0
 
 
-# -- misbehaving servers ------------------------------------------------------------------
-class _Scripted(BaseHTTPRequestHandler):
-    """Replies per the server's script: "hang", a status code, or "ok"."""
-
-    protocol_version = "HTTP/1.1"
-
-    def log_message(self, *args):
-        pass
-
-    def do_POST(self):
-        self.rfile.read(int(self.headers.get("Content-Length", 0)))
-        srv = self.server
-        with srv.lock:
-            step = srv.script[min(srv.calls, len(srv.script) - 1)]
-            srv.calls += 1
-        if step == "hang":
-            srv.stop.wait(10.0)
-            return
-        if step == "ok":
-            body = {
-                "id": "x",
-                "object": "chat.completion",
-                "created": 0,
-                "model": "m",
-                "choices": [
-                    {
-                        "index": 0,
-                        "finish_reason": "stop",
-                        "message": {"role": "assistant", "content": '{"point": [5, 6]}'},
-                    }
-                ],
-                "usage": {"prompt_tokens": 7, "completion_tokens": 3, "total_tokens": 10},
-            }
-            code = 200
-        else:
-            code, body = int(step), {"error": {"message": "try later", "type": "x"}}
-        data = json.dumps(body).encode()
-        self.send_response(code)
-        self.send_header("Content-Type", "application/json")
-        self.send_header("Content-Length", str(len(data)))
-        self.end_headers()
-        self.wfile.write(data)
-
-
-@pytest.fixture
-def scripted():
-    servers = []
-
-    def start(script):
-        srv = ThreadingHTTPServer(("127.0.0.1", 0), _Scripted)
-        srv.daemon_threads = True
-        srv.script, srv.calls, srv.lock, srv.stop = script, 0, threading.Lock(), threading.Event()
-        threading.Thread(target=srv.serve_forever, daemon=True).start()
-        servers.append(srv)
-        return srv, f"http://127.0.0.1:{srv.server_address[1]}/v1"
-
-    yield start
-    for srv in servers:
-        srv.stop.set()
-        srv.shutdown()
-        srv.server_close()
-
-
-IMG = np.zeros((48, 64, 3), np.uint8)
-PROMPT = prompts.locate_planar(None, (64, 48))
-
-
-def test_hanging_server_times_out_within_the_bound(scripted):
-    srv, url = scripted(["hang"])
-    client = LiteLLMClient("openai/m", api_base=url, timeout=0.5, retries=1, backoff_s=0.05)
-    t0 = time.monotonic()
-    r = client.query("locate_planar", PROMPT, [IMG])
-    elapsed = time.monotonic() - t0
-    assert r.error is not None and r.error.kind == "timeout"
-    assert srv.calls == 2 and r.extra["attempts"] == 2
-    # Functional bound: (retries + 1) * timeout + backoff + margin, not litellm's hidden retries.
-    assert elapsed < 2 * 0.5 + 0.05 + 3.0
-
-
-def test_refused_connection_is_connection_failed():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()  # nothing listens there now
-    client = LiteLLMClient(
-        "openai/m", api_base=f"http://127.0.0.1:{port}/v1", timeout=2, retries=1, backoff_s=0.01
-    )
-    r = client.query("locate_planar", PROMPT, [IMG])
-    assert r.error is not None and r.error.kind == "connection", r.error
-    assert r.extra["attempts"] == 2
-
-
-def test_rate_limit_then_success_retries(scripted):
-    srv, url = scripted(["429", "ok"])
-    client = LiteLLMClient("openai/m", api_base=url, timeout=5, retries=2, backoff_s=0.01)
-    r = client.query("locate_planar", PROMPT, [IMG])
-    assert r.ok, r.error
-    assert r.parsed == {"point": [5.0, 6.0]} and r.extra["attempts"] == 2 and srv.calls == 2
-    assert (r.prompt_tokens, r.completion_tokens) == (7, 3)
-
-
-def test_rate_limit_without_retries_is_reported(scripted):
-    srv, url = scripted(["429", "ok"])
-    r = LiteLLMClient("openai/m", api_base=url, timeout=5, retries=0).query(
-        "locate_planar", PROMPT, [IMG]
-    )
-    assert r.error is not None and r.error.kind == "rate_limited" and srv.calls == 1
-
-
-def test_5xx_retried_and_4xx_not(scripted):
-    srv, url = scripted(["503", "500", "ok"])
-    r = LiteLLMClient("openai/m", api_base=url, retries=2, backoff_s=0.01).query(
-        "locate_planar", PROMPT, [IMG]
-    )
-    assert r.ok and srv.calls == 3
-    srv, url = scripted(["401", "ok"])
-    r = LiteLLMClient("openai/m", api_base=url, retries=2, backoff_s=0.01).query(
-        "locate_planar", PROMPT, [IMG]
-    )
-    assert r.error is not None and r.error.kind == "bad_request" and srv.calls == 1
+# Misbehaving servers: tests/agc_agents/vlm/test_vlm_faults.py (agc_agents.vlm.testing).
 
 
 def test_credentials_are_refused_as_parameters():

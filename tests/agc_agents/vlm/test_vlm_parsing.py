@@ -1,10 +1,24 @@
 """Reply parsing: what models really send, directly and through litellm's mock_response."""
 
+import json
+
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from agc_agents.vlm import LiteLLMClient, parse_reply, prompts
-from agc_agents.vlm.parsing import extract_json_values
-from agc_agents.vlm.types import BadSchema, EmptyReply, NoJSON, OutOfImage, WrongCount
+from agc_agents.vlm.parsing import MAX_REPLY_CHARS, extract_json_values
+from agc_agents.vlm.types import (
+    ERROR_KINDS,
+    TASKS,
+    BadSchema,
+    EmptyReply,
+    NoJSON,
+    OutOfImage,
+    TooLarge,
+    VLMError,
+    WrongCount,
+)
 
 SIZE = (1280, 960)
 WP10 = "[" + ", ".join(f"[{100 + 50 * i}, {200 + 20 * i}]" for i in range(10)) + "]"
@@ -146,3 +160,82 @@ def test_mock_wrong_count_and_empty_through_litellm():
     empty = LiteLLMClient("openai/gpt-4o-mini", mock_response=" \n")
     r = empty.query("plan_path", p, [img])
     assert r.error is not None and r.error.kind == "empty" and r.raw == " \n"
+
+
+# -- adversarial replies: linear time, bounded input, never an exception but VLMError ----
+def _fails_cleanly(task, text):
+    try:
+        return parse_reply(task, text, SIZE, n_waypoints=10)
+    except VLMError as e:
+        return e
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_deep_nesting_neither_hangs_nor_recurses(task):
+    # quadratic before: '{' * 8000 + '}' * 8000 took 17 s; 300 KB nested raised RecursionError
+    assert isinstance(_fails_cleanly(task, "{" * 8000 + "}" * 8000), VLMError)
+    assert isinstance(_fails_cleanly(task, "[" * 150_000 + "]" * 150_000), TooLarge)
+    for text in ("[" * 90_000, "{[" * 40_000 + "]}" * 9_000, '{"a":' * 15_000 + "1" + "}" * 15_000):
+        assert isinstance(_fails_cleanly(task, text), VLMError)
+
+
+def test_an_answer_after_deep_junk_is_still_found():
+    text = "{" * 5000 + " junk " + "}" * 4000 + ' final: {"point": [10, 20], "height": 0}'
+    assert parse_reply("locate", text, SIZE) == {"point": [10.0, 20.0], "height": 0}
+
+
+def test_many_objects_keep_the_last_answer():
+    text = '{"x": 1} ' * 10_000 + '{"point": [3, 4]}'
+    assert parse_reply("locate_planar", text, SIZE) == {"point": [3.0, 4.0]}
+
+
+def test_numbers_out_of_float_range_are_schema_errors():
+    huge = "1" + "0" * 400
+    for raw in (f'{{"point": [{huge}, 2]}}', '{"point": [1e999, 2]}', '{"point": "1e999, 2"}'):
+        with pytest.raises(BadSchema):
+            parse_reply("locate_planar", raw, None)
+
+
+def test_an_over_long_reply_is_too_large_with_its_head_kept():
+    with pytest.raises(TooLarge) as e:
+        parse_reply("locate_planar", '{"point": [1, 2]}' + " " * MAX_REPLY_CHARS, SIZE)
+    assert e.value.raw.startswith('{"point"') and len(e.value.raw) <= 1000
+
+
+def test_unclosed_outer_groups_do_not_hide_closed_inner_answers():
+    text = 'Here {reasoning: the truck [maybe {"point": [7, 8]} is it'
+    assert parse_reply("locate_planar", text, SIZE) == {"point": [7.0, 8.0]}
+    # an unterminated string ends at its line, even after a backslash
+    text = '{"note": "it\'s at C:\\\n{"point": [7, 8]}'
+    assert parse_reply("locate_planar", text, SIZE) == {"point": [7.0, 8.0]}
+
+
+JSONISH = st.text(alphabet="{}[]\",:'\\ \n0123456789.-+eEtruefalsnpoihgwyacd_", max_size=400)
+
+
+@settings(max_examples=300, deadline=None)
+@given(task=st.sampled_from(TASKS), text=JSONISH)
+def test_any_text_parses_or_fails_with_a_vlm_error(task, text):
+    out = _fails_cleanly(task, text)
+    assert isinstance(out, (dict, VLMError))
+    if isinstance(out, VLMError):
+        assert out.kind in ERROR_KINDS and isinstance(out.raw, str)
+
+
+ANSWER = st.fixed_dictionaries(
+    {
+        "point": st.tuples(st.integers(0, 1280), st.integers(0, 960)).map(list),
+        "height": st.sampled_from([-1, 0, 1]),
+    }
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(answer=ANSWER, before=JSONISH, after=st.text(alphabet="abc xyz.!\n", max_size=80))
+def test_a_valid_answer_after_any_junk_is_found(answer, before, after):
+    # a model's reasoning first (anything, brackets included), then the answer on its line
+    text = before + "\n" + json.dumps(answer) + "\n" + after
+    assert parse_reply("locate", text, SIZE) == {
+        "point": [float(v) for v in answer["point"]],
+        "height": answer["height"],
+    }
