@@ -305,8 +305,9 @@ def _build_config(args: argparse.Namespace, variants=()) -> Any:
         default_out,
         suite_size,
     )
-    from agc_agents.bench.remote import DEFAULT_BREAKER_THRESHOLD, check_options
+    from agc_agents.bench.remote import check_options
     from agc_agents.bench.runner import VLMSpec
+    from agc_agents.vlm.breaker import DEFAULT_THRESHOLD as DEFAULT_BREAKER_THRESHOLD
 
     _check_counts(args)
     settings = route_settings(args.set)

@@ -20,14 +20,11 @@ from agc_agents.bench.errors import STOPPING_KINDS
 from agc_agents.bench.executors import default_workers, run_batch
 from agc_agents.bench.progress import Progress
 from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
-from agc_agents.bench.remote import (
-    DEFAULT_BREAKER_THRESHOLD,
-    CircuitBreaker,
-    LimitedClient,
-    preflight,
-)
+from agc_agents.bench.remote import LimitedClient, preflight
 from agc_agents.bench.report import Report, build_report
 from agc_agents.bench.runner import EpisodeSpec, VLMSpec, derive_seed, run_episode
+from agc_agents.vlm.breaker import DEFAULT_THRESHOLD as DEFAULT_BREAKER_THRESHOLD
+from agc_agents.vlm.breaker import CircuitBreaker
 
 DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
 ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")

@@ -8,8 +8,8 @@ it counts for no metric and is rerun when the run is resumed. ``error_kind`` say
 - ``worker_died``: its worker process died (killed, out of memory, a crash in C code).
 - ``vlm_unavailable``: most of its VLM calls failed in transport (no answer, refused,
   5xx, bad credentials): the episode measured the server, not the method.
-- ``circuit_open``: the batch's circuit breaker was open (too many consecutive failed
-  VLM calls); the batch stops.
+- ``circuit_open``: the batch's circuit breaker was open (too many VLM calls in a row got
+  no answer, :class:`agc_agents.vlm.CircuitOpen`); the batch stops.
 - ``fatal``: something no later episode can get past (a corrupt VLM cache); the batch
   stops at once.
 """
@@ -27,41 +27,24 @@ class EpisodeTimeout(Exception):
     kind = "deadline"
 
 
-class BatchAbort(Exception):
-    """Raised inside an episode when the whole batch must stop (see :data:`STOPPING_KINDS`)."""
-
-    kind = "fatal"
-
-
-class CircuitOpen(BatchAbort):
-    """Too many consecutive VLM calls failed in transport; the message has the last error."""
-
-    kind = "circuit_open"
-
-
 def fatal_exceptions() -> tuple[type[BaseException], ...]:
-    """Exception types that stop the batch: :class:`BatchAbort`, an unreadable VLM cache
-    (SQLite's ``DatabaseError``, and the VLM layer's own cache error where it has one)."""
+    """Exception types after which no episode can succeed: an unusable VLM cache (the VLM
+    layer's :class:`~agc_agents.vlm.CacheError`, or SQLite's own error)."""
     import sqlite3
 
-    types: list[type[BaseException]] = [BatchAbort, sqlite3.DatabaseError]
-    try:
-        from agc_agents.vlm import cache
+    from agc_agents.vlm.cache import CacheError
 
-        for name in ("CacheCorrupt", "CorruptCache", "CacheError"):
-            t = getattr(cache, name, None)
-            if isinstance(t, type) and issubclass(t, BaseException):
-                types.append(t)
-    except ImportError:  # pragma: no cover - the VLM layer is part of the package
-        pass
-    return tuple(types)
+    return (CacheError, sqlite3.DatabaseError)
 
 
 def error_kind_of(exc: BaseException) -> str:
     """The record's ``error_kind`` for an exception an episode raised."""
-    kind = getattr(exc, "kind", None)
-    if isinstance(exc, (EpisodeTimeout, BatchAbort)) and isinstance(kind, str):
-        return kind
+    from agc_agents.vlm.breaker import CircuitOpen
+
+    if isinstance(exc, EpisodeTimeout):
+        return "deadline"
+    if isinstance(exc, CircuitOpen):
+        return "circuit_open"
     if isinstance(exc, fatal_exceptions()):
         return "fatal"
     return "exception"

@@ -24,7 +24,6 @@ import collections
 import contextlib
 import os
 import queue
-import re
 import sys
 import threading
 import time
@@ -35,6 +34,7 @@ from typing import Any, Protocol
 from agc_agents.bench.errors import error_kind_of
 from agc_agents.bench.records import EpisodeRecord
 from agc_agents.bench.workers import WorkerPool
+from agc_agents.vlm.redact import scrub
 
 EXECUTORS = ("local", "processes", "threads", "serial", "ray")
 STOP_GRACE_S = 5.0
@@ -52,25 +52,6 @@ StopFn = Callable[[], bool]
 
 def _never() -> bool:
     return False
-
-
-_SECRET_ENV = re.compile(r"(KEY|TOKEN|SECRET|PASSWORD|CREDENTIAL)", re.I)
-_SECRET_PATTERNS = (
-    re.compile(r"\b(sk|rk|pk)-[A-Za-z0-9_\-]{12,}"),
-    re.compile(r"\bAIza[0-9A-Za-z_\-]{20,}"),
-    re.compile(r"(?i)(bearer\s+)[A-Za-z0-9._\-]{12,}"),
-    re.compile(r"(?i)((api[_-]?key|token|secret)\s*[=:]\s*)['\"]?[^\s'\",]{8,}"),
-)
-
-
-def scrub(text: str) -> str:
-    """``text`` with credential-looking strings and secret env values replaced."""
-    for name, value in os.environ.items():
-        if _SECRET_ENV.search(name) and value and len(value) >= 8:
-            text = text.replace(value, f"<{name}>")
-    for pat in _SECRET_PATTERNS:
-        text = pat.sub(lambda m: (m.group(1) if m.lastindex else "") + "<redacted>", text)
-    return text
 
 
 def safe_call(fn: EpisodeFn, spec: Any) -> EpisodeRecord:

@@ -1,17 +1,17 @@
-"""Guarding a batch against a remote model that fails.
+"""Guarding a batch against a remote model that fails (the bench's side; the VLM layer
+gives the pieces: :func:`agc_agents.vlm.preflight`, :class:`agc_agents.vlm.CircuitBreaker`,
+stable error kinds and ``reply.answered``).
 
-- :func:`preflight`: one small query before the first episode; bad credentials, an
-  unreachable server, a missing ``litellm`` or an unreadable cache are a
-  :class:`PreflightError` (``agc-vln bench`` exits 2 with its message).
+- :func:`preflight`: the VLM layer's preflight query before the first episode, plus the
+  run's cache files; a model that cannot be used is a :class:`PreflightError`
+  (``agc-vln bench`` exits 2 with its message).
 - :class:`LimitedClient`: one client shared by the threads of a batch, bounding requests
   in flight and per minute. It does not retry: the retry budget of a query is the inner
-  client's alone (``vlm.retries``), so attempts never multiply across layers. A
-  rate-limited reply makes every thread wait out the server's ``retry_after``.
-- :class:`CircuitBreaker`: after ``threshold`` consecutive calls failed in transport,
-  every query raises :class:`~agc_agents.bench.errors.CircuitOpen` with the last error,
-  which ends the episode and stops the batch.
-- :class:`FailureTally`: one episode's calls that got no answer, so that an episode whose calls
-  mostly failed is recorded as ``vlm_unavailable`` instead of as the method's failure.
+  client's alone (``vlm.retries``, ``vlm.deadline_s``), so attempts never multiply
+  across layers. A rate-limited reply makes every thread wait out its ``retry_after``.
+- :class:`FailureTally`: one episode's calls that got no answer, so that an episode whose
+  calls mostly failed is recorded as ``vlm_unavailable`` instead of as the method's
+  failure.
 
 Only calls that got no answer count here (:func:`transport_failure`): a reply the model
 got wrong (no JSON, a point off the image) is the method's result and is scored as such.
@@ -19,71 +19,37 @@ got wrong (no JSON, a point off the image) is the method's result and is scored 
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agc_agents.bench.errors import CircuitOpen
-from agc_agents.vlm.types import VLMClient, VLMReply
-
-TRANSPORT_KINDS = frozenset(
-    {
-        "timeout",
-        "rate_limited",
-        "rate_limit",
-        "connection",
-        "unreachable",
-        "server",
-        "bad_request",
-        "auth",
-        "not_found",
-        "malformed",
-        "too_large",
-        "missing_dependency",
-    }
-)
-"""Error kinds of a call that got no answer from the model: no reply in time, refused or
-dropped, 5xx, 4xx (bad key, unknown model), a response that is no chat completion, no
-backend installed. Used where a reply does not say itself (``reply.answered``)."""
-
-DEFAULT_BREAKER_THRESHOLD = 10
-PREFLIGHT_TIMEOUT_S = 30.0
-
-
-def failure_kind(reply: VLMReply) -> str | None:
-    """The reply's error kind, or None for a usable reply."""
-    if reply.error is None:
-        return None if reply.parsed is not None else "no_parse"
-    return str(getattr(reply.error, "kind", "error"))
+from agc_agents.vlm.redact import scrub
+from agc_agents.vlm.types import ANSWER_KINDS, VLMClient, VLMReply
 
 
 def transport_failure(reply: VLMReply) -> str | None:
-    """The error kind of a call that got no answer from the model (see
-    :data:`TRANSPORT_KINDS`), or None: a usable reply, or one the model got wrong (no JSON,
-    a point off the image), which is the method's result. A replay-cache miss counts as
-    no answer (the request was not recorded)."""
-    kind = failure_kind(reply)
-    if kind is None:
+    """The error kind of a call that got no answer from the model (refused, timed out,
+    5xx, bad credentials, a replay-cache miss...), or None: a usable reply, or one the
+    model got wrong (no JSON, a point off the image), which is the method's result."""
+    if reply.ok or reply.answered:
         return None
-    answered = getattr(reply, "answered", None)  # the VLM layer's own verdict, if it gives one
-    if isinstance(answered, bool):
-        return None if answered else kind
-    return kind if kind in TRANSPORT_KINDS or kind == "replay_miss" else None
+    return reply.error_kind
+
+
+def is_transport_kind(kind: str) -> bool:
+    """Whether a failure kind counted in a record's VLM stats is a call without answer."""
+    return kind not in ANSWER_KINDS
 
 
 def error_text(reply: VLMReply, limit: int = 300) -> str:
     """``kind: message`` of a failed reply, scrubbed of credentials and cut to ``limit``."""
-    from agc_agents.bench.executors import scrub
-
-    kind = failure_kind(reply) or "ok"
     text = scrub(str(reply.error) if reply.error is not None else "no usable reply")
-    text = " ".join(text.split())
-    return f"{kind}: {text[:limit]}"
+    return f"{reply.error_kind or 'ok'}: {' '.join(text.split())[:limit]}"
 
 
 class _Wrapper:
@@ -161,46 +127,8 @@ class LimitedClient(_Wrapper):
             finally:
                 with self._lock:
                     self.in_flight -= 1
-        if failure_kind(reply) in ("rate_limited", "rate_limit"):
+        if reply.error_kind == "rate_limit":
             self._cool_down(reply)
-        return reply
-
-
-class CircuitBreaker(_Wrapper):
-    """Wraps a client (shared by threads, or one per worker process): after
-    ``threshold`` consecutive transport failures, this and every later query raises
-    :class:`CircuitOpen` naming the count and the last error. A usable reply, or any
-    answer the model gave, resets the count."""
-
-    def __init__(self, inner: VLMClient, threshold: int = DEFAULT_BREAKER_THRESHOLD):
-        if threshold < 1:
-            raise ValueError("the circuit breaker's threshold must be >= 1")
-        self.inner = inner
-        self.model = inner.model
-        self.threshold = threshold
-        self.consecutive = 0
-        self.last_error = ""
-        self.open_message: str | None = None
-        self._lock = threading.Lock()
-
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
-        if self.open_message is not None:
-            raise CircuitOpen(self.open_message)
-        reply = self.inner.query(task, prompt, images)
-        kind = transport_failure(reply)
-        with self._lock:
-            if kind is not None and kind != "replay_miss":
-                self.consecutive += 1
-                self.last_error = error_text(reply)
-                if self.consecutive >= self.threshold and self.open_message is None:
-                    self.open_message = (
-                        f"{self.consecutive} consecutive VLM calls to {self.model!r} failed; "
-                        f"last error: {self.last_error}"
-                    )
-            else:
-                self.consecutive = 0
-        if self.open_message is not None:
-            raise CircuitOpen(self.open_message)
         return reply
 
 
@@ -268,83 +196,33 @@ def check_options(model: str, options: dict[str, Any]) -> None:
             raise ValueError(f"vlm.{key}: not an option of {client}; options: {', '.join(known)}")
 
 
-_HINTS = {
-    "auth": "check the provider's API key variable (e.g. OPENAI_API_KEY, GEMINI_API_KEY)",
-    "bad_request": "check the model name and the provider's API key variable "
-    "(e.g. OPENAI_API_KEY, GEMINI_API_KEY)",
-    "connection": "check that the server runs and that --api-base is its URL",
-    "unreachable": "check that the server runs and that --api-base is its URL",
-    "timeout": "the server took too long; check it, or raise --set vlm.timeout=SECONDS",
-    "server": "the server answered with an error (5xx); check its logs",
-}
+def preflight(spec: Any) -> str | None:
+    """Check the VLM of ``spec`` (a :class:`~agc_agents.bench.runner.VLMSpec`) before a
+    batch: its ``--replay`` / ``--cache`` file must be readable, and a remote model must
+    answer one test query (:func:`agc_agents.vlm.preflight`, past every cache). Returns a
+    note to show (it answered, but not usably, or it is rate-limited), or None; raises
+    :class:`PreflightError` when the batch could not work."""
+    from agc_agents.vlm import CacheError
+    from agc_agents.vlm import preflight as ask
 
-
-def _probe_image() -> np.ndarray:
-    img = np.full((96, 128, 3), 110, np.uint8)
-    img[40:56, 56:72] = (200, 30, 30)
-    return img
-
-
-def preflight(spec: Any, timeout_s: float = PREFLIGHT_TIMEOUT_S) -> str | None:
-    """Check that the VLM of ``spec`` (a :class:`~agc_agents.bench.runner.VLMSpec`) can
-    answer before a batch starts. Returns a warning to show (the model answered, but not
-    usably), or None; raises :class:`PreflightError` when it cannot be used.
-
-    The probe is one ``locate_planar`` query about a small synthetic image, sent without
-    retries and with a timeout of at most ``timeout_s``; it bypasses any cache.
-    """
-    from agc_agents.vlm import CachedClient, prompts
-
-    for path, mode in ((spec.cache, "rw"), (spec.replay, "replay")):
-        if not path:
-            continue
-        from pathlib import Path
-
-        if mode == "replay" and not Path(path).is_file():
-            raise PreflightError(f"--replay {path}: no such cache file")
-        try:
-            client = CachedClient(_OfflineStub(spec.model), path, mode=mode)
-            len(client)
-        except Exception as e:
-            raise PreflightError(f"the VLM cache {path} is unreadable: {e}") from None
-    if not spec.remote:
-        return None
-    if importlib.util.find_spec("litellm") is None:
-        raise PreflightError(
-            f"--vlm {spec.model} needs litellm, which is not installed: pip install 'agc-vln[vlm]'"
-        )
-    from agc_agents.vlm.litellm_client import LiteLLMClient
-
-    options = dict(spec.options)
-    options["retries"] = 0
-    options["timeout"] = min(float(options.get("timeout", timeout_s)), timeout_s)
+    if spec.replay and not Path(spec.replay).is_file():
+        raise PreflightError(f"--replay {spec.replay}: no such cache file")
+    if not (spec.remote or spec.cache or spec.replay):
+        return None  # the offline responder: nothing can be down
     try:
-        client = LiteLLMClient(spec.model, api_base=spec.api_base, **options)
-    except (TypeError, ValueError) as e:
-        raise PreflightError(f"--vlm {spec.model}: {e}") from None
-    image = _probe_image()
-    reply = client.query("locate_planar", prompts.locate_planar(None, (128, 96)), [image])
-    kind = transport_failure(reply)
-    where = f" at {spec.api_base}" if spec.api_base else ""
-    if kind is not None and kind not in ("rate_limited", "rate_limit"):
-        hint = _HINTS.get(kind, "")
-        raise PreflightError(
-            f"--vlm {spec.model}{where} cannot be used: a test query failed "
-            f"({error_text(reply)}){'; ' + hint if hint else ''}"
-        )
-    if failure_kind(reply) is not None:
-        return (
-            f"--vlm {spec.model}{where}: the test query's reply was not usable "
-            f"({error_text(reply)})"
-        )
+        if not spec.remote:  # only the cache file to check
+            client = spec.build()
+            len(client)
+            return None
+        result = ask(spec)
+    except Exception as e:  # CacheError, or SQLite's own error before the VLM layer's
+        if isinstance(e, CacheError) or type(e).__module__.startswith("sqlite3"):
+            raise PreflightError(str(e)) from None
+        raise
+    if not result.ok:
+        where = f" (--api-base {spec.api_base})" if spec.api_base else ""
+        raise PreflightError(f"--vlm {spec.model}{where} cannot be used: {result.message}")
+    reply = result.reply
+    if reply is not None and (not reply.ok or reply.error_kind == "rate_limit"):
+        return f"preflight: {result.message}"
     return None
-
-
-class _OfflineStub:
-    """Stands in for the inner client when only the cache file is being checked."""
-
-    def __init__(self, model: str):
-        self.model = model
-
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
-        raise RuntimeError("the cache check sends no query")

@@ -165,8 +165,8 @@ class Report:
 def vlm_health(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
     """VLM calls of the controlled agents over all records that have them (including
     ``vlm_unavailable`` error records): ``calls``, ``failed``, ``failures`` by kind and
-    ``transport`` (failures of :data:`~agc_agents.bench.remote.TRANSPORT_KINDS`)."""
-    from agc_agents.bench.remote import TRANSPORT_KINDS
+    ``transport`` (calls that got no answer, :func:`~agc_agents.bench.remote.is_transport_kind`)."""
+    from agc_agents.bench.remote import is_transport_kind
 
     calls = failed = 0
     kinds: dict[str, int] = {}
@@ -178,7 +178,7 @@ def vlm_health(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
             failed += int(v.get("failed", n - int(v.get("ok") or 0)) or 0)
             for k, c in (v.get("failures") or {}).items():
                 kinds[k] = kinds.get(k, 0) + int(c)
-    transport = sum(c for k, c in kinds.items() if k in TRANSPORT_KINDS)
+    transport = sum(c for k, c in kinds.items() if is_transport_kind(k))
     return {
         "calls": calls,
         "failed": failed,

@@ -4,10 +4,10 @@ Ctrl-C in a terminal sends SIGINT to the whole foreground process group, workers
 included. A worker that took it would raise ``KeyboardInterrupt`` wherever it was (a
 traceback on the terminal, a half-sent result, a lock left held), so workers ignore it
 from their first instruction (they are started with SIGINT blocked, and ignore it before
-unblocking): the parent alone decides, and stops them. A parent that is killed outright (SIGKILL, the
-OOM killer) runs no cleanup, so each worker also watches its parent: on Linux the kernel
-sends it SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``), and everywhere a
-watchdog thread exits the worker once its parent process is gone.
+unblocking): the parent alone decides, and stops them. A parent that is killed outright
+(SIGKILL, the OOM killer) runs no cleanup, so each worker also watches its parent: on
+Linux the kernel sends it SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``),
+and everywhere a watchdog thread exits the worker once its parent process is gone.
 
 :class:`WorkerPool` runs one task at a time per worker over a pipe, so the parent always
 knows which episode each worker holds: a worker that dies or overruns its wall-time

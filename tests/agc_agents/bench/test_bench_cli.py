@@ -170,7 +170,7 @@ def test_replay_of_a_missing_or_corrupt_cache_exits_2(tmp_path, capsys):
     bad.write_bytes(b"this is not a database" * 100)
     assert main([*common, "--cache", str(bad), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert str(bad) in err and "unreadable" in err
+    assert str(bad) in err and "unusable" in err
     assert not out.exists()
 
 

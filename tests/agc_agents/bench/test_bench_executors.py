@@ -10,10 +10,11 @@ import time
 
 import pytest
 
-from agc_agents.bench.executors import run_batch, scrub
+from agc_agents.bench.executors import run_batch
 from agc_agents.bench.records import AgentOutcome
 from agc_agents.bench.remote import LimitedClient
 from agc_agents.bench.runner import EpisodeSpec, derive_seed, run_episode
+from agc_agents.vlm.redact import scrub
 from agc_agents.vlm.types import RateLimited, VLMReply
 
 

@@ -12,9 +12,9 @@ import json
 import time
 
 import pytest
-from bench_faults import FaultServer, closed_port_url
 
 from agc_agents.cli import main
+from agc_agents.vlm.testing import FaultServer, closed_port_url
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("litellm") is None, reason="needs litellm")
 
@@ -37,7 +37,7 @@ def records(out):
 
 @pytest.mark.parametrize(
     "fault,words",
-    [("auth", "API key"), ("server_error", "server"), ("hang", "timeout")],
+    [("auth", "credentials"), ("server_error", "server"), ("hang", "timeout")],
 )
 def test_preflight_refuses_a_model_that_cannot_answer(tmp_path, capsys, fault, words):
     with FaultServer(fault, hang_s=10) as srv:
@@ -53,7 +53,7 @@ def test_preflight_refuses_an_unreachable_server(tmp_path, capsys):
     code, took = bench(tmp_path / "run", closed_port_url())
     err = capsys.readouterr().err
     assert code == 2 and took < BOUND_S
-    assert "cannot be used" in err and "--api-base" in err
+    assert "cannot be used" in err and "cannot connect" in err
     assert not (tmp_path / "run").exists()
 
 
@@ -64,7 +64,7 @@ def test_breaker_stops_a_batch_whose_server_fails_after_the_preflight(tmp_path, 
         calls = srv.calls
     err = capsys.readouterr().err
     assert code == 3 and took < BOUND_S, err
-    assert "stopped early" in err and "consecutive VLM calls" in err and "Resume with" not in err
+    assert "stopped early" in err and "VLM calls in a row failed" in err
     assert "fix the cause, then resume with" in err
     rs = records(tmp_path / "run")
     assert sorted(r["episode"] for r in rs) == [0, 1, 2]  # all three were in flight
@@ -78,7 +78,7 @@ def test_garbage_replies_are_the_methods_result_and_flagged(tmp_path, capsys):
         code, took = bench(tmp_path / "run", srv.url)
     err = capsys.readouterr().err
     assert code == 3 and took < BOUND_S, err  # most calls failed: said by the exit code
-    assert "not usable" in err  # the preflight's warning
+    assert "not usable" in err  # the preflight's note
     assert "VLM calls failed" in err and "not in a usable form" in err
     rs = records(tmp_path / "run")
     assert sorted(r["episode"] for r in rs) == [0, 1, 2]
@@ -103,3 +103,27 @@ def test_unavailable_episodes_are_errors_not_method_failures(tmp_path, capsys):
     details = json.loads((tmp_path / "run" / "details.json").read_text())
     assert details["attribution"] == {}
     assert "mostly unavailable" in err
+
+
+def test_preflight_without_litellm_says_how_to_install_it(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    shadow = tmp_path / "shadow" / "litellm"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("raise ImportError('litellm is not installed here')\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(shadow.parent), *sys.path])}
+    out = tmp_path / "run"
+    argv = ["bench", "--vlm", "openai/some-model", "--api-base", closed_port_url()]
+    argv += ["--episodes", "0", "--runs", "1", "--out", str(out)]
+    proc = subprocess.run(
+        [sys.executable, "-m", "agc_agents.cli", *argv],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert 'pip install "agc-vln[vlm]"' in proc.stderr and "Traceback" not in proc.stderr
+    assert not out.exists()
