@@ -229,7 +229,9 @@ def run_ray(
         if address:
             kwargs["address"] = address
         else:
-            # a local instance sees the driver's modules, as spawned processes do
+            # a new local instance ("local": never an existing cluster found on this
+            # machine), seeing the driver's modules as spawned processes do
+            kwargs["address"] = "local"
             kwargs["num_cpus"] = workers
             path = os.pathsep.join(p for p in sys.path if p)
             kwargs["runtime_env"] = {"env_vars": {"PYTHONPATH": path}}
