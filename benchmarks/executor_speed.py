@@ -71,8 +71,14 @@ def run_case(name: str, episodes: tuple[int, ...], executor: str, workers: int, 
     costs = [json.loads(x) for x in log.read_text().splitlines()[seen:]]
     errors = len(report.errors)
     shutil.rmtree(out, ignore_errors=True)
+    first: dict[int, dict] = {}
+    for c in costs:  # a worker's first episode also loads the town and builds its raster
+        first.setdefault(c["pid"], c)
+    warm = [c["cpu_s"] for c in costs if first[c["pid"]] is not c] or [0.0]
     cpu = sorted(c["cpu_s"] for c in costs)
     return {
+        "cpu_warm_s": sum(warm) / len(warm),
+        "cpu_first_s": sum(c["cpu_s"] for c in first.values()) / len(first),
         "case": name,
         "episodes": len(episodes),
         "errors": errors,
@@ -136,17 +142,19 @@ def render(results: list[dict], episodes: str) -> str:
         "how busy the shared machine was (above 2, every wall time is inflated).",
         "",
         "| executor | episodes | errors | wall (s) | episodes/s | vs 1 worker | CPU s / episode "
-        "(mean, max) | worker peak RSS (MB) | load avg |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "(all, max) | CPU s, a worker's first episode | CPU s, later episodes "
+        "| worker peak RSS (MB) | load avg |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lines.append(
             f"| {r['case']} | {r['episodes']} | {r['errors']} | {r['wall_s']:.1f} | "
             f"{r['episodes_per_s']:.2f} | {r['episodes_per_s'] / base['episodes_per_s']:.2f}x | "
-            f"{r['cpu_mean_s']:.2f}, {r['cpu_max_s']:.2f} | {r['peak_mb']:.0f} | "
+            f"{r['cpu_mean_s']:.2f}, {r['cpu_max_s']:.2f} | {r['cpu_first_s']:.2f} | "
+            f"{r['cpu_warm_s']:.2f} | {r['peak_mb']:.0f} | "
             f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |"
         )
-    cpu = max(r["cpu_mean_s"] for r in results)
+    cpu = max(r["cpu_warm_s"] for r in results)
     peak = max(r["peak_mb"] for r in results)
     lines += [
         "",
@@ -163,8 +171,9 @@ def render(results: list[dict], episodes: str) -> str:
         "The driver (the `agc-vln bench` process) writes `DIR` alone; each episode is one "
         "Ray task of 1 CPU, at most `2 x --workers` in flight. The last row above is this "
         "recipe on one machine (`ray start --head` here, then `--ray-address "
-        "127.0.0.1:PORT`). To size it: one episode of AGC-VLN took "
-        f"{cpu:.1f} CPU s on average here and a worker process peaked at {peak:.0f} MB "
+        "127.0.0.1:PORT`). To size it: once a worker has loaded the town (its first "
+        f"episode costs more), one episode of AGC-VLN took {cpu:.1f} CPU s here and a "
+        f"worker process peaked at {peak:.0f} MB "
         "resident, so a node with C cores runs C episodes at once and needs about "
         f"C x {peak:.0f} MB plus Ray's own processes (a few hundred MB per node). Episodes "
         "share nothing but the records, so throughput scales with the CPUs until the "

@@ -321,9 +321,14 @@ def guarded_episode(
 
 
 def error_line(record: EpisodeRecord) -> str:
-    """The last line of a record's error text (the exception's message)."""
+    """The last line of a record's error text (the exception and its message), without
+    the exception's module path."""
+    import re
+
     lines = (record.error or "").strip().splitlines()
-    return lines[-1] if lines else (record.error_kind or "error")
+    if not lines:
+        return record.error_kind or "error"
+    return re.sub(r"^[A-Za-z_][\w.]*\.(?=\w+: )", "", lines[-1])
 
 
 def default_out() -> str:

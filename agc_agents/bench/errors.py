@@ -24,8 +24,6 @@ STOPPING_KINDS = frozenset({"circuit_open", "fatal"})
 class EpisodeTimeout(Exception):
     """An episode ran past its wall-time limit."""
 
-    kind = "deadline"
-
 
 def fatal_exceptions() -> tuple[type[BaseException], ...]:
     """Exception types after which no episode can succeed: an unusable VLM cache (the VLM
