@@ -61,7 +61,7 @@ def gone(sid, timeout=10.0):
 
 def test_ctrl_c_of_the_process_group_then_resume(tmp_path):
     out = tmp_path / "run"
-    args = ("--episodes", "0-3", "--set", "env.time_budget=20")
+    args = ("--episodes", "0-3", "--set", "env.time_budget=12")
     proc = start_bench(out, *args)
     try:
         wait_for(lambda: len(records(out)) >= 1, 300, proc)
