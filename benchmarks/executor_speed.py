@@ -154,6 +154,17 @@ def render(results: list[dict], episodes: str) -> str:
             f"{r['cpu_warm_s']:.2f} | {r['peak_mb']:.0f} | "
             f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |"
         )
+    load = max(max(r["load"]) for r in results)
+    cores = os.cpu_count() or 1
+    if load > cores:
+        lines += [
+            "",
+            f"The machine was busy with other jobs during this run (load average up to "
+            f"{load:.0f} on {cores} cores): the workers did not get the cores to themselves, "
+            "so the episodes/s ratios understate what more workers gain on idle cores. The "
+            "CPU seconds per episode (each worker's own processor time) are the figures to "
+            "size by; rerun on an idle machine for the scaling.",
+        ]
     cpu = max(r["cpu_warm_s"] for r in results)
     peak = max(r["peak_mb"] for r in results)
     lines += [
@@ -175,7 +186,8 @@ def render(results: list[dict], episodes: str) -> str:
         f"episode costs more), one episode of AGC-VLN took {cpu:.1f} CPU s here and a "
         f"worker process peaked at {peak:.0f} MB "
         "resident, so a node with C cores runs C episodes at once and needs about "
-        f"C x {peak:.0f} MB plus Ray's own processes (a few hundred MB per node). Episodes "
+        f"C x {peak:.0f} MB, plus what Ray's own processes take on the node (not measured "
+        "here). Episodes "
         "share nothing but the records, so throughput scales with the CPUs until the "
         "driver is the bottleneck. A `--cache` file is written where each episode runs: on a "
         "cluster, give every node its own path, or record with `--executor local` first and "
