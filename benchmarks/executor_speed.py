@@ -188,7 +188,8 @@ def render(results: list[dict], episodes: str) -> str:
         "resident, so a node with C cores runs C episodes at once and needs about "
         f"C x {peak:.0f} MB, plus what Ray's own processes take on the node (not measured "
         "here). Episodes "
-        "share nothing but the records, which the driver writes. A `--cache` file is written where each episode runs: on a "
+        "share nothing but the records, which the driver writes. A `--cache` file is "
+        "written where each episode runs: on a "
         "cluster, give every node its own path, or record with `--executor local` first and "
         "replay (`--replay`) from a copy on each node.",
     ]
