@@ -1,14 +1,13 @@
-"""Long-running reliability checks: memory stays flat, nothing leaks, nothing hangs.
+"""Reliability soak tests: the long parts of the reliability suite, results in
+docs/reliability.md (one section per part, between its markers).
 
-    python benchmarks/soak.py                  # every section, written to docs/reliability.md
-    python benchmarks/soak.py --section env    # one section
-    python benchmarks/soak.py --quick          # a tenth of the work, printed only
+    python benchmarks/soak.py interrupts          # Ctrl-C of a real bench, 10 times
+    python benchmarks/soak.py interrupts --trials 3 --no-write
+    python benchmarks/soak.py env                 # 10,000 resets, 2,000 create/close cycles
+    python benchmarks/soak.py env --resets 500 --cycles 100 --no-write
 
-Each section is a function that runs its checks and returns a Markdown body with a
-verdict per target; it owns the block ``<!-- soak-NAME:start/end -->`` of
-``docs/reliability.md``, so sections are rerun (and added) independently. To add one,
-write ``def NAME_section(args) -> str`` (plus options in ``NAME_options``) and list it
-in :data:`SECTIONS`.
+Each part is a ``<name>_section(args) -> markdown`` function registered in
+:data:`SECTIONS`; the fast versions of the same checks are in ``tests/``.
 """
 
 from __future__ import annotations
@@ -16,7 +15,10 @@ from __future__ import annotations
 import argparse
 import gc
 import os
+import signal
+import subprocess
 import sys
+import tempfile
 import time
 import weakref
 from collections.abc import Callable
@@ -30,22 +32,136 @@ from env_speed import rss_mb  # noqa: E402
 from perf_doc import machine, write_section  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "reliability.md"
-
 HEADER = """# Reliability
 
-Long-running checks by `benchmarks/soak.py` (fast versions of the same checks run in the
-test suite). Each section says the command that produced it; rerun it to refresh. The
-machine is shared: wall times vary with its load (given with each section), memory does
-not.
+Measured by `benchmarks/soak.py` (the long parts of the reliability suite; the fast parts
+are tests under `tests/`). Each section names the command that produced it.
 """
+
+
+# -- interrupts: Ctrl-C of the whole process group of `agc-vln bench` --------------------------
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def interrupt_trial(out: Path, delay_s: float, bound_s: float) -> dict:
+    """Start ``agc-vln bench`` (2 worker processes) as its own process group, wait until
+    both workers run and ``delay_s`` more, send SIGINT to the group as a terminal's Ctrl-C
+    does, and observe."""
+    from agc_agents.bench.workers import processes_in_session
+
+    cmd = [sys.executable, "-m", "agc_agents.cli", "bench", "--methods", "agc-vln"]
+    cmd += ["--episodes", "0-7", "--runs", "1", "--workers", "2", "--no-figures"]
+    cmd += ["--out", str(out)]
+    proc = subprocess.Popen(
+        cmd,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # a job started in the background by a script inherits SIGINT ignored; a terminal's
+        # foreground job has it at its default, which is what this measures
+        preexec_fn=_default_sigint,
+    )
+    t_start = time.monotonic()
+    while len(processes_in_session(proc.pid)) < 3 and proc.poll() is None:
+        if time.monotonic() - t_start > 300:
+            break
+        time.sleep(0.05)  # until both workers run (they load the town, then episodes start)
+    workers_after = time.monotonic() - t_start
+    time.sleep(delay_s)
+    os.killpg(proc.pid, signal.SIGINT)
+    t0 = time.monotonic()
+    hang = False
+    try:
+        _, err = proc.communicate(timeout=bound_s)
+    except subprocess.TimeoutExpired:
+        hang = True
+        dump = subprocess.run(["py-spy", "dump", "--pid", str(proc.pid)], capture_output=True)
+        print(dump.stdout.decode(errors="replace")[-4000:], file=sys.stderr)
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+    took = time.monotonic() - t0
+    time.sleep(1.0)  # let the kernel deliver death signals to orphans
+    left = processes_in_session(proc.pid)
+    if left:
+        os.killpg(proc.pid, signal.SIGKILL)
+    path = out / "episodes.jsonl"
+    lines = path.read_text().splitlines() if path.exists() else []
+    import json
+
+    intact = True
+    for line in lines:
+        try:
+            json.loads(line)
+        except ValueError:
+            intact = False
+    return {
+        "workers_after_s": workers_after,
+        "delay_s": delay_s,
+        "exit_s": took,
+        "code": proc.returncode,
+        "hang": hang,
+        "leftover": len(left),
+        "resume_lines": err.count("Resume with:"),
+        "tracebacks": err.count("Traceback"),
+        "records": len(lines),
+        "intact": intact,
+    }
+
+
+def interrupts_section(args: argparse.Namespace) -> str:
+    trials = []
+    with tempfile.TemporaryDirectory(prefix="soak-interrupts-") as tmp:
+        for i in range(args.trials):
+            # spread the moment over the workers' start-up and their first episodes
+            delay = (i * 7 % 10) * 0.8
+            load = os.getloadavg()[0]
+            t = interrupt_trial(Path(tmp) / f"t{i}", delay, args.bound)
+            t["load"] = load
+            trials.append(t)
+            print(t, file=sys.stderr)
+    exits = sorted(t["exit_s"] for t in trials)
+    hangs = sum(t["hang"] for t in trials)
+    leftover = sum(t["leftover"] for t in trials)
+    rows = [
+        "## Ctrl-C of `agc-vln bench` (`python benchmarks/soak.py interrupts`)",
+        "",
+        f"Machine: {machine()}. Each trial starts `agc-vln bench --methods agc-vln "
+        "--episodes 0-7 --runs 1 --workers 2` as its own process group, waits until both "
+        "worker processes run and then 0-7 s more (spread over the workers' start-up and "
+        "their first episodes), sends SIGINT "
+        "to the whole group (what Ctrl-C in a terminal does: the workers get it too), and "
+        f"waits up to {args.bound:.0f} s for the exit; then it lists the processes left in "
+        "the session. 1-minute load average at each trial's start in the last column.",
+        "",
+        f"**{len(trials)} trials: {hangs} hangs, {leftover} leftover processes; exit after "
+        f"SIGINT median {exits[len(exits) // 2]:.2f} s, max {exits[-1]:.2f} s.**",
+        "",
+        "| trial | workers up after (s) | SIGINT after that (s) | exit after SIGINT (s) "
+        "| exit code | hang | leftover processes | 'Resume with' lines | tracebacks "
+        "| records kept | records parse | load |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for i, t in enumerate(trials):
+        rows.append(
+            f"| {i} | {t['workers_after_s']:.1f} | {t['delay_s']:.1f} | {t['exit_s']:.2f} "
+            f"| {t['code']} | "
+            f"{'yes' if t['hang'] else 'no'} | {t['leftover']} | {t['resume_lines']} | "
+            f"{t['tracebacks']} | {t['records']} | {'yes' if t['intact'] else 'NO'} | "
+            f"{t['load']:.1f} |"
+        )
+    return "\n".join(rows)
+
+
+# -- memory traces (env) ---------------------------------------------------------------------
 
 
 def load() -> str:
     """The 1-, 5- and 15-minute load averages."""
     return ", ".join(f"{x:.1f}" for x in os.getloadavg())
-
-
-# -- memory traces ---------------------------------------------------------------------------
 
 
 @dataclass
@@ -115,14 +231,7 @@ TRACE_HEADER = (
 )
 
 
-# -- section: env ------------------------------------------------------------------------------
-
-
-def env_options(ap: argparse.ArgumentParser) -> None:
-    g = ap.add_argument_group("env section")
-    g.add_argument("--resets", type=int, default=10_000, help="resets of one env")
-    g.add_argument("--cycles", type=int, default=2_000, help="create/reset/close cycles")
-    g.add_argument("--bound-mb", type=float, default=50.0, help="allowed RSS growth")
+# -- env: resets and create/close cycles of the ParallelEnv ------------------------------------
 
 
 def env_section(args: argparse.Namespace) -> str:
@@ -131,8 +240,7 @@ def env_section(args: argparse.Namespace) -> str:
     episodes; RSS must stay flat and every closed env must be garbage-collected."""
     import agc_env
 
-    scale = 10 if args.quick else 1
-    resets, cycles = max(args.resets // scale, 100), max(args.cycles // scale, 60)
+    resets, cycles = args.resets, args.cycles
     actions = {"uav": np.array([0.3, 0.2, -0.1, 0.1]), "ugv": np.array([0.6, 0.1, 0.0])}
     load_before = load()
 
@@ -155,7 +263,7 @@ def env_section(args: argparse.Namespace) -> str:
 
     bound = args.bound_mb
     lines = [
-        "## Env lifecycles (`python benchmarks/soak.py --section env`)",
+        "## Env lifecycles (`python benchmarks/soak.py env`)",
         "",
         f"Machine: {machine()}; load average {load_before} before, {load()} after.",
         "",
@@ -188,25 +296,29 @@ def _reset_loop(env, resets: int, actions: dict) -> RssTrace:
     return trace
 
 
-SECTIONS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Callable[..., str]]] = {
-    "env": (env_options, env_section),
+SECTIONS: dict[str, Callable[[argparse.Namespace], str]] = {
+    "interrupts": interrupts_section,
+    "env": env_section,
 }
-"""Section name -> (add its command-line options, run it and return its Markdown)."""
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--section", action="append", choices=sorted(SECTIONS), help="repeatable")
-    ap.add_argument("--quick", action="store_true", help="a tenth of the work; print only")
-    ap.add_argument("--no-write", action="store_true", help="print only")
-    for add_options, _ in SECTIONS.values():
-        add_options(ap)
+    ap.add_argument("section", choices=sorted(SECTIONS))
+    ap.add_argument("--trials", type=int, default=10, help="interrupts: trials (default 10)")
+    ap.add_argument("--bound", type=float, default=30.0, help="interrupts: hang after (s)")
+    ap.add_argument("--resets", type=int, default=10_000, help="env: resets of one env")
+    ap.add_argument("--cycles", type=int, default=2_000, help="env: create/close cycles")
+    ap.add_argument("--bound-mb", type=float, default=50.0, help="env: allowed RSS growth (MB)")
+    ap.add_argument("--no-write", action="store_true", help="print, do not write the doc")
     args = ap.parse_args(argv)
-    for name in args.section or list(SECTIONS):
-        body = SECTIONS[name][1](args)
-        print(body, flush=True)
-        if not (args.quick or args.no_write):
-            write_section(f"soak-{name}", body, doc=DOC, header=HEADER)
+    body = SECTIONS[args.section](args)
+    print(body)
+    if not args.no_write:
+        if not DOC.is_file():
+            DOC.write_text(HEADER, "utf-8")
+        write_section(args.section, body, doc=DOC)
+        print(f"wrote the {args.section} section of {DOC}", file=sys.stderr)
     return 0
 
 
