@@ -377,10 +377,7 @@ class LiteLLMClient:
         usage = getattr(resp, "usage", None)
         reply.prompt_tokens = int(getattr(usage, "prompt_tokens", 0) or 0)
         reply.completion_tokens = int(getattr(usage, "completion_tokens", 0) or 0)
-        try:
-            reply.cost_usd = float(_import_litellm().completion_cost(completion_response=resp))
-        except Exception:
-            reply.cost_usd = 0.0
+        reply.cost_usd = _response_cost(resp)
         if len(raw) > MAX_REPLY_CHARS:
             reply.raw = scrub(raw[:1000])
             reply.error = TooLarge(
@@ -400,6 +397,18 @@ class LiteLLMClient:
             )
         except VLMError as e:
             reply.error = e
+
+
+def _response_cost(resp: Any) -> float:
+    """The cost litellm priced the call at (``_hidden_params["response_cost"]``, as its docs
+    read it): computed once inside ``completion``, not again (an unpriced model's lookup
+    costs milliseconds per call); 0 when litellm cannot price the model."""
+    hidden = getattr(resp, "_hidden_params", None)
+    cost = hidden.get("response_cost") if isinstance(hidden, dict) else None
+    try:
+        return max(0.0, float(cost)) if cost is not None else 0.0
+    except (TypeError, ValueError):
+        return 0.0
 
 
 def _scrubbed(err: VLMError) -> VLMError:
