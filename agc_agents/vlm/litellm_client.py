@@ -6,7 +6,8 @@ most ``retries + 1`` attempts of at most ``timeout`` seconds each, all within
 ``deadline_s`` seconds including the waits between them (exponential backoff, or the
 provider's ``Retry-After``). Only transient failures are retried (``timeout``,
 ``rate_limit``, ``server``, ``connection``, ``unreachable``); wrappers such as the
-bench's ``LimitedClient`` add no retries of their own.
+bench's ``LimitedClient`` add no retries of their own. The deadline holds even when a
+server trickles its reply (each read within its timeout): the attempt is abandoned.
 
 Every failure is classified into a stable ``kind`` on ``reply.error`` (see
 :data:`~agc_agents.vlm.types.ERROR_KINDS`): ``auth`` (bad or missing key), ``unreachable``
@@ -22,6 +23,7 @@ text and error message it returns (:func:`~agc_agents.vlm.redact.scrub`).
 from __future__ import annotations
 
 import base64
+import contextvars
 import copy
 import os
 import socket
@@ -168,6 +170,14 @@ def _needs_placeholder_key(model: str, api_base: str) -> bool:
     return local and model.startswith("openai/") and not os.environ.get("OPENAI_API_KEY")
 
 
+_JOIN_GRACE_S = 0.5
+"""Past the budget, how long an attempt may still take to hand back its own timeout."""
+
+
+class _BudgetSpent(Exception):
+    """An attempt outlived the query's budget (see ``_completion_within``)."""
+
+
 class LiteLLMClient:
     """A :class:`~agc_agents.vlm.types.VLMClient` over ``litellm.completion``.
 
@@ -311,6 +321,32 @@ class LiteLLMClient:
             kwargs["mock_response"] = self.mock_response
         return lit.completion(**kwargs)
 
+    def _completion_within(
+        self, messages: list[dict[str, Any]], timeout: float, budget: float
+    ) -> Any:
+        # httpx's timeout bounds each read, not the whole reply: a server trickling bytes
+        # would outlast it. The attempt runs in a daemon thread that is abandoned (it ends
+        # at the server's next silence) once the query's budget is spent.
+        if self.mock_response is not None:
+            return self._completion(messages, timeout)
+        box: dict[str, Any] = {}
+        ctx = contextvars.copy_context()
+
+        def attempt() -> None:
+            try:
+                box["resp"] = ctx.run(self._completion, messages, timeout)
+            except BaseException as e:  # handed to the caller below
+                box["exc"] = e
+
+        worker = threading.Thread(target=attempt, name="agc-vlm-query", daemon=True)
+        worker.start()
+        worker.join(budget + _JOIN_GRACE_S)
+        if worker.is_alive():
+            raise _BudgetSpent
+        if "exc" in box:
+            raise box["exc"]
+        return box["resp"]
+
     def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
         """Ask the model; parse the reply. Never raises for model or network failures
         (``ValueError`` only for an unknown task)."""
@@ -342,8 +378,14 @@ class LiteLLMClient:
             # kept-alive connections); only a last, shortened attempt differs
             timeout = self.timeout if left >= self.timeout else max(left, 0.05)
             try:
-                resp = self._completion(messages, timeout)
+                resp = self._completion_within(messages, timeout, max(left, 0.05))
                 reply.error = None
+                break
+            except _BudgetSpent:
+                reply.error = Timeout(
+                    f"no complete reply within the query's budget of {self.deadline_s:g} s "
+                    "(the server kept the connection busy without finishing)"
+                )
                 break
             except Exception as exc:  # litellm raises many types; classify them all
                 err = classify_exception(exc)

@@ -22,6 +22,7 @@ fault              the server                                         error kind
 ``rate_limit``     429 with ``Retry-After: 1``                        ``rate_limit``
 ``server_error``   500                                                ``server``
 ``hang``           reads the request, never answers                   ``timeout``
+``trickle``        sends the headers, then a byte a second, forever   ``timeout``
 ``drop``           reads the request, closes the connection           ``connection``
 ``huge``           answers a 5 MB content                             ``too_large``
 ``auth``           401 (as for a wrong or missing key)                ``auth``
@@ -55,6 +56,7 @@ FAULTS = (
     "rate_limit",
     "server_error",
     "hang",
+    "trickle",
     "drop",
     "huge",
     "auth",
@@ -73,6 +75,7 @@ EXPECTED_KIND: dict[str, str | None] = {
     "rate_limit": "rate_limit",
     "server_error": "server",
     "hang": "timeout",
+    "trickle": "timeout",
     "drop": "connection",
     "huge": "too_large",
     "auth": "auth",
@@ -105,6 +108,16 @@ class _FaultHandler(_Handler):
         if fault == "hang":
             srv.stopping.wait(srv.hang_s)
             self.close_connection = True
+            return
+        if fault == "trickle":  # every read gets a byte: only a whole-query budget ends it
+            self.close_connection = True
+            self.send_response(200)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(1 << 20))
+            self.end_headers()
+            self.wfile.write(b'{"id": "chatcmpl-trickle", "choices": [')
+            while not srv.stopping.wait(srv.trickle_s):
+                self.wfile.write(b" ")
             return
         if fault == "drop":
             self.close_connection = True
@@ -177,6 +190,7 @@ class FaultServer(OfflineVLMServer):
         fault: one of :data:`FAULTS` for every request, or ``script``: one per request.
         api_key: if set, requests without ``Authorization: Bearer <api_key>`` get 401.
         hang_s: how long ``hang`` holds a request (it ends early on :meth:`close`).
+        trickle_s: the pause between the bytes ``trickle`` sends.
         host, port: where to listen (port 0: a free port).
         **options: :class:`~agc_agents.vlm.server.OfflineVLMServer` arguments.
     """
@@ -187,6 +201,7 @@ class FaultServer(OfflineVLMServer):
         script: Sequence[str] | None = None,
         api_key: str | None = None,
         hang_s: float = 60.0,
+        trickle_s: float = 1.0,
         host: str = "127.0.0.1",
         port: int = 0,
         **options: Any,
@@ -201,6 +216,7 @@ class FaultServer(OfflineVLMServer):
         self.script = steps
         self.api_key = api_key
         self.hang_s = float(hang_s)
+        self.trickle_s = float(trickle_s)
         self.calls = 0
         self.stopping = threading.Event()
         self._count_lock = threading.Lock()

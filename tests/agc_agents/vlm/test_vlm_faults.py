@@ -29,7 +29,7 @@ def warm_litellm():
 
 @pytest.mark.parametrize("fault", FAULTS)
 def test_each_fault_is_bounded_and_classified(fault):
-    with FaultServer(fault, hang_s=10.0) as srv:
+    with FaultServer(fault, hang_s=10.0, trickle_s=0.2) as srv:
         client = _client(srv.url)
         t0 = time.monotonic()
         reply = client.query("locate", PROMPT, [IMG])
@@ -39,7 +39,8 @@ def test_each_fault_is_bounded_and_classified(fault):
     assert reply.extra["final"] and 1 <= reply.extra["attempts"] <= 2
     assert srv.calls == reply.extra["attempts"]  # no attempt hidden inside litellm
     transient = EXPECTED_KIND[fault] in ("timeout", "rate_limit", "server", "connection")
-    assert reply.extra["attempts"] == (2 if transient else 1)
+    # a trickling reply spends the whole budget in its first attempt
+    assert reply.extra["attempts"] == (2 if transient and fault != "trickle" else 1)
     assert len(reply.raw) <= 100_000  # the 5 MB reply is not carried along
 
 
