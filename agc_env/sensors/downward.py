@@ -21,28 +21,14 @@ import numpy as np
 
 from agc_env.config import DownwardCameraConfig
 from agc_env.sensors import palette
-from agc_env.sensors.draw import (
-    FrameMemo,
-    Scene,
-    View,
-    darken_convex,
-    paint_scene,
-    shadow_outline,
-)
+from agc_env.sensors.batch import Scene
+from agc_env.sensors.camera import FrameMemo, add_noise
+from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
+from agc_env.sensors.shadows import darken_convex, shadow_outline
 from agc_env.town.model import Town, Vehicle
 
 MIN_ALTITUDE = 0.2  # metres; the camera never renders from below this height
-
-
-def add_noise(img: np.ndarray, std: float, rng: np.random.Generator | None) -> np.ndarray:
-    """Add gaussian sensor noise of ``std`` grey levels (a generator seeded 0 if ``rng``
-    is None, so that results stay deterministic)."""
-    if std <= 0:
-        return img
-    rng = rng if rng is not None else np.random.default_rng(0)
-    noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(std)
-    return np.clip(img.astype(np.float32) + noise, 0, 255).astype(np.uint8)
 
 
 class DownwardCamera:

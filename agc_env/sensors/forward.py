@@ -18,8 +18,9 @@ import numpy as np
 
 from agc_env.config import ForwardCameraConfig
 from agc_env.sensors import palette
-from agc_env.sensors.downward import add_noise
-from agc_env.sensors.draw import FrameMemo, Scene, View, paint_scene
+from agc_env.sensors.batch import Scene
+from agc_env.sensors.camera import FrameMemo, add_noise
+from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
 from agc_env.town.model import Town, Vehicle
 

@@ -9,7 +9,7 @@ import pytest
 
 from agc_env.config import DownwardCameraConfig
 from agc_env.sensors import DownwardCamera
-from agc_env.sensors.draw import Scene
+from agc_env.sensors.batch import Scene
 from agc_env.town.model import Vehicle
 
 MAGENTA = (255, 0, 255)  # no other object or surface in the town has this colour

@@ -1,0 +1,399 @@
+"""Compiled geometry: shapes flattened into numpy arrays for the painter.
+
+:func:`compile_parts` turns objects (lists of :class:`~agc_env.sensors.models.Part`)
+into a :class:`Batch`, flat arrays so that one frame projects every vertex in a few
+vectorised operations. Vehicles are compiled once per shape and posed by a rotation;
+:class:`Scene` holds a town's compiled buildings and parked vehicles and caches the
+scene joined with the dynamic vehicles of recent frames.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import functools
+import math
+import threading
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from agc_env.sensors import palette
+from agc_env.sensors.models import Part, Trees, building_parts, vehicle_parts
+from agc_env.sensors.raster import town_key
+from agc_env.town.model import Town, Vehicle
+
+_UP_LIGHT = palette.AMBIENT + palette.DIFFUSE * max(0.0, float(palette.SUN[2]))
+
+
+def lit(color, normals) -> np.ndarray:
+    """Colours (N, 3) uint8 of surfaces with ``normals`` (N, 3), normalised so that a
+    flat, upward-facing surface shows exactly ``color`` (roofs and paint read true)."""
+    n = np.atleast_2d(np.asarray(normals, float))
+    lam = palette.AMBIENT + palette.DIFFUSE * np.clip(n @ palette.SUN, 0.0, 1.0)
+    col = np.broadcast_to(np.asarray(color, float).reshape(-1, 3), (len(n), 3))
+    return np.clip(np.rint(col * (lam / _UP_LIGHT)[:, None]), 0, 255).astype(np.uint8)
+
+
+@dataclass
+class Batch:
+    """Compiled parts of many objects (see :func:`compile_parts`). Vertex ``i`` of a
+    solid is also its side face ``i`` (from vertex i to ``nxt[i]``)."""
+
+    bottom: np.ndarray  # (V, 3) x, y, z0
+    top: np.ndarray  # (V, 3) x, y, z1
+    nxt: np.ndarray  # (V,) index of the next vertex of the same solid
+    normal: np.ndarray  # (V, 3) outward face normals
+    face_color: np.ndarray  # (V, 3) uint8, lit
+    start: np.ndarray  # (S + 1,) vertex offsets of solids
+    top_color: np.ndarray  # (S, 3) uint8
+    has_top: np.ndarray  # (S,) bool
+    outline: np.ndarray  # (S, 3) uint8
+    has_outline: np.ndarray  # (S,) bool
+    outline_width: np.ndarray  # (S,) metres
+    detail: np.ndarray  # (S,) bool
+    layer: np.ndarray  # (S,) int
+    convex: np.ndarray  # (S,) bool
+    gstart: np.ndarray  # (G + 1,) solid offsets of groups (objects)
+    decal_quad: np.ndarray  # (D, 4, 3)
+    decal_color: np.ndarray  # (D, 3) uint8
+    decal_face: np.ndarray  # (D,) the face (vertex index) each decal sits on, sorted
+    face_paint: np.ndarray | None = None  # (V, 3) unlit face colours (to re-light a posed copy)
+    decal_paint: np.ndarray | None = None  # (D, 3) unlit decal colours
+
+    @property
+    def n_groups(self) -> int:
+        return len(self.gstart) - 1
+
+    @functools.cached_property
+    def fixed(self) -> _Fixed:
+        """View-independent arrays the painter uses every frame."""
+        return _Fixed(self)
+
+
+class _Fixed:
+    """Index maps and per-face constants of a batch (see :attr:`Batch.fixed`); point
+    arrays as rows x, y, z."""
+
+    def __init__(self, b: Batch):
+        nv = len(b.bottom)
+        self.nv = nv
+        self.both_t = np.ascontiguousarray(np.concatenate([b.bottom, b.top]).T)
+        self.ax, self.ay = b.bottom[:, 0].copy(), b.bottom[:, 1].copy()
+        self.sx = b.bottom[b.nxt, 0] - self.ax
+        self.sy = b.bottom[b.nxt, 1] - self.ay
+        self.seg_len2 = np.maximum(self.sx * self.sx + self.sy * self.sy, 1e-12)
+        self.normal_t = np.ascontiguousarray(b.normal.T)
+        self.nb = (b.normal * b.bottom).sum(axis=1)
+        counts = np.diff(b.start)
+        self.counts = counts
+        self.solid_of = np.repeat(np.arange(len(counts)), counts)
+        self.group_of_solid = np.repeat(np.arange(b.n_groups), np.diff(b.gstart))
+        self.group_of = self.group_of_solid[self.solid_of]
+        self.vstart = b.start[b.gstart[:-1]]  # first vertex of each group
+        self.sstart = b.start[:-1]
+        self.top_z = b.top[np.minimum(self.sstart, max(nv - 1, 0)), 2] if nv else np.zeros(0)
+        self.convex_v = b.convex[self.solid_of]
+        self.vindex = np.arange(nv)
+        self.sindex = np.arange(len(counts))
+        self.decal_t = np.ascontiguousarray(b.decal_quad.transpose(2, 1, 0))  # (3, 4, D)
+
+    @classmethod
+    def concat(cls, parts: list[_Fixed], groups: list[int]) -> _Fixed:
+        """The arrays of a concatenation of batches, from theirs (``groups``: the number
+        of groups of each): the same values as computing them on the concatenation."""
+        out = cls.__new__(cls)
+        nvs = [f.nv for f in parts]
+        voff = np.cumsum([0, *nvs[:-1]])
+        soff = np.cumsum([0, *[len(f.counts) for f in parts[:-1]]])
+        goff = np.cumsum([0, *groups[:-1]])
+        out.nv = int(sum(nvs))
+        out.both_t = np.concatenate(
+            [f.both_t[:, : f.nv] for f in parts] + [f.both_t[:, f.nv :] for f in parts], axis=1
+        )
+        for name in ("ax", "ay", "sx", "sy", "seg_len2", "nb", "counts", "top_z", "convex_v"):
+            setattr(out, name, np.concatenate([getattr(f, name) for f in parts]))
+        out.normal_t = np.concatenate([f.normal_t for f in parts], axis=1)
+        out.decal_t = np.concatenate([f.decal_t for f in parts], axis=2)
+        for name, offs in (
+            ("solid_of", soff),
+            ("group_of_solid", goff),
+            ("group_of", goff),
+            ("vstart", voff),
+            ("sstart", voff),
+        ):
+            setattr(out, name, np.concatenate([getattr(f, name) + o for f, o in zip(parts, offs)]))
+        out.vindex = np.arange(out.nv)
+        out.sindex = np.arange(len(out.counts))
+        return out
+
+
+def _is_convex(poly: np.ndarray) -> bool:
+    d = np.roll(poly, -1, axis=0) - poly
+    cross = d[:, 0] * np.roll(d, -1, axis=0)[:, 1] - d[:, 1] * np.roll(d, -1, axis=0)[:, 0]
+    return bool(np.all(cross >= -1e-9))
+
+
+def compile_parts(groups: list[list[Part]]) -> Batch:
+    """Flatten objects (each a list of parts) into a :class:`Batch`."""
+    bottoms, tops, nxts, normals, fcols, fpaint = [], [], [], [], [], []
+    start, top_c, has_top, outl, has_outl, detail, layer, convex = [0], [], [], [], [], [], [], []
+    outl_w = []
+    gstart = [0]
+    decals: list[tuple[int, np.ndarray, tuple]] = []
+    v = 0
+    for parts in groups:
+        for p in parts:
+            b = np.asarray(p.bottom, float)
+            t = np.asarray(p.top, float)
+            n = len(b)
+            idx = np.arange(n)
+            b3 = np.column_stack([b, np.full(n, p.z0)])
+            t3 = np.column_stack([t, np.full(n, p.z1)])
+            bn, tn = b3[(idx + 1) % n], t3[(idx + 1) % n]
+            nrm = np.cross(bn - b3, t3 - b3) + np.cross(tn - bn, t3 - bn)
+            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+            bottoms.append(b3)
+            tops.append(t3)
+            nxts.append(v + (idx + 1) % n)
+            normals.append(nrm)
+            fc = np.asarray(p.face_colors, float)
+            fc = np.broadcast_to(fc if fc.ndim == 2 else fc[None], (n, 3))
+            fpaint.append(fc)
+            fcols.append(lit(fc, nrm))
+            top_c.append(p.top_color if p.top_color is not None else (0, 0, 0))
+            has_top.append(p.top_color is not None)
+            outl.append(p.outline if p.outline is not None else (0, 0, 0))
+            has_outl.append(p.outline is not None)
+            outl_w.append(p.outline_width)
+            detail.append(p.detail)
+            layer.append(p.layer)
+            convex.append(_is_convex(b) and _is_convex(t))
+            for face, quad, col in p.decals:
+                decals.append((v + face, np.asarray(quad, float), col))
+            v += n
+            start.append(v)
+        gstart.append(len(start) - 1)
+    if decals:
+        decals.sort(key=lambda d: d[0])
+        face_of = np.array([d[0] for d in decals])
+        dquad = np.stack([d[1] for d in decals])
+        dpaint = np.array([d[2] for d in decals], float)
+        dcol = lit(dpaint, np.concatenate(normals)[face_of])
+    else:
+        face_of = np.zeros(0, int)
+        dquad = np.zeros((0, 4, 3))
+        dcol = np.zeros((0, 3), np.uint8)
+        dpaint = np.zeros((0, 3))
+
+    def cat(xs, shape, dtype=float):
+        return np.concatenate(xs).astype(dtype) if xs else np.zeros(shape, dtype)
+
+    return Batch(
+        bottom=cat(bottoms, (0, 3)),
+        top=cat(tops, (0, 3)),
+        nxt=cat(nxts, (0,), np.int64),
+        normal=cat(normals, (0, 3)),
+        face_color=cat(fcols, (0, 3), np.uint8),
+        start=np.array(start, np.int64),
+        top_color=np.array(top_c, np.uint8).reshape(-1, 3),
+        has_top=np.array(has_top, bool),
+        outline=np.array(outl, np.uint8).reshape(-1, 3),
+        has_outline=np.array(has_outl, bool),
+        outline_width=np.array(outl_w, float),
+        detail=np.array(detail, bool),
+        layer=np.array(layer, np.int64),
+        convex=np.array(convex, bool),
+        gstart=np.array(gstart, np.int64),
+        decal_quad=dquad,
+        decal_color=dcol,
+        decal_face=np.asarray(face_of, np.int64),
+        face_paint=cat(fpaint, (0, 3)),
+        decal_paint=dpaint,
+    )
+
+
+# -- shapes -------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=64)
+def _shape_batch(kind: str, length: float, width: float, height: float, color: tuple) -> Batch:
+    """A vehicle's compiled shape at the origin, heading +x (posed by :func:`_posed`)."""
+    v = Vehicle(0.0, 0.0, 0.0, length, width, height, color, "", kind)
+    return compile_parts([vehicle_parts(v)])
+
+
+def _posed(local: Batch, x: float, y: float, yaw: float) -> Batch:
+    """``local`` rotated by ``yaw`` and moved to ``(x, y)``, re-lit: the same arrays as
+    compiling the vehicle's parts at that pose (up to rounding), much faster."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, s], [-s, c]])
+    shift = np.array([x, y])
+
+    def place(p: np.ndarray) -> np.ndarray:
+        out = p.copy()
+        out[..., :2] = p[..., :2] @ rot + shift
+        return out
+
+    normal = local.normal.copy()
+    normal[:, :2] = local.normal[:, :2] @ rot
+    has_decals = len(local.decal_face) > 0
+    return dataclasses.replace(
+        local,
+        bottom=place(local.bottom),
+        top=place(local.top),
+        normal=normal,
+        face_color=lit(local.face_paint, normal),
+        decal_quad=place(local.decal_quad) if has_decals else local.decal_quad,
+        decal_color=(
+            lit(local.decal_paint, normal[local.decal_face]) if has_decals else local.decal_color
+        ),
+    )
+
+
+@functools.lru_cache(maxsize=256)
+def _vehicle_batch(v: Vehicle) -> Batch:
+    local = _shape_batch(v.kind, v.length, v.width, v.height, tuple(v.color))
+    return _posed(local, v.x, v.y, v.yaw)
+
+
+def concat_batches(batches: list[Batch]) -> Batch:
+    """One batch holding the objects of several."""
+    if len(batches) == 1:
+        return batches[0]
+    voff = np.cumsum([0] + [len(b.bottom) for b in batches[:-1]])
+    soff = np.cumsum([0] + [len(b.start) - 1 for b in batches[:-1]])
+
+    def cat(name):
+        return np.concatenate([getattr(b, name) for b in batches])
+
+    return Batch(
+        bottom=cat("bottom"),
+        top=cat("top"),
+        nxt=np.concatenate([b.nxt + o for b, o in zip(batches, voff)]),
+        normal=cat("normal"),
+        face_color=cat("face_color"),
+        start=np.concatenate([[0]] + [b.start[1:] + o for b, o in zip(batches, voff)]).astype(
+            np.int64
+        ),
+        top_color=cat("top_color"),
+        has_top=cat("has_top"),
+        outline=cat("outline"),
+        has_outline=cat("has_outline"),
+        outline_width=cat("outline_width"),
+        detail=cat("detail"),
+        layer=cat("layer"),
+        convex=cat("convex"),
+        gstart=np.concatenate([[0]] + [b.gstart[1:] + o for b, o in zip(batches, soff)]).astype(
+            np.int64
+        ),
+        decal_quad=cat("decal_quad"),
+        decal_color=cat("decal_color"),
+        decal_face=np.concatenate([b.decal_face + o for b, o in zip(batches, voff)]),
+        face_paint=None if any(b.face_paint is None for b in batches) else cat("face_paint"),
+        decal_paint=None if any(b.decal_paint is None for b in batches) else cat("decal_paint"),
+    )
+
+
+def _concat_fixed(batches: list[Batch]) -> Batch:
+    """:func:`concat_batches`, with the painter's arrays (:attr:`Batch.fixed`) joined from
+    the parts' instead of recomputed."""
+    out = concat_batches(batches)
+    if len(batches) > 1:
+        groups = [b.n_groups for b in batches]
+        out.__dict__["fixed"] = _Fixed.concat([b.fixed for b in batches], groups)
+    return out
+
+
+def _batch_of(v: Vehicle) -> Batch:
+    try:
+        return _vehicle_batch(v)
+    except TypeError:  # an unhashable field (a list or array colour): no caching
+        return compile_parts([vehicle_parts(v)])
+
+
+def vehicles_batch(vehicles) -> Batch | None:
+    """A batch of the given vehicles (compiled shapes are cached per vehicle)."""
+    vs = list(vehicles)
+    if not vs:
+        return None
+    return concat_batches([_batch_of(v) for v in vs])
+
+
+@dataclass
+class Scene:
+    """The static 3D content of a town: buildings and parked vehicles, trees."""
+
+    batch: Batch
+    trees: Trees
+    _combos: collections.OrderedDict = field(
+        default_factory=collections.OrderedDict, repr=False, compare=False
+    )
+    _last: frozenset = field(default=frozenset(), repr=False, compare=False)
+
+    _cache: ClassVar[collections.OrderedDict] = collections.OrderedDict()
+    _lock: ClassVar[threading.Lock] = threading.Lock()
+
+    def with_vehicles(self, vehicles: list[Vehicle]) -> Batch:
+        """One batch of the scene and ``vehicles``, cached. Consecutive frames usually
+        differ by a vehicle or two (the moving UGV): the unchanged ones keep one cached
+        batch with the scene and only the changed ones are appended to it. Entries are
+        keyed by the vehicles' hashes (computed once) and checked for equality."""
+        if not vehicles:
+            return self.batch
+        vs = tuple(vehicles)
+        try:
+            hs = tuple(map(hash, vs))
+        except TypeError:  # a vehicle with an unhashable field: no caching
+            return concat_batches([self.batch, *(_batch_of(v) for v in vs)])
+        with self._lock:
+            hit = self._combos.get(hs)
+            last = self._last
+        if hit is not None and hit[0] == vs:
+            return hit[1]
+        old = [h in last for h in hs]
+        stable = tuple(v for v, o in zip(vs, old) if o)
+        changed = [v for v, o in zip(vs, old) if not o]
+        base = None
+        if stable and changed:
+            skey = tuple(h for h, o in zip(hs, old) if o)
+            with self._lock:
+                got = self._combos.get(skey)
+            if got is not None and got[0] == stable:
+                base = got[1]
+            else:
+                base = _concat_fixed([self.batch, *(_batch_of(v) for v in stable)])
+                self._store(skey, stable, base)
+        if base is not None:
+            out = _concat_fixed([base, *(_batch_of(v) for v in changed)])
+        else:
+            out = _concat_fixed([self.batch, *(_batch_of(v) for v in vs)])
+        self._store(hs, vs, out)
+        self._last = frozenset(hs)
+        return out
+
+    def _store(self, key: tuple, vehicles: tuple, batch: Batch) -> None:
+        with self._lock:
+            self._combos[key] = (vehicles, batch)
+            self._combos.move_to_end(key)
+            while len(self._combos) > 8:
+                self._combos.popitem(last=False)
+
+    @classmethod
+    def for_town(cls, town: Town) -> Scene:
+        """The compiled scene of ``town``, built on first use and cached."""
+        key = town_key(town)
+        with cls._lock:
+            hit = cls._cache.get(key)
+            if hit is not None:
+                cls._cache.move_to_end(key)
+                return hit
+        groups = [building_parts(b) for b in town.buildings]
+        groups += [vehicle_parts(v) for v in town.parked]
+        scene = cls(compile_parts(groups), Trees.of(town))
+        with cls._lock:
+            cls._cache[key] = scene
+            while len(cls._cache) > 6:
+                cls._cache.popitem(last=False)
+        return scene

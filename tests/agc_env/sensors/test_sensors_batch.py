@@ -1,0 +1,100 @@
+"""Compiled geometry: batches, their normals and lighting, posed and cached vehicles, the
+cached scene-and-vehicles batch."""
+
+import numpy as np
+import pytest
+
+from agc_env.sensors import DownwardCamera, models, painter
+from agc_env.sensors import batch as compiled
+from agc_env.town.model import Building, Vehicle
+
+
+def truck(yaw=0.3):
+    return Vehicle(5.0, -2.0, yaw, 5.4, 2.3, 3.2, (200, 30, 30), "red", "truck", "T")
+
+
+def vehicle(kind="car", x=3.0, y=-2.0, yaw=0.7, color=(200, 30, 30)):
+    size = {"car": (4.2, 1.8, 1.5), "van": (4.8, 2.0, 2.0), "truck": (5.4, 2.3, 3.2)}[kind]
+    return Vehicle(x, y, yaw, *size, color, "red", kind, kind)
+
+
+def test_compiled_batch_normals_point_outwards():
+    b = Building(np.array([[0, 0], [20, 0], [20, 12], [0, 12]], float), 12.0)
+    batch = compiled.compile_parts([models.building_parts(b)])
+    n = batch.normal[: len(b.footprint)]
+    assert np.allclose(n, [[0, -1, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0]])
+    # windows were made for the walls, and roof furniture for the large roof
+    assert set(batch.decal_face.tolist()) == {0, 1, 2, 3}  # every wall
+    assert batch.detail.any()
+    # a clockwise footprint is normalised to counter-clockwise
+    cw = Building(b.footprint[::-1].copy(), 12.0)
+    assert np.allclose(compiled.compile_parts([models.building_parts(cw)]).normal[:4].sum(0), 0)
+    assert (
+        compiled.compile_parts([models.building_parts(cw)]).normal[:4, :2] @ [0, -1]
+    ).max() == pytest.approx(1)
+
+
+def test_lit_keeps_flat_tops_true_and_shades_walls():
+    up, south, north = compiled.lit((200, 100, 50), [[0, 0, 1], [0, -1, 0], [0, 1, 0]])
+    assert tuple(up) == (200, 100, 50)
+    assert south.sum() > north.sum()  # the sun is in the south
+
+
+def test_vehicle_batches_are_cached_and_concatenated():
+    a, b = truck(0.1), truck(1.4)
+    one = compiled.vehicles_batch([a])
+    assert compiled.vehicles_batch([a]) is one
+    both = compiled.vehicles_batch([a, b])
+    assert both.n_groups == 2 and len(both.bottom) == 2 * len(one.bottom)
+    assert both.nxt.max() == len(both.bottom) - 1
+    assert compiled.vehicles_batch([]) is None
+
+
+@pytest.mark.parametrize("kind", ["car", "van", "truck"])
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.9])
+def test_posed_vehicle_batch_equals_compiling_its_parts(kind, yaw):
+    v = vehicle(kind, 12.3, -45.6, yaw)
+    fast = compiled._vehicle_batch(v)
+    slow = compiled.compile_parts([models.vehicle_parts(v)])
+    for name in compiled.Batch.__dataclass_fields__:
+        a, b = getattr(fast, name), getattr(slow, name)
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(a, b, atol=1e-9, err_msg=name)
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_cached_scene_batch_draws_like_a_fresh_concatenation(town, raster):
+    scene = compiled.Scene.for_town(town)
+    cam = DownwardCamera()
+    pose = (-60.0, 0.0, 60.0, 0.3)
+    view = cam.view(pose)
+    a, b, c = vehicle("truck", -55, 2, 0.1), vehicle("car", -62, -3, 1.0), vehicle("van", -58, 6)
+    for vehicles in ([a, b], [a, c], [c, a, b], [b]):  # hits, partial hits, misses
+        batch = scene.with_vehicles(vehicles)
+        assert batch.n_groups == scene.batch.n_groups + len(vehicles)
+        cached = np.zeros((cam.height, cam.width, 3), np.uint8)
+        painter.paint_batch(cached, view, batch, scene.trees)
+        fresh = np.zeros_like(cached)
+        painter.paint_objects(fresh, view, scene, compiled.vehicles_batch(vehicles))
+        assert (cached != fresh).any(axis=2).mean() < 1e-4
+    assert scene.with_vehicles([a, b]) is scene.with_vehicles([a, b])
+
+
+def test_joined_painter_arrays_equal_recomputed_ones(town):
+    scene = compiled.Scene.for_town(town)
+    parts = [
+        scene.batch,
+        *(
+            compiled._batch_of(vehicle(k, 5.0 * i, 0.0))
+            for i, k in enumerate(["car", "truck", "van"])
+        ),
+    ]
+    joined = compiled._concat_fixed(parts).fixed
+    fresh = compiled._Fixed(compiled.concat_batches(parts))
+    for name, value in vars(fresh).items():
+        got = getattr(joined, name)
+        if isinstance(value, np.ndarray):
+            assert got.dtype == value.dtype and np.array_equal(got, value), name
+        else:
+            assert got == value, name
