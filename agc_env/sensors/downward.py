@@ -138,6 +138,10 @@ class DownwardCamera:
         return add_noise(img, self.config.noise_std, rng)
 
     def _draw(self, raster: TownRaster, town: Town, vehicles: list[Vehicle], pose) -> np.ndarray:
+        # every projection below uses the clamped height: a drone on the ground (z = 0)
+        # would otherwise put the ground at zero depth (non-finite pixels)
+        x, y, z, yaw = (float(a) for a in pose[:4])
+        pose = (x, y, max(z, MIN_ALTITUDE), yaw)
         view = self.view(pose)
         z = float(view.C[2])
         res, level = raster.level(self.gsd(z))

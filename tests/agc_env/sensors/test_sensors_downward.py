@@ -175,3 +175,42 @@ def test_unchanged_view_reuses_the_frame_and_a_changed_one_redraws(town, raster)
     assert not np.array_equal(
         cam.render(raster, town, [truck(5.0, 2.0, 0.4)], (0.0, 0.0, 60.0, 0.6)), b
     )
+
+
+@pytest.mark.parametrize("altitude", [0.0, -0.5, 0.1])
+def test_drone_on_the_ground_renders_like_the_minimum_altitude(town, raster, altitude):
+    """Regression (a NaN crash in the shadow projection): at or below the camera's
+    minimum altitude every projection uses that altitude, vehicle shadows included."""
+    cam = DownwardCamera(DownwardCameraConfig(width=160, height=120))
+    vehicles = [truck(0.5, 0.3, 0.4), truck(-1.0, 0.5, 2.0)]
+    img = cam.render(raster, town, vehicles, (0.0, 0.0, altitude, 0.3))
+    floor = DownwardCamera(DownwardCameraConfig(width=160, height=120))
+    assert np.array_equal(img, floor.render(raster, town, vehicles, (0.0, 0.0, 0.2, 0.3)))
+
+
+@pytest.mark.slow
+def test_env_drone_descending_to_the_ground_keeps_rendering():
+    """The reported reproduction, at a small image size: episode 2, the UAV flying down
+    and sideways with its camera capturing every step, until it sits on the ground."""
+    import agc_env
+
+    env = agc_env.parallel_env(
+        episode=2,
+        config_overrides={
+            "uav_camera.rate_hz": 20,
+            "uav_camera.width": 64,
+            "uav_camera.height": 48,
+            "ugv_camera.rate_hz": 0,
+        },
+    )
+    env.reset(seed=0)
+    action = {"uav": np.array([0.3, 0.2, -1.0, 0.0], np.float32), "ugv": np.zeros(3, np.float32)}
+    landed = 0
+    for _ in range(400):
+        obs, *_ = env.step(action)
+        if env.sim.drone.position[2] <= 0.0:
+            landed += 1
+            if landed > 40:
+                break
+    assert landed > 40
+    assert obs["uav"]["image"].shape == (48, 64, 3) and obs["uav"]["image"].std() > 1
