@@ -19,21 +19,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from agc_env.sensors import palette
+from agc_env.sensors.content import town_key
+from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.models import Part, Trees, building_parts, vehicle_parts
-from agc_env.sensors.raster import town_key
 from agc_env.town.model import Town, Vehicle
-
-_UP_LIGHT = palette.AMBIENT + palette.DIFFUSE * max(0.0, float(palette.SUN[2]))
-
-
-def lit(color, normals) -> np.ndarray:
-    """Colours (N, 3) uint8 of surfaces with ``normals`` (N, 3), normalised so that a
-    flat, upward-facing surface shows exactly ``color`` (roofs and paint read true)."""
-    n = np.atleast_2d(np.asarray(normals, float))
-    lam = palette.AMBIENT + palette.DIFFUSE * np.clip(n @ palette.SUN, 0.0, 1.0)
-    col = np.broadcast_to(np.asarray(color, float).reshape(-1, 3), (len(n), 3))
-    return np.clip(np.rint(col * (lam / _UP_LIGHT)[:, None]), 0, 255).astype(np.uint8)
 
 
 @dataclass
@@ -65,6 +54,19 @@ class Batch:
     @property
     def n_groups(self) -> int:
         return len(self.gstart) - 1
+
+    def relit(self, lighting: Lighting) -> Batch:
+        """The same objects lit by ``lighting`` (the view-independent painter arrays are
+        shared)."""
+        out = dataclasses.replace(
+            self,
+            face_color=lighting.lit(self.face_paint, self.normal),
+            decal_color=lighting.lit(self.decal_paint, self.normal[self.decal_face])
+            if len(self.decal_face)
+            else self.decal_color,
+        )
+        out.__dict__["fixed"] = self.fixed
+        return out
 
     @functools.cached_property
     def fixed(self) -> _Fixed:
@@ -135,8 +137,8 @@ def _is_convex(poly: np.ndarray) -> bool:
     return bool(np.all(cross >= -1e-9))
 
 
-def compile_parts(groups: list[list[Part]]) -> Batch:
-    """Flatten objects (each a list of parts) into a :class:`Batch`."""
+def compile_parts(groups: list[list[Part]], lighting: Lighting = DEFAULT) -> Batch:
+    """Flatten objects (each a list of parts) into a :class:`Batch` lit by ``lighting``."""
     bottoms, tops, nxts, normals, fcols, fpaint = [], [], [], [], [], []
     start, top_c, has_top, outl, has_outl, detail, layer, convex = [0], [], [], [], [], [], [], []
     outl_w = []
@@ -161,7 +163,7 @@ def compile_parts(groups: list[list[Part]]) -> Batch:
             fc = np.asarray(p.face_colors, float)
             fc = np.broadcast_to(fc if fc.ndim == 2 else fc[None], (n, 3))
             fpaint.append(fc)
-            fcols.append(lit(fc, nrm))
+            fcols.append(lighting.lit(fc, nrm))
             top_c.append(p.top_color if p.top_color is not None else (0, 0, 0))
             has_top.append(p.top_color is not None)
             outl.append(p.outline if p.outline is not None else (0, 0, 0))
@@ -180,7 +182,7 @@ def compile_parts(groups: list[list[Part]]) -> Batch:
         face_of = np.array([d[0] for d in decals])
         dquad = np.stack([d[1] for d in decals])
         dpaint = np.array([d[2] for d in decals], float)
-        dcol = lit(dpaint, np.concatenate(normals)[face_of])
+        dcol = lighting.lit(dpaint, np.concatenate(normals)[face_of])
     else:
         face_of = np.zeros(0, int)
         dquad = np.zeros((0, 4, 3))
@@ -224,7 +226,7 @@ def _shape_batch(kind: str, length: float, width: float, height: float, color: t
     return compile_parts([vehicle_parts(v)])
 
 
-def _posed(local: Batch, x: float, y: float, yaw: float) -> Batch:
+def _posed(local: Batch, x: float, y: float, yaw: float, lighting: Lighting = DEFAULT) -> Batch:
     """``local`` rotated by ``yaw`` and moved to ``(x, y)``, re-lit: the same arrays as
     compiling the vehicle's parts at that pose (up to rounding), much faster."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -244,18 +246,20 @@ def _posed(local: Batch, x: float, y: float, yaw: float) -> Batch:
         bottom=place(local.bottom),
         top=place(local.top),
         normal=normal,
-        face_color=lit(local.face_paint, normal),
+        face_color=lighting.lit(local.face_paint, normal),
         decal_quad=place(local.decal_quad) if has_decals else local.decal_quad,
         decal_color=(
-            lit(local.decal_paint, normal[local.decal_face]) if has_decals else local.decal_color
+            lighting.lit(local.decal_paint, normal[local.decal_face])
+            if has_decals
+            else local.decal_color
         ),
     )
 
 
-@functools.lru_cache(maxsize=256)
-def _vehicle_batch(v: Vehicle) -> Batch:
+@functools.lru_cache(maxsize=512)
+def _vehicle_batch(v: Vehicle, lighting: Lighting = DEFAULT) -> Batch:
     local = _shape_batch(v.kind, v.length, v.width, v.height, tuple(v.color))
-    return _posed(local, v.x, v.y, v.yaw)
+    return _posed(local, v.x, v.y, v.yaw, lighting)
 
 
 def concat_batches(batches: list[Batch]) -> Batch:
@@ -306,19 +310,19 @@ def _concat_fixed(batches: list[Batch]) -> Batch:
     return out
 
 
-def _batch_of(v: Vehicle) -> Batch:
+def _batch_of(v: Vehicle, lighting: Lighting = DEFAULT) -> Batch:
     try:
-        return _vehicle_batch(v)
+        return _vehicle_batch(v, lighting)
     except TypeError:  # an unhashable field (a list or array colour): no caching
-        return compile_parts([vehicle_parts(v)])
+        return compile_parts([vehicle_parts(v)], lighting)
 
 
-def vehicles_batch(vehicles) -> Batch | None:
+def vehicles_batch(vehicles, lighting: Lighting = DEFAULT) -> Batch | None:
     """A batch of the given vehicles (compiled shapes are cached per vehicle)."""
     vs = list(vehicles)
     if not vs:
         return None
-    return concat_batches([_batch_of(v) for v in vs])
+    return concat_batches([_batch_of(v, lighting) for v in vs])
 
 
 @dataclass
@@ -327,6 +331,7 @@ class Scene:
 
     batch: Batch
     trees: Trees
+    lighting: Lighting = DEFAULT
     _combos: collections.OrderedDict = field(
         default_factory=collections.OrderedDict, repr=False, compare=False
     )
@@ -346,7 +351,7 @@ class Scene:
         try:
             hs = tuple(map(hash, vs))
         except TypeError:  # a vehicle with an unhashable field: no caching
-            return concat_batches([self.batch, *(_batch_of(v) for v in vs)])
+            return concat_batches([self.batch, *(_batch_of(v, self.lighting) for v in vs)])
         with self._lock:
             hit = self._combos.get(hs)
             last = self._last
@@ -363,12 +368,12 @@ class Scene:
             if got is not None and got[0] == stable:
                 base = got[1]
             else:
-                base = _concat_fixed([self.batch, *(_batch_of(v) for v in stable)])
+                base = _concat_fixed([self.batch, *(_batch_of(v, self.lighting) for v in stable)])
                 self._store(skey, stable, base)
         if base is not None:
-            out = _concat_fixed([base, *(_batch_of(v) for v in changed)])
+            out = _concat_fixed([base, *(_batch_of(v, self.lighting) for v in changed)])
         else:
-            out = _concat_fixed([self.batch, *(_batch_of(v) for v in vs)])
+            out = _concat_fixed([self.batch, *(_batch_of(v, self.lighting) for v in vs)])
         self._store(hs, vs, out)
         self._last = frozenset(hs)
         return out
@@ -381,17 +386,22 @@ class Scene:
                 self._combos.popitem(last=False)
 
     @classmethod
-    def for_town(cls, town: Town) -> Scene:
-        """The compiled scene of ``town``, built on first use and cached."""
-        key = town_key(town)
+    def for_town(cls, town: Town, lighting: Lighting = DEFAULT) -> Scene:
+        """The compiled scene of ``town`` lit by ``lighting``, built on first use and
+        cached (another lighting re-lights the compiled arrays, it compiles nothing)."""
+        key = (town_key(town), lighting)
         with cls._lock:
             hit = cls._cache.get(key)
             if hit is not None:
                 cls._cache.move_to_end(key)
                 return hit
-        groups = [building_parts(b) for b in town.buildings]
-        groups += [vehicle_parts(v) for v in town.parked]
-        scene = cls(compile_parts(groups), Trees.of(town))
+        if lighting != DEFAULT:
+            base = cls.for_town(town)
+            scene = cls(base.batch.relit(lighting), base.trees, lighting)
+        else:
+            groups = [building_parts(b) for b in town.buildings]
+            groups += [vehicle_parts(v) for v in town.parked]
+            scene = cls(compile_parts(groups), Trees.of(town))
         with cls._lock:
             cls._cache[key] = scene
             while len(cls._cache) > 6:

@@ -1,8 +1,29 @@
-"""Machinery shared by the cameras: the memo of the last clean frame, sensor noise."""
+"""Machinery shared by the cameras: light, post-processing and the memo of the last
+clean frame.
+
+A camera's frame is made in three stages (see ``docs/rendering.md``):
+
+1. the *lit static layer*: the town raster lit by the camera's :attr:`Camera.lighting`
+   (:meth:`TownRaster.with_lighting`, composited once per lighting, tile by tile), warped
+   to the view in one resampling pass;
+2. the *dynamic and 3D objects* drawn into the output at output resolution: the
+   vehicles' cast shadows, then buildings, trees and vehicles shaded by the same
+   lighting (:mod:`agc_env.sensors.painter`);
+3. the *effects*: image-space post-processing (:mod:`agc_env.sensors.effects`) applied to
+   a copy of the clean frame, which the :class:`FrameMemo` keeps for a camera that has
+   not moved.
+"""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
+
+from agc_env.sensors.effects import Effect, FrameContext, SensorNoise, apply
+from agc_env.sensors.lighting import DEFAULT, Lighting
+from agc_env.sensors.raster import TownRaster
 
 
 class FrameMemo:
@@ -42,11 +63,36 @@ class FrameMemo:
         self._img = img.copy() if repeat else None
 
 
-def add_noise(img: np.ndarray, std: float, rng: np.random.Generator | None) -> np.ndarray:
-    """Add gaussian sensor noise of ``std`` grey levels (a generator seeded 0 if ``rng``
-    is None, so that results stay deterministic)."""
-    if std <= 0:
-        return img
-    rng = rng if rng is not None else np.random.default_rng(0)
-    noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(std)
-    return np.clip(img.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+class Camera:
+    """What both cameras share: image size and focal length from the config, the
+    lighting of their scene and their post-processing ``effects``.
+
+    Attributes:
+        lighting: the :class:`Lighting` frames are drawn in; set it per episode (a
+            change recasts the static shadows once per lighting, not per frame).
+        effects: image-space effects applied in order to every returned frame; by
+            default the config's gaussian ``noise_std``, if any.
+    """
+
+    kind = "camera"
+
+    def __init__(self, config):
+        self.config = config
+        self.width = int(config.width)
+        self.height = int(config.height)
+        self.fov = math.radians(config.fov_deg)
+        self.f = (self.width / 2) / math.tan(self.fov / 2)
+        self.lighting: Lighting = DEFAULT
+        self.effects: Sequence[Effect] = (
+            (SensorNoise(float(config.noise_std)),) if config.noise_std > 0 else ()
+        )
+        self._memo = FrameMemo()
+
+    def _lit(self, raster: TownRaster) -> TownRaster:
+        return raster.with_lighting(self.lighting)
+
+    def _finish(self, img: np.ndarray, pose, rng: np.random.Generator | None) -> np.ndarray:
+        if not self.effects:
+            return img
+        ctx = FrameContext(self.kind, tuple(float(a) for a in pose), self.f, rng)
+        return apply(self.effects, img, ctx)

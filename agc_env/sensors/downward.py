@@ -22,7 +22,7 @@ import numpy as np
 from agc_env.config import DownwardCameraConfig
 from agc_env.sensors import palette
 from agc_env.sensors.batch import Scene
-from agc_env.sensors.camera import FrameMemo, add_noise
+from agc_env.sensors.camera import Camera
 from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
 from agc_env.sensors.shadows import darken_convex, shadow_outline
@@ -31,16 +31,13 @@ from agc_env.town.model import Town, Vehicle
 MIN_ALTITUDE = 0.2  # metres; the camera never renders from below this height
 
 
-class DownwardCamera:
+class DownwardCamera(Camera):
     """A nadir pinhole camera at the drone (see module docstring for conventions)."""
 
+    kind = "downward"
+
     def __init__(self, config: DownwardCameraConfig | None = None):
-        self.config = config if config is not None else DownwardCameraConfig()
-        self.width = int(self.config.width)
-        self.height = int(self.config.height)
-        self.fov = math.radians(self.config.fov_deg)
-        self.f = (self.width / 2) / math.tan(self.fov / 2)
-        self._memo = FrameMemo()
+        super().__init__(config if config is not None else DownwardCameraConfig())
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -61,6 +58,7 @@ class DownwardCamera:
             near=0.3,
             trunks=False,
             min_face_px=2.0,
+            lighting=self.lighting,
         )
 
     def world_to_pixel(self, pose, points) -> np.ndarray:
@@ -131,11 +129,12 @@ class DownwardCamera:
         vehicles are drawn from the town itself.
         """
         vehicles = list(vehicles)
+        raster = self._lit(raster)
         img = self._memo.get(raster, town, vehicles, pose)
         if img is None:
             img = self._draw(raster, town, vehicles, pose)
             self._memo.put(raster, town, vehicles, pose, img)
-        return add_noise(img, self.config.noise_std, rng)
+        return self._finish(img, pose, rng)
 
     def _draw(self, raster: TownRaster, town: Town, vehicles: list[Vehicle], pose) -> np.ndarray:
         # every projection below uses the clamped height: a drone on the ground (z = 0)
@@ -144,8 +143,13 @@ class DownwardCamera:
         pose = (x, y, max(z, MIN_ALTITUDE), yaw)
         view = self.view(pose)
         z = float(view.C[2])
-        res, level = raster.level(self.gsd(z))
+        index = raster.pick(self.gsd(z))
+        res = raster.level_res(index)
         m = self.ground_affine(raster, pose, res)
+        corners = np.array([[0, 0, 1], [self.width, 0, 1], [0, self.height, 1]])
+        corners = np.vstack([corners, [self.width, self.height, 1]]) @ m.T
+        (c0, r0), (c1, r1) = np.floor(corners.min(axis=0)), np.ceil(corners.max(axis=0))
+        _, level = raster.region(index, int(r0) - 1, int(r1) + 2, int(c0) - 1, int(c1) + 2)
         ground = cv2.warpAffine(
             level,
             m,
@@ -155,15 +159,16 @@ class DownwardCamera:
             borderValue=(*palette.GROUND, 255),
         )
         img = cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
-        seen = self._in_view(pose, vehicles)
+        light = self.lighting
+        seen = self._in_view(pose, vehicles) if light.casts_shadows else []
         if seen:
-            hulls = [shadow_outline(v) for v in seen]
+            hulls = [shadow_outline(v, light) for v in seen]
             uv = self.world_to_pixel(pose, np.concatenate(hulls))
             k = 0
             for h in hulls:
-                darken_convex(img, uv[k : k + len(h)], palette.SHADOW_DARKEN)
+                darken_convex(img, uv[k : k + len(h)], light.shadow_darken)
                 k += len(h)
-        paint_scene(img, view, Scene.for_town(town), vehicles)
+        paint_scene(img, view, Scene.for_town(town, light), vehicles)
         return img
 
     def _in_view(self, pose, vehicles: list[Vehicle]) -> list[Vehicle]:

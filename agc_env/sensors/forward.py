@@ -19,7 +19,7 @@ import numpy as np
 from agc_env.config import ForwardCameraConfig
 from agc_env.sensors import palette
 from agc_env.sensors.batch import Scene
-from agc_env.sensors.camera import FrameMemo, add_noise
+from agc_env.sensors.camera import Camera
 from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
 from agc_env.town.model import Town, Vehicle
@@ -36,19 +36,16 @@ def fog_factor(d):
     return 0.9 * np.sqrt(x)
 
 
-class ForwardCamera:
+class ForwardCamera(Camera):
     """The car's forward camera (see module docstring)."""
 
+    kind = "forward"
+
     def __init__(self, config: ForwardCameraConfig | None = None):
-        self.config = config if config is not None else ForwardCameraConfig()
-        self.width = int(self.config.width)
-        self.height = int(self.config.height)
-        self.fov = math.radians(self.config.fov_deg)
-        self.f = (self.width / 2) / math.tan(self.fov / 2)
+        super().__init__(config if config is not None else ForwardCameraConfig())
         self.mount_forward = float(self.config.mount_forward)
         self.mount_up = float(self.config.mount_up)
         self._sky_img: np.ndarray | None = None
-        self._memo = FrameMemo()
         self._ground: tuple | None = None  # row bands and per-row haze, built on first use
 
     # -- geometry ---------------------------------------------------------------------------
@@ -83,6 +80,7 @@ class ForwardCamera:
             details=False,
             trunks=True,
             min_decal_face_px=40.0,
+            lighting=self.lighting,
         )
 
     def world_to_pixel(self, car_pose, points_xyz) -> tuple[np.ndarray, np.ndarray]:
@@ -156,15 +154,16 @@ class ForwardCamera:
         """
         x, y = float(car_pose[0]), float(car_pose[1])
         others = [v for v in vehicles if not _contains(v, x, y)]
+        raster = self._lit(raster)
         img = self._memo.get(raster, town, others, car_pose)
         if img is None:
             sky = self._sky()
             img = np.empty_like(sky)
             r_far = self._draw_ground(img, raster, car_pose)  # fills the rows from r_far
             img[:r_far] = sky[:r_far]
-            paint_scene(img, self.view(car_pose), Scene.for_town(town), others)
+            paint_scene(img, self.view(car_pose), Scene.for_town(town, self.lighting), others)
             self._memo.put(raster, town, others, car_pose, img)
-        return add_noise(img, self.config.noise_std, rng)
+        return self._finish(img, car_pose, rng)
 
     def _sky(self) -> np.ndarray:
         """Sky gradient above the horizon, haze below (built once per camera)."""
@@ -219,9 +218,15 @@ class ForwardCamera:
         r_far = bands[0][0]
         buf = np.empty((self.height - r_far, self.width, 4), np.uint8)
         for r0, r1, gsd in bands:
-            res, level = raster.level(gsd)
+            index = raster.pick(gsd)
+            res = raster.level_res(index)
             hm = self.ground_homography(raster, car_pose, res)
             shift = np.array([[1, 0, 0], [0, 1, r0], [0, 0, 1]], float)
+            corners = np.array([[0, 0, 1], [self.width, 0, 1], [0, r1 - r0, 1]], float)
+            corners = np.vstack([corners, [self.width, r1 - r0, 1]]) @ (hm @ shift).T
+            src = corners[:, :2] / corners[:, 2:]
+            (c0, s0), (c1, s1) = np.floor(src.min(axis=0)), np.ceil(src.max(axis=0))
+            _, level = raster.region(index, int(s0) - 1, int(s1) + 2, int(c0) - 1, int(c1) + 2)
             cv2.warpPerspective(
                 level,
                 hm @ shift,

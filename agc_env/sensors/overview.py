@@ -18,7 +18,8 @@ import cv2
 import numpy as np
 
 from agc_env.sensors import palette
-from agc_env.sensors.raster import TownRaster, town_key
+from agc_env.sensors.content import town_key
+from agc_env.sensors.raster import TownRaster
 from agc_env.town.model import Town, Vehicle
 
 SHIFT = 3

@@ -21,6 +21,7 @@ import numpy as np
 
 from agc_env.sensors import palette
 from agc_env.sensors.batch import Batch, Scene, concat_batches
+from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.models import Trees
 from agc_env.town.model import Vehicle
 
@@ -47,6 +48,7 @@ class View:
     min_face_px: float = 0.6  # cull faces whose projected area is smaller (px^2)
     min_decal_face_px: float = 60.0  # draw decals only on faces at least this big
     min_decal_px: float = 6.0  # and only decals at least this big (px^2)
+    lighting: Lighting = DEFAULT  # shades the trees' crowns (faces are lit in the batch)
 
     def to_camera(self, P: np.ndarray) -> np.ndarray:
         return (P - self.C) @ self.R.T
@@ -464,7 +466,7 @@ def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
     u, w = _image(v, cc)
     rad = v.f * r / cc[2]
     # the lit side of a crown faces the sun: its direction in the image
-    su, sw = _image(v, _camera(v, crown[:, idx] + palette.SUN[:, None] * (0.5 * r)))
+    su, sw = _image(v, _camera(v, crown[:, idx] + v.lighting.sun[:, None] * (0.5 * r)))
     du, dw = su - u, sw - w
     norm = np.maximum(np.sqrt(du * du + dw * dw), 1e-9)
     du /= norm

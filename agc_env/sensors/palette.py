@@ -2,14 +2,10 @@
 
 Ground surfaces are base colours; :mod:`agc_env.sensors.raster` adds texture on top.
 Object colours that come with the town (roofs, walls, vehicle paint) live on the town's
-objects; this module holds the rest, plus the lighting model shared by both cameras.
+objects; this module holds the rest. The light is :mod:`agc_env.sensors.lighting`.
 """
 
 from __future__ import annotations
-
-import math
-
-import numpy as np
 
 RGB = tuple[int, int, int]
 
@@ -85,35 +81,6 @@ FOOTPRINT: RGB = (0, 230, 0)
 TRAJECTORY: dict[str, RGB] = {"ugv": (30, 144, 255), "uav": (0, 200, 0)}
 TEXT: RGB = (255, 255, 255)
 TEXT_OUTLINE: RGB = (0, 0, 0)
-
-# -- lighting -----------------------------------------------------------------------------
-SUN_AZIMUTH = math.radians(-62.0)
-"""Direction towards the sun, CCW from +x (east): the sun stands south-south-east."""
-SUN_ELEVATION = math.radians(56.0)
-SUN = np.array(
-    [
-        math.cos(SUN_ELEVATION) * math.cos(SUN_AZIMUTH),
-        math.cos(SUN_ELEVATION) * math.sin(SUN_AZIMUTH),
-        math.sin(SUN_ELEVATION),
-    ]
-)
-"""Unit vector towards the sun, world frame."""
-AMBIENT = 0.52
-DIFFUSE = 0.48
-SHADOW_DARKEN = 0.42  # fraction of brightness a cast shadow removes
-
-
-def shadow_offset(height: float) -> np.ndarray:
-    """Ground offset (x, y) in metres of the shadow of a point ``height`` m up."""
-    away = -np.array([math.cos(SUN_AZIMUTH), math.sin(SUN_AZIMUTH)])
-    return away * (height / math.tan(SUN_ELEVATION))
-
-
-def shade(color, normals: np.ndarray) -> np.ndarray:
-    """Lambert-shaded colours (N, 3) uint8 of surfaces with unit ``normals`` (N, 3)."""
-    lam = AMBIENT + DIFFUSE * np.clip(np.asarray(normals, float) @ SUN, 0.0, 1.0)
-    col = np.asarray(color, float).reshape(-1, 3)
-    return np.clip(np.rint(col * lam[:, None]), 0, 255).astype(np.uint8)
 
 
 def mix(a, b, t: float) -> RGB:

@@ -1,10 +1,20 @@
-"""The static top-down raster of a town's ground, built once per (town, resolution).
+"""The static top-down raster of a town's ground, built lazily in tiles and cached.
 
 Ground only: background earth, ``town.areas`` (grass, plaza, parking), lane surfaces by
-type with a little texture, curbs, painted markings, zebra crosswalks and the static cast
-shadows of buildings, trees and parked vehicles. Buildings, trees and vehicles
-themselves are 3D and drawn per view by the cameras. A pyramid of 2x coarser copies
-lets high-altitude and far-field views sample without aliasing.
+type with a little texture, curbs, painted markings, zebra crosswalks, and the static cast
+shadows of buildings, trees and parked vehicles for a :class:`Lighting`. Buildings, trees
+and vehicles themselves are 3D and drawn per view by the cameras. A pyramid of 2x coarser
+copies lets high-altitude and far-field views sample without aliasing.
+
+Two layers: the *ground* (surfaces and paint, lighting-independent, the town's class
+labels in its alpha channel) and, per lighting, the *lit* pyramid the cameras sample
+(the ground darkened by the static shadows, then halved level by level). Both are built
+lazily in tiles of :data:`TILE` pixels, only where a camera looks: a level is one array
+whose untouched tiles cost no memory (zero pages), so a camera warps it in one pass. A
+tile is built from the window around it, so tiles equal the tiles of one whole-town
+build exactly. Ground tiles are cached on disk (:mod:`agc_env.cache`), keyed by the
+town's ground content, the resolution and the code that draws them: a machine builds
+each tile once, and bench workers share them.
 
 Pixel convention: pixel ``(col, row)`` covers ``[col, col+1) x [row, row+1)`` in
 continuous raster coordinates; ``(0, 0)`` is the corner at ``origin = (x_min, y_max)``.
@@ -14,21 +24,28 @@ from __future__ import annotations
 
 import collections
 import functools
+import hashlib
 import math
 import threading
-import weakref
+from pathlib import Path
 
 import cv2
 import numpy as np
 
+from agc_env import cache
 from agc_env.sensors import palette
+from agc_env.sensors.content import ground_key, town_key
+from agc_env.sensors.lighting import DEFAULT, Lighting
+from agc_env.sensors.shadows import TREE_SHADOW, StaticShadows
 from agc_env.town.model import Town
 
 SHIFT = 3  # sub-pixel bits for cv2 drawing (1/8 px)
 _SCALE = 1 << SHIFT
-PAD = 16  # raster sizes are multiples of PAD so that every pyramid level is an exact 2x
+PAD = 16  # raster sizes are multiples of PAD so that the first pyramid levels are exact 2x
 MIN_LEVEL_PX = 64  # stop the pyramid when a side would drop below this
+TILE = 512  # tile side, pixels, at every level
 CACHE_SIZE = 6
+LIGHTINGS = 3  # lit pyramids kept per ground (the last lightings used)
 
 # label ids of the ground classes, in drawing order (later overwrites earlier)
 _CLASSES = (
@@ -52,89 +69,108 @@ STRIPE = 0.5  # zebra crosswalks: stripe width and gap, metres
 STRIPE_GAP = 0.6
 
 
-_KEYS: dict[int, tuple[weakref.ref, tuple]] = {}
+@functools.lru_cache(maxsize=1)
+def _code_fingerprint() -> str:
+    """A digest of the code and colours that draw the ground: tiles cached by an older
+    version of them are never read."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in ("raster.py", "palette.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:16]
 
 
-def town_key(town: Town) -> tuple:
-    """A cache key for a town's content: towns are immutable once built, so name, source,
-    bounds, sizes and a coordinate checksum tell two towns apart; two loads of the same
-    map share one key (and one raster). Memoised per town object."""
-    hit = _KEYS.get(id(town))
-    if hit is not None and hit[0]() is town:
-        return hit[1]
-    key = _content_key(town)
-    if len(_KEYS) > 64:
-        for k in [k for k, (ref, _) in _KEYS.items() if ref() is None]:
-            del _KEYS[k]
-    _KEYS[id(town)] = (weakref.ref(town), key)
-    return key
+class _Level:
+    """One pyramid level as one lazily filled array (see the module docstring)."""
+
+    def __init__(self, res: float, h: int, w: int, tile: int):
+        self.res = res
+        self.array = np.zeros((h, w, 4), np.uint8)  # zero pages until a tile is written
+        self.tile = tile
+        self.done = np.zeros((-(-h // tile), -(-w // tile)), bool)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.array.shape[:2]
+
+    def box(self, i: int, j: int) -> tuple[int, int, int, int]:
+        """``(r0, r1, c0, c1)`` of tile ``(i, j)``."""
+        t = self.tile
+        h, w = self.shape
+        return i * t, min(h, (i + 1) * t), j * t, min(w, (j + 1) * t)
+
+    def missing(self, r0: int, r1: int, c0: int, c1: int) -> list[tuple[int, int]]:
+        """The tiles not yet built that meet rows ``[r0, r1)``, columns ``[c0, c1)``."""
+        h, w = self.shape
+        r0, r1 = max(0, r0), min(h, r1)
+        c0, c1 = max(0, c0), min(w, c1)
+        if r1 <= r0 or c1 <= c0:
+            return []
+        t = self.tile
+        i0, i1, j0, j1 = r0 // t, (r1 - 1) // t + 1, c0 // t, (c1 - 1) // t + 1
+        block = self.done[i0:i1, j0:j1]
+        if block.all():
+            return []
+        return [(i0 + i, j0 + j) for i, j in zip(*np.nonzero(~block))]
+
+    def built_bytes(self) -> int:
+        t = self.tile
+        return int(self.done.sum()) * t * t * 4
 
 
-def _content_key(town: Town) -> tuple:
-    lane_sum = sum(float(np.asarray(p).sum()) for v in town.lanes.values() for p in v)
-    dressing = sum(b.height + float(b.footprint[0, 0]) for b in town.buildings)
-    dressing += sum(t.x + 2 * t.y + t.height for t in town.trees)
-    dressing += sum(v.x + 2 * v.y for v in town.parked)
-    return (
-        town.name,
-        town.source,
-        tuple(round(b, 3) for b in town.bounds),
-        sum(len(v) for v in town.lanes.values()),
-        len(town.buildings),
-        len(town.trees),
-        len(town.parked),
-        len(town.markings),
-        len(town.crosswalks),
-        round(lane_sum, 3),
-        round(dressing, 3),
-    )
+def _levels_shape(h: int, w: int) -> list[tuple[int, int]]:
+    """Sizes of the pyramid levels: halve while both sides are even and at least twice
+    :data:`MIN_LEVEL_PX`."""
+    out = [(h, w)]
+    while min(out[-1]) >= 2 * MIN_LEVEL_PX and out[-1][0] % 2 == 0 and out[-1][1] % 2 == 0:
+        out.append((out[-1][0] // 2, out[-1][1] // 2))
+    return out
 
 
 class TownRaster:
-    """The ground of a town as an RGB image at ``res`` metres per pixel.
+    """The ground of a town, lit by a :class:`Lighting`, at ``res`` metres per pixel.
+
+    Cameras read it through :meth:`pick` and :meth:`region` (tiles are built on demand);
+    :attr:`levels`, :attr:`image` and :attr:`labels` build everything first.
 
     Attributes:
-        image: ``(H, W, 3)`` uint8 RGB; row 0 is the northern edge (made on first use
-            from the finest level).
-        res: metres per pixel.
+        res: metres per pixel of the finest level.
         origin: ``(x_min, y_max)``, the world point at pixel corner ``(0, 0)``.
-        labels: ``(H, W)`` uint8 ground class ids (see :data:`LABEL`).
-        levels: ``[(res, rgba), ...]`` the pyramid, finest first, each level an exact
-            2x2 average of the previous one, sharing ``origin``. Levels are RGBA (alpha
-            unused): cv2 warps four-channel images markedly faster than three-channel.
+        shape: ``(H, W)`` of the finest level.
+        lighting: the light the static shadows are cast by.
     """
 
     _cache: collections.OrderedDict = collections.OrderedDict()
     _lock = threading.Lock()
 
-    def __init__(self, image: np.ndarray, res: float, origin: tuple[float, float], labels):
-        self.res = float(res)
-        self.origin = (float(origin[0]), float(origin[1]))
-        self.labels = labels
+    def __init__(self, ground: _Ground, town: Town, lighting: Lighting = DEFAULT):
+        self.ground = ground
+        self.res = ground.res
+        self.origin = ground.origin
+        self.lighting = lighting
+        self._town = town
+        self._shadows: _ShadowWindows | None = None
+        self._lock = threading.RLock()
+        h, w = ground.level.shape
+        self._levels = [
+            _Level(self.res * 2**k, lh, lw, ground.tile)
+            for k, (lh, lw) in enumerate(_levels_shape(h, w))
+        ]
         self._image: np.ndarray | None = None
-        levels = [(self.res, cv2.cvtColor(image, cv2.COLOR_RGB2RGBA))]
-        while min(levels[-1][1].shape[:2]) >= 2 * MIN_LEVEL_PX and levels[-1][1].shape[0] % 2 == 0:
-            r, img = levels[-1]
-            h, w = img.shape[:2]
-            levels.append((2 * r, cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA)))
-        self.levels = levels
 
-    @property
-    def image(self) -> np.ndarray:
-        if self._image is None:
-            self._image = cv2.cvtColor(self.levels[0][1], cv2.COLOR_RGBA2RGB)
-        return self._image
+    # -- construction and caches -------------------------------------------------------------
 
     @classmethod
-    def for_town(cls, town: Town, res: float = 0.1) -> TownRaster:
-        """The raster of ``town`` at ``res`` m/px, built on first use and cached."""
-        key = (town_key(town), float(res))
+    def for_town(cls, town: Town, res: float = 0.1, lighting: Lighting = DEFAULT) -> TownRaster:
+        """The raster of ``town`` at ``res`` m/px lit by ``lighting``, cached (in memory
+        per town content, and its ground tiles on disk)."""
+        key = (town_key(town), float(res), lighting)
         with cls._lock:
             hit = cls._cache.get(key)
             if hit is not None:
                 cls._cache.move_to_end(key)
                 return hit
-        raster = cls.build(town, res)
+        raster = _Ground.for_town(town, float(res)).lit(town, lighting)
         with cls._lock:
             cls._cache[key] = raster
             while len(cls._cache) > CACHE_SIZE:
@@ -142,13 +178,25 @@ class TownRaster:
         return raster
 
     @classmethod
-    def build(cls, town: Town, res: float = 0.1) -> TownRaster:
-        """Build the raster (no cache)."""
-        return _build(town, float(res))
+    def build(
+        cls, town: Town, res: float = 0.1, lighting: Lighting = DEFAULT, tile: int = TILE
+    ) -> TownRaster:
+        """A raster that shares nothing with the caches (built lazily all the same;
+        ``tile`` sets the tile size)."""
+        return _Ground(town, float(res), tile=int(tile), disk=False).lit(town, lighting)
+
+    def with_lighting(self, lighting: Lighting) -> TownRaster:
+        """The same ground lit by ``lighting`` (its shadows recast; the ground is
+        shared, only the tiles a camera touches are composited)."""
+        if lighting == self.lighting:
+            return self
+        return self.ground.lit(self._town, lighting)
+
+    # -- geometry -----------------------------------------------------------------------------
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.levels[0][1].shape[:2]
+        return self._levels[0].shape
 
     def world_to_px(self, xy) -> np.ndarray:
         """Continuous raster coordinates ``(col, row)`` of world points ``xy`` (N, 2)."""
@@ -164,16 +212,195 @@ class TownRaster:
             [self.origin[0] + px[:, 0] * self.res, self.origin[1] - px[:, 1] * self.res]
         )
 
-    def level(self, gsd: float) -> tuple[float, np.ndarray]:
-        """``(res, rgba)`` of the coarsest pyramid level still finer than ``gsd`` m/px."""
-        best = self.levels[0]
-        for lv in self.levels[1:]:
-            if lv[0] <= gsd * 1.001:
-                best = lv
+    # -- reading ------------------------------------------------------------------------------
+
+    def pick(self, gsd: float) -> int:
+        """Index of the coarsest pyramid level still finer than ``gsd`` m/px."""
+        best = 0
+        for k, lv in enumerate(self._levels[1:], 1):
+            if lv.res <= gsd * 1.001:
+                best = k
         return best
 
+    def level_res(self, index: int) -> float:
+        """Metres per pixel of level ``index``."""
+        return self._levels[index].res
 
-# -- building ------------------------------------------------------------------------------
+    def region(self, index: int, r0: int, r1: int, c0: int, c1: int) -> tuple[float, np.ndarray]:
+        """``(res, rgba)`` of level ``index``, with (at least) rows ``[r0, r1)`` and
+        columns ``[c0, c1)`` built. The array is the whole level: pixel indices are the
+        level's own. RGBA (alpha unused): cv2 warps four channels faster than three."""
+        lv = self._levels[index]
+        if lv.missing(r0, r1, c0, c1):
+            with self._lock:
+                self._ensure(index, r0, r1, c0, c1)
+        return lv.res, lv.array
+
+    def level(self, gsd: float) -> tuple[float, np.ndarray]:
+        """``(res, rgba)`` of the coarsest pyramid level still finer than ``gsd`` m/px,
+        built whole."""
+        k = self.pick(gsd)
+        h, w = self._levels[k].shape
+        return self.region(k, 0, h, 0, w)
+
+    @property
+    def levels(self) -> list[tuple[float, np.ndarray]]:
+        """``[(res, rgba), ...]`` the pyramid, finest first, each level an exact 2x2
+        average of the previous one, sharing ``origin`` (built whole)."""
+        out = []
+        for k, lv in enumerate(self._levels):
+            h, w = lv.shape
+            out.append(self.region(k, 0, h, 0, w))
+        return out
+
+    @property
+    def image(self) -> np.ndarray:
+        """``(H, W, 3)`` uint8 RGB of the finest level; row 0 is the northern edge."""
+        if self._image is None:
+            self._image = cv2.cvtColor(self.levels[0][1], cv2.COLOR_RGBA2RGB)
+        return self._image
+
+    @property
+    def labels(self) -> np.ndarray:
+        """``(H, W)`` uint8 ground class ids (see :data:`LABEL`)."""
+        h, w = self.shape
+        return self.ground.region(0, h, 0, w)[..., 3]
+
+    def built_bytes(self) -> int:
+        """Bytes of this lighting's tiles built so far (the shared ground, whose level 0
+        costs as much again, is ``ground.built_bytes()``)."""
+        return sum(lv.built_bytes() for lv in self._levels)
+
+    # -- building -----------------------------------------------------------------------------
+
+    def _ensure(self, index: int, r0: int, r1: int, c0: int, c1: int) -> None:
+        lv = self._levels[index]
+        todo = lv.missing(r0, r1, c0, c1)
+        if not todo:
+            return
+        if index > 0:  # the finer level under the missing tiles first
+            rows = [lv.box(i, j)[:2] for i, j in todo]
+            cols = [lv.box(i, j)[2:] for i, j in todo]
+            self._ensure(
+                index - 1,
+                2 * min(r for r, _ in rows),
+                2 * max(r for _, r in rows),
+                2 * min(c for c, _ in cols),
+                2 * max(c for _, c in cols),
+            )
+        for i, j in todo:
+            a0, a1, b0, b1 = lv.box(i, j)
+            if index == 0:
+                self._composite(a0, a1, b0, b1)
+            else:
+                fine = self._levels[index - 1].array[2 * a0 : 2 * a1, 2 * b0 : 2 * b1]
+                lv.array[a0:a1, b0:b1] = cv2.resize(
+                    fine, (b1 - b0, a1 - a0), interpolation=cv2.INTER_AREA
+                )
+            lv.done[i, j] = True
+
+    def _composite(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        """The finest level's window: the ground darkened by the static shadows."""
+        ground = self.ground.region(r0, r1, c0, c1)[r0:r1, c0:c1]
+        out = self._levels[0].array[r0:r1, c0:c1]
+        if self._shadows is None:
+            self._shadows = _ShadowWindows(self._town, self.lighting, self.ground)
+        keep = self._shadows.keep(r0, r1, c0, c1)
+        if keep is None:
+            out[:] = ground
+        else:
+            cv2.multiply(ground, keep, out, scale=1 / 255.0)
+
+
+class _Ground:
+    """Level 0 of a town's ground layer (no shadows), labels in alpha, built by tiles."""
+
+    _cache: collections.OrderedDict = collections.OrderedDict()
+    _lock = threading.Lock()
+
+    def __init__(self, town: Town, res: float, tile: int = TILE, disk: bool = True):
+        bx0, by0, bx1, by1 = town.bounds
+        if not (bx1 > bx0 and by1 > by0):
+            raise ValueError(f"town {town.name!r} has empty bounds {town.bounds}")
+        self.res = res
+        self.origin = (float(bx0), float(by1))
+        w = int(math.ceil((bx1 - bx0) / res / PAD)) * PAD
+        h = int(math.ceil((by1 - by0) / res / PAD)) * PAD
+        self.tile = tile
+        self.level = _Level(res, h, w, tile)
+        self._town = town
+        self._geometry: _GroundGeometry | None = None
+        self._lock = threading.RLock()
+        self._lit: collections.OrderedDict = collections.OrderedDict()
+        self._dir: Path | None = None
+        if disk:
+            key = cache.cache_key("ground", ground_key(town), res, tile, _code_fingerprint())
+            self._dir = cache.cache_dir("raster", key)
+
+    @classmethod
+    def for_town(cls, town: Town, res: float) -> _Ground:
+        key = (ground_key(town), res)
+        with cls._lock:
+            hit = cls._cache.get(key)
+            if hit is None:
+                hit = cls._cache[key] = cls(town, res)
+                while len(cls._cache) > CACHE_SIZE:
+                    cls._cache.popitem(last=False)
+            cls._cache.move_to_end(key)
+            return hit
+
+    def lit(self, town: Town, lighting: Lighting) -> TownRaster:
+        """This ground lit by ``lighting`` (the last few lightings are kept)."""
+        key = (town_key(town), lighting)
+        with self._lock:
+            hit = self._lit.get(key)
+            if hit is None:
+                hit = self._lit[key] = TownRaster(self, town, lighting)
+                while len(self._lit) > LIGHTINGS:
+                    self._lit.popitem(last=False)
+            self._lit.move_to_end(key)
+            return hit
+
+    def built_bytes(self) -> int:
+        return self.level.built_bytes()
+
+    def region(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """The level-0 ground array with rows ``[r0, r1)``, columns ``[c0, c1)`` built."""
+        lv = self.level
+        if lv.missing(r0, r1, c0, c1):
+            with self._lock:
+                for i, j in lv.missing(r0, r1, c0, c1):
+                    self._fill(i, j)
+        return lv.array
+
+    def _fill(self, i: int, j: int) -> None:
+        lv = self.level
+        r0, r1, c0, c1 = lv.box(i, j)
+        shape = (r1 - r0, c1 - c0, 4)
+        path = self._dir / f"{i}_{j}.rgba" if self._dir is not None else None
+        tile = _read_tile(path, shape) if path is not None else None
+        if tile is None:
+            if self._geometry is None:
+                self._geometry = _GroundGeometry(self._town, self.res, self.origin, lv.shape)
+            tile = self._geometry.build(r0, r1, c0, c1)
+            if path is not None:
+                cache.atomic_write(path, tile.tobytes())
+        lv.array[r0:r1, c0:c1] = tile
+        lv.done[i, j] = True
+
+
+def _read_tile(path: Path, shape: tuple[int, int, int]) -> np.ndarray | None:
+    """A cached tile, or None if absent or not of the expected size (then rebuilt)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    if len(data) != shape[0] * shape[1] * shape[2]:
+        return None
+    return np.frombuffer(data, np.uint8).reshape(shape)
+
+
+# -- drawing the ground ---------------------------------------------------------------------
 
 
 def _to_px(poly: np.ndarray, x0: float, y1: float, res: float) -> np.ndarray:
@@ -182,6 +409,25 @@ def _to_px(poly: np.ndarray, x0: float, y1: float, res: float) -> np.ndarray:
     col = (p[:, 0] - x0) / res - 0.5
     row = (y1 - p[:, 1]) / res - 0.5
     return np.rint(np.column_stack([col, row]) * _SCALE).astype(np.int32)
+
+
+def _boxes(polys: list[np.ndarray], margin: float) -> np.ndarray:
+    """Pixel bounding boxes ``(c0, r0, c1, r1)`` (N, 4) of fixed-point polygons, grown
+    by ``margin`` pixels (anti-aliasing and line width)."""
+    if not polys:
+        return np.zeros((0, 4))
+    lo = np.array([p.min(axis=0) for p in polys], float) / _SCALE - margin
+    hi = np.array([p.max(axis=0) for p in polys], float) / _SCALE + margin + 1
+    return np.column_stack([lo, hi])
+
+
+def _meeting(boxes: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+    """Indices (in order) of the boxes that meet rows ``[r0, r1)``, columns ``[c0, c1)``."""
+    if not len(boxes):
+        return np.zeros(0, int)
+    return np.flatnonzero(
+        (boxes[:, 0] < c1) & (boxes[:, 2] > c0) & (boxes[:, 1] < r1) & (boxes[:, 3] > r0)
+    )
 
 
 @functools.lru_cache(maxsize=4)
@@ -229,81 +475,115 @@ def _signed_tiles(name: str) -> tuple[np.ndarray, np.ndarray]:
     return np.clip(t, 0, 255).astype(np.uint8), np.clip(-t, 0, 255).astype(np.uint8)
 
 
-def _tiled(tile: np.ndarray, h: int, w: int) -> np.ndarray:
+@functools.lru_cache(maxsize=16)
+def _signed_tiles(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The texture of class ``name`` split into its positive and negative parts."""
+    t = _textures()[name]
+    return np.clip(t, 0, 255).astype(np.uint8), np.clip(-t, 0, 255).astype(np.uint8)
+
+
+def _tiled(tile: np.ndarray, r0: int, c0: int, h: int, w: int) -> np.ndarray:
+    """Rows ``[r0, r0+h)``, columns ``[c0, c0+w)`` of the plane tiled by ``tile``."""
     th, tw = tile.shape
-    return cv2.repeat(tile, -(-h // th), -(-w // tw))[:h, :w]
+    ro, co = r0 % th, c0 % tw
+    return cv2.repeat(tile, -(-(h + ro) // th), -(-(w + co) // tw))[ro : ro + h, co : co + w]
 
 
-def _build(town: Town, res: float) -> TownRaster:
-    bx0, by0, bx1, by1 = town.bounds
-    if not (bx1 > bx0 and by1 > by0):
-        raise ValueError(f"town {town.name!r} has empty bounds {town.bounds}")
-    w = int(math.ceil((bx1 - bx0) / res / PAD)) * PAD
-    h = int(math.ceil((by1 - by0) / res / PAD)) * PAD
-    x0, y1 = bx0, by1
+class _GroundGeometry:
+    """A town's ground in the finest level's fixed-point pixels, indexed by bounding box,
+    so that a tile draws only what meets it."""
 
-    def px(poly):
-        return _to_px(poly, x0, y1, res)
+    def __init__(self, town: Town, res: float, origin: tuple[float, float], shape):
+        x0, y1 = origin
+        self.res = res
+        self.shape = shape
 
-    # 1. class labels, painted in order
-    labels = np.zeros((h, w), np.uint8)
-    # areas: known kinds in this order (a plaza and its fountain inside a park), other
-    # kinds are drawn as paving
-    known = ("grass", "parking", "plaza", "water")
-    layers = [(k, town.areas.get(k, [])) for k in known]
-    layers += [("plaza", v) for k, v in sorted(town.areas.items()) if k not in known]
-    # lanes: driving last, so that the shoulders and medians of junction connectors
-    # never paint over the carriageway
-    layers += [(k, town.lanes.get(k, [])) for k in ("shoulder", "sidewalk", "median", "driving")]
-    for kind, polys in layers:
-        _fill_each(labels, [px(p) for p in polys if len(p) >= 3], LABEL[kind], cv2.LINE_8)
-    # curbs: the sidewalk's rim next to the road; gutters: the road's rim next to a curb
-    road = ((labels == LABEL["driving"]) | (labels == LABEL["shoulder"])).astype(np.uint8)
-    walk = (labels == LABEL["sidewalk"]).astype(np.uint8)
-    rim = max(1, int(round(0.2 / res)))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rim + 1, 2 * rim + 1))
-    curb = walk & cv2.dilate(road, kernel)
-    gutter = road & cv2.dilate(walk, kernel)
-    labels[curb.astype(bool)] = LABEL["curb"]
-    labels[gutter.astype(bool)] = LABEL["gutter"]
+        def px(poly):
+            return _to_px(poly, x0, y1, res)
 
-    # 2. base colours through a lookup table, then per-class texture
-    lut = np.zeros((256, 1, 3), np.uint8)
-    for name, i in LABEL.items():
-        lut[i, 0] = palette.SURFACE_COLORS[name]
-    image = cv2.LUT(cv2.cvtColor(labels, cv2.COLOR_GRAY2RGB), lut)
-    # texture as a signed luminance delta, applied as two saturating uint8 passes
-    pos = np.zeros((h, w), np.uint8)
-    neg = np.zeros((h, w), np.uint8)
-    for name, i in LABEL.items():
-        mask = cv2.compare(labels, i, cv2.CMP_EQ)
-        if cv2.countNonZero(mask):
-            tp, tn = _signed_tiles(name)
-            cv2.copyTo(_tiled(tp, h, w), mask, pos)
-            cv2.copyTo(_tiled(tn, h, w), mask, neg)
-    cv2.add(image, cv2.cvtColor(pos, cv2.COLOR_GRAY2RGB), image)
-    cv2.subtract(image, cv2.cvtColor(neg, cv2.COLOR_GRAY2RGB), image)
-    # soften the staircase of the class boundaries (the painted layers below are smooth)
-    edges = cv2.morphologyEx(labels, cv2.MORPH_GRADIENT, np.ones((2, 2), np.uint8))
-    cv2.copyTo(cv2.blur(image, (3, 3)), edges, image)
+        # areas: known kinds in this order (a plaza and its fountain inside a park), other
+        # kinds are drawn as paving; lanes: driving last, so that the shoulders and
+        # medians of junction connectors never paint over the carriageway
+        known = ("grass", "parking", "plaza", "water")
+        layers = [(k, town.areas.get(k, [])) for k in known]
+        layers += [("plaza", v) for k, v in sorted(town.areas.items()) if k not in known]
+        lanes = ("shoulder", "sidewalk", "median", "driving")
+        layers += [(k, town.lanes.get(k, [])) for k in lanes]
+        self.layers = []
+        for kind, polys in layers:
+            fx = [px(p) for p in polys if len(p) >= 3]
+            self.layers.append((LABEL[kind], fx, _boxes(fx, 1)))
+        self.rim = max(1, int(round(0.2 / res)))
+        # a tile is drawn from a window this much larger: curbs, edges and blur reach
+        # this far, so that every tile equals its part of a whole-town build
+        self.apron = self.rim + 4
+        self.markings = _marking_groups(town, px, res)
+        self.crosswalks = _crosswalk_alphas(town, px, shape)
 
-    # 3. paint: crosswalks, then lines
-    _draw_crosswalks(image, town, px, res)
-    _draw_markings(image, town, px, res)
+    def build(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """The RGBA (labels in alpha) of rows ``[r0, r1)``, columns ``[c0, c1)``."""
+        H, W = self.shape
+        a = self.apron
+        wr0, wr1, wc0, wc1 = max(0, r0 - a), min(H, r1 + a), max(0, c0 - a), min(W, c1 + a)
+        h, w = wr1 - wr0, wc1 - wc0
+        shift = np.array([wc0, wr0], np.int32) * _SCALE
 
-    # 4. static cast shadows of buildings, trees and parked vehicles
-    _darken_shadows(image, town, px, res)
-    return TownRaster(image, res, (x0, y1), labels)
+        # 1. class labels, painted in order
+        labels = np.zeros((h, w), np.uint8)
+        for value, polys, boxes in self.layers:
+            for k in _meeting(boxes, wr0, wr1, wc0, wc1).tolist():
+                cv2.fillPoly(labels, [polys[k] - shift], value, cv2.LINE_8, SHIFT)
+        # curbs: the sidewalk's rim next to the road; gutters: the road's rim next to a curb
+        road = ((labels == LABEL["driving"]) | (labels == LABEL["shoulder"])).astype(np.uint8)
+        walk = (labels == LABEL["sidewalk"]).astype(np.uint8)
+        rim = self.rim
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rim + 1, 2 * rim + 1))
+        curb = walk & cv2.dilate(road, kernel)
+        gutter = road & cv2.dilate(walk, kernel)
+        labels[curb.astype(bool)] = LABEL["curb"]
+        labels[gutter.astype(bool)] = LABEL["gutter"]
+
+        # 2. base colours through a lookup table, then per-class texture
+        lut = np.zeros((256, 1, 3), np.uint8)
+        for name, i in LABEL.items():
+            lut[i, 0] = palette.SURFACE_COLORS[name]
+        image = cv2.LUT(cv2.cvtColor(labels, cv2.COLOR_GRAY2RGB), lut)
+        # texture as a signed luminance delta, applied as two saturating uint8 passes
+        pos = np.zeros((h, w), np.uint8)
+        neg = np.zeros((h, w), np.uint8)
+        for name, i in LABEL.items():
+            mask = cv2.compare(labels, i, cv2.CMP_EQ)
+            if cv2.countNonZero(mask):
+                tp, tn = _signed_tiles(name)
+                cv2.copyTo(_tiled(tp, wr0, wc0, h, w), mask, pos)
+                cv2.copyTo(_tiled(tn, wr0, wc0, h, w), mask, neg)
+        cv2.add(image, cv2.cvtColor(pos, cv2.COLOR_GRAY2RGB), image)
+        cv2.subtract(image, cv2.cvtColor(neg, cv2.COLOR_GRAY2RGB), image)
+        # soften the staircase of the class boundaries (the painted layers below are smooth)
+        edges = cv2.morphologyEx(labels, cv2.MORPH_GRADIENT, np.ones((2, 2), np.uint8))
+        cv2.copyTo(cv2.blur(image, (3, 3)), edges, image)
+
+        # 3. paint: crosswalks, then lines
+        color = np.array(palette.CROSSWALK, np.float32)
+        for (xr0, xr1, xc0, xc1), alpha in self.crosswalks:
+            ir0, ir1, ic0, ic1 = max(xr0, wr0), min(xr1, wr1), max(xc0, wc0), min(xc1, wc1)
+            if ir1 <= ir0 or ic1 <= ic0:
+                continue
+            al = alpha[ir0 - xr0 : ir1 - xr0, ic0 - xc0 : ic1 - xc0]
+            win = image[ir0 - wr0 : ir1 - wr0, ic0 - wc0 : ic1 - wc0]
+            win[:] = np.rint(win.astype(np.float32) * (1 - al) + color * al).astype(np.uint8)
+        for rgb, thick, lines, boxes in self.markings:
+            sel = _meeting(boxes, wr0, wr1, wc0, wc1).tolist()
+            if sel:
+                pts = [lines[k] - shift for k in sel]
+                cv2.polylines(image, pts, False, rgb, thick, cv2.LINE_AA, SHIFT)
+        out = np.dstack([image, labels])
+        return out[r0 - wr0 : r1 - wr0, c0 - wc0 : c1 - wc0]
 
 
-def _fill_each(img: np.ndarray, polys: list[np.ndarray], value, line_type: int) -> None:
-    """Fill polygons one by one: a single cv2.fillPoly call with several polygons uses
-    the even-odd rule, which would leave their overlaps empty."""
-    for p in polys:
-        cv2.fillPoly(img, [p], value, line_type, SHIFT)
-
-
-def _draw_markings(image: np.ndarray, town: Town, px, res: float) -> None:
+def _marking_groups(town: Town, px, res: float) -> list:
+    """Painted lines grouped by colour and width (one cv2 call each, in town order):
+    ``[(rgb, thickness px, fixed-point polylines, their boxes), ...]``."""
     groups: dict[tuple[str, int], list[np.ndarray]] = collections.defaultdict(list)
     for m in town.markings:
         pts = np.asarray(m.points, float)
@@ -318,9 +598,11 @@ def _draw_markings(image: np.ndarray, town: Town, px, res: float) -> None:
         else:
             lines = [pts]
         groups[(m.color, thick)].extend(px(ln) for ln in lines if len(ln) >= 2)
+    out = []
     for (color, thick), lines in groups.items():
         rgb = palette.MARKING_COLORS.get(color, palette.MARKING_COLORS["white"])
-        cv2.polylines(image, lines, False, rgb, thick, cv2.LINE_AA, SHIFT)
+        out.append((rgb, thick, lines, _boxes(lines, thick / 2 + 2)))
+    return out
 
 
 def _offset(pts: np.ndarray, d: float) -> np.ndarray:
@@ -362,13 +644,14 @@ def _road_directions(town: Town) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(pts), np.concatenate(dirs)
 
 
-def _draw_crosswalks(image: np.ndarray, town: Town, px, res: float) -> None:
-    """Zebra stripes: bars parallel to the traffic, repeated across the road."""
+def _crosswalk_alphas(town: Town, px, shape) -> list:
+    """Zebra stripes: bars parallel to the traffic, repeated across the road. Returns
+    each crosswalk's window ``(r0, r1, c0, c1)`` and paint coverage (h, w, 1) float32."""
     if not town.crosswalks:
-        return
+        return []
     cl_pts, cl_dirs = _road_directions(town)
-    h, w = image.shape[:2]
-    color = np.array(palette.CROSSWALK, np.float32)
+    h, w = shape
+    out = []
     for poly in town.crosswalks:
         poly = np.asarray(poly, float)
         if len(poly) < 3:
@@ -411,51 +694,60 @@ def _draw_crosswalks(image: np.ndarray, town: Town, px, res: float) -> None:
         m_poly = np.zeros((r1 - r0, c1 - c0), np.uint8)
         m_bar = np.zeros_like(m_poly)
         cv2.fillPoly(m_poly, [px(poly) - shift], 255, cv2.LINE_AA, SHIFT)
-        _fill_each(m_bar, [px(b) - shift for b in bars], 255, cv2.LINE_AA)
+        for b in bars:
+            cv2.fillPoly(m_bar, [px(b) - shift], 255, cv2.LINE_AA, SHIFT)
         alpha = (m_poly.astype(np.float32) * m_bar.astype(np.float32) / (255.0 * 255.0))[
             ..., None
         ] * 0.92
-        win = image[r0:r1, c0:c1].astype(np.float32)
-        image[r0:r1, c0:c1] = np.rint(win * (1 - alpha) + color * alpha).astype(np.uint8)
+        out.append(((r0, r1, c0, c1), alpha))
+    return out
 
 
-def _darken_shadows(image: np.ndarray, town: Town, px, res: float) -> None:
-    h, w = image.shape[:2]
-    mask = np.zeros((h, w), np.uint8)
-    polys = []
-    for b in town.buildings:
-        polys.extend(_extruded_shadow(np.asarray(b.footprint, float), b.height))
-    for v in town.parked:
-        polys.extend(_extruded_shadow(v.corners(), v.height * 0.85))
-    _fill_each(mask, [px(p) for p in polys], 255, cv2.LINE_AA)
-    for t in town.trees:
-        c = np.array([t.x, t.y]) + palette.shadow_offset(t.height - t.radius)
-        cc = _to_px(c[None], town.bounds[0], town.bounds[3], res)[0]
-        cv2.circle(
-            mask,
-            (int(cc[0]), int(cc[1])),
-            int(t.radius / res * _SCALE),
-            200,
-            cv2.FILLED,
-            cv2.LINE_AA,
-            SHIFT,
-        )
-    if not cv2.countNonZero(mask):
-        return
-    k = max(3, int(round(0.6 / res)) | 1)
-    mask = cv2.GaussianBlur(mask, (k, k), 0)
-    # image *= 1 - SHADOW_DARKEN * mask / 255, in uint8 arithmetic
-    keep = 255 - cv2.multiply(
-        mask, np.full_like(mask, int(palette.SHADOW_DARKEN * 255)), scale=1 / 255.0
-    )
-    cv2.multiply(image, cv2.cvtColor(keep, cv2.COLOR_GRAY2RGB), image, scale=1 / 255.0)
+class _ShadowWindows:
+    """The static cast shadows of a town for one lighting, rasterised per window of the
+    finest level: what a lit tile is darkened by."""
 
+    def __init__(self, town: Town, lighting: Lighting, ground: _Ground):
+        x0, y1 = ground.origin
+        res = ground.res
+        self.shape = ground.level.shape
+        shadows = StaticShadows.of(town, lighting)
+        self.polys = [_to_px(p, x0, y1, res) for p in shadows.polygons]
+        self.boxes = _boxes(self.polys, 2)
+        d = shadows.discs
+        c = _to_px(d[:, :2], x0, y1, res) if len(d) else np.zeros((0, 2), np.int32)
+        self.discs = [
+            ((int(cc[0]), int(cc[1])), int(r / res * _SCALE)) for cc, r in zip(c, d[:, 2])
+        ]
+        rad = d[:, 2:3] / res + 2
+        ctr = c / _SCALE
+        self.disc_boxes = np.column_stack([ctr - rad, ctr + rad + 1]).reshape(-1, 4)
+        self.k = max(3, int(round(0.6 / res)) | 1)
+        self.apron = self.k // 2 + 2
+        self.darken = int(lighting.shadow_darken * 255)
 
-def _extruded_shadow(footprint: np.ndarray, height: float) -> list[np.ndarray]:
-    """Polygons whose union is the ground shadow of a vertical prism (footprint swept
-    along the shadow offset): the footprint, its shifted copy and one quad per edge."""
-    off = palette.shadow_offset(height)
-    top = footprint + off
-    nxt = np.roll(np.arange(len(footprint)), -1)
-    quads = np.stack([footprint, footprint[nxt], top[nxt], top], axis=1)
-    return [footprint, top, *quads]
+    def keep(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray | None:
+        """Per-pixel brightness kept (RGBA, 255 = sunlit) of rows ``[r0, r1)``, columns
+        ``[c0, c1)``, or None where no shadow falls."""
+        H, W = self.shape
+        a = self.apron
+        wr0, wr1, wc0, wc1 = max(0, r0 - a), min(H, r1 + a), max(0, c0 - a), min(W, c1 + a)
+        polys = _meeting(self.boxes, wr0, wr1, wc0, wc1).tolist()
+        discs = _meeting(self.disc_boxes, wr0, wr1, wc0, wc1).tolist()
+        if not polys and not discs:
+            return None
+        shift = np.array([wc0, wr0], np.int32) * _SCALE
+        mask = np.zeros((wr1 - wr0, wc1 - wc0), np.uint8)
+        for k in polys:
+            cv2.fillPoly(mask, [self.polys[k] - shift], 255, cv2.LINE_AA, SHIFT)
+        for k in discs:
+            (u, v), r = self.discs[k]
+            centre = (u - int(shift[0]), v - int(shift[1]))
+            cv2.circle(mask, centre, r, TREE_SHADOW, cv2.FILLED, cv2.LINE_AA, SHIFT)
+        if not cv2.countNonZero(mask):
+            return None
+        mask = cv2.GaussianBlur(mask, (self.k, self.k), 0)
+        mask = mask[r0 - wr0 : r1 - wr0, c0 - wc0 : c1 - wc0]
+        # keep = 1 - darken * mask / 255, in uint8 arithmetic
+        keep = 255 - cv2.multiply(mask, np.full_like(mask, self.darken), scale=1 / 255.0)
+        return cv2.merge([keep, keep, keep, np.full_like(keep, 255)])

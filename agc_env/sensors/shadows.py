@@ -1,25 +1,68 @@
-"""Cast shadows of vehicles drawn into a frame: their ground polygons and the soft
-darkening of an image inside them."""
+"""Cast shadows: their ground geometry for a :class:`~agc_env.sensors.lighting.Lighting`
+and the soft darkening of an image inside them.
+
+A prism (a building, a vehicle's box) casts the union of its footprint swept along the
+sun's ground offset; a tree crown casts a disc. The static ones (buildings, trees,
+parked vehicles) are rasterised into the ground layer per lighting
+(:meth:`agc_env.sensors.raster.TownRaster.with_lighting`); vehicles that move with the
+episode are darkened into each frame at output resolution.
+"""
 
 from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from agc_env.sensors import palette
+from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.painter import SHIFT, _fx
-from agc_env.town.model import Vehicle
+from agc_env.town.model import Town, Vehicle
+
+VEHICLE_SHADOW_HEIGHT = 0.8  # of a moving vehicle's height: its box, not its roof line
+PARKED_SHADOW_HEIGHT = 0.85  # of a parked vehicle's height, on the ground layer
+TREE_SHADOW = 200  # mask value of a crown's shadow (255: solid): light through leaves
 
 
-def vehicle_shadow(v: Vehicle) -> list[np.ndarray]:
-    """Ground polygons (world, z = 0) whose union is the cast shadow of a vehicle's box."""
-    fp = v.corners()
-    top = fp + palette.shadow_offset(0.8 * v.height)
-    nxt = [1, 2, 3, 0]
+def prism_shadow(footprint: np.ndarray, height: float, lighting: Lighting = DEFAULT) -> list:
+    """Polygons (world, z = 0) whose union is the ground shadow of a vertical prism: the
+    footprint, its copy shifted along the shadow offset and one quad per edge."""
+    fp = np.asarray(footprint, float)
+    top = fp + lighting.shadow_offset(height)
+    nxt = np.roll(np.arange(len(fp)), -1)
     return [fp, top, *np.stack([fp, fp[nxt], top[nxt], top], axis=1)]
+
+
+def vehicle_shadow(v: Vehicle, lighting: Lighting = DEFAULT) -> list[np.ndarray]:
+    """Ground polygons (world, z = 0) whose union is the cast shadow of a vehicle's box."""
+    return prism_shadow(v.corners(), VEHICLE_SHADOW_HEIGHT * v.height, lighting)
+
+
+@dataclass
+class StaticShadows:
+    """The cast shadows of a town's buildings, parked vehicles and trees (world
+    coordinates): ``polygons`` filled solid, then ``discs`` ``(x, y, radius)`` (N, 3) of
+    the tree crowns' shadows, in this order."""
+
+    polygons: list[np.ndarray]
+    discs: np.ndarray
+
+    @classmethod
+    def of(cls, town: Town, lighting: Lighting = DEFAULT) -> StaticShadows:
+        if not lighting.casts_shadows:
+            return cls([], np.zeros((0, 3)))
+        polys: list[np.ndarray] = []
+        for b in town.buildings:
+            polys.extend(prism_shadow(b.footprint, b.height, lighting))
+        for v in town.parked:
+            polys.extend(prism_shadow(v.corners(), v.height * PARKED_SHADOW_HEIGHT, lighting))
+        discs = [
+            (*(np.array([t.x, t.y]) + lighting.shadow_offset(t.height - t.radius)), t.radius)
+            for t in town.trees
+        ]
+        return cls(polys, np.array(discs, float).reshape(-1, 3))
 
 
 def _convex_hull(pts: np.ndarray) -> np.ndarray:
@@ -44,18 +87,18 @@ def _convex_hull(pts: np.ndarray) -> np.ndarray:
     return np.array(half(p) + half(p[::-1]), float)
 
 
-@functools.lru_cache(maxsize=256)
-def _shadow_hull(v: Vehicle) -> np.ndarray:
-    return _convex_hull(np.concatenate(vehicle_shadow(v)[:2]))
+@functools.lru_cache(maxsize=512)
+def _shadow_hull(v: Vehicle, lighting: Lighting) -> np.ndarray:
+    return _convex_hull(np.concatenate(vehicle_shadow(v, lighting)[:2]))
 
 
-def shadow_outline(v: Vehicle) -> np.ndarray:
+def shadow_outline(v: Vehicle, lighting: Lighting = DEFAULT) -> np.ndarray:
     """The cast shadow of a vehicle's box as one convex ground polygon (world, z = 0):
     the union of :func:`vehicle_shadow` (a box swept along the sun is convex)."""
     try:
-        return _shadow_hull(v)
+        return _shadow_hull(v, lighting)
     except TypeError:  # an unhashable field
-        return _convex_hull(np.concatenate(vehicle_shadow(v)[:2]))
+        return _convex_hull(np.concatenate(vehicle_shadow(v, lighting)[:2]))
 
 
 @functools.lru_cache(maxsize=8)

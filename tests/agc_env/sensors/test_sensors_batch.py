@@ -6,6 +6,7 @@ import pytest
 
 from agc_env.sensors import DownwardCamera, models, painter
 from agc_env.sensors import batch as compiled
+from agc_env.sensors.lighting import DEFAULT
 from agc_env.town.model import Building, Vehicle
 
 
@@ -35,7 +36,7 @@ def test_compiled_batch_normals_point_outwards():
 
 
 def test_lit_keeps_flat_tops_true_and_shades_walls():
-    up, south, north = compiled.lit((200, 100, 50), [[0, 0, 1], [0, -1, 0], [0, 1, 0]])
+    up, south, north = DEFAULT.lit((200, 100, 50), [[0, 0, 1], [0, -1, 0], [0, 1, 0]])
     assert tuple(up) == (200, 100, 50)
     assert south.sum() > north.sum()  # the sun is in the south
 

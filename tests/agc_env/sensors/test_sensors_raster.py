@@ -115,3 +115,44 @@ def test_pyramid_levels_are_exact_halvings(raster):
     assert raster.level(0.13)[0] == pytest.approx(0.1)
     assert raster.level(0.26)[0] == pytest.approx(0.2)
     assert raster.level(100.0)[0] == raster.levels[-1][0]
+
+
+def test_tiles_equal_a_whole_town_build(town):
+    """Tiles are built from a window around them: they equal one whole-town build, up
+    to the anti-aliasing of lines that a window clips (a few pixels, a few levels)."""
+    tiled = TownRaster.build(town, 0.1, tile=256)
+    whole = TownRaster.build(town, 0.1, tile=10**6)
+    assert np.array_equal(tiled.labels, whole.labels)
+    d = np.abs(tiled.image.astype(int) - whole.image).max(axis=2)
+    assert d.max() <= 32 and (d > 0).mean() < 1e-4
+    for (_, a), (_, b) in zip(tiled.levels, whole.levels):
+        assert np.abs(a.astype(int) - b).max() <= 32
+
+
+def test_only_the_tiles_a_view_needs_are_built(town):
+    r = TownRaster.build(town, 0.1, tile=256)
+    assert r.built_bytes() == 0
+    res, level = r.region(0, 1000, 1010, 1000, 1010)
+    assert res == 0.1 and level.shape[:2] == r.shape
+    tile = 256 * 256 * 4
+    assert r.built_bytes() == tile and r.ground.built_bytes() == tile  # one lit, one ground
+    r.region(2, 0, 10, 0, 10)  # a coarse tile builds the fine ones under it (once)
+    assert r.built_bytes() == (1 + 1 + 4 + 15) * tile and r.ground.built_bytes() == 16 * tile
+
+
+def test_ground_tiles_are_cached_on_disk(town, tmp_path, monkeypatch):
+    from agc_env.sensors import raster as raster_module
+
+    monkeypatch.setenv("AGC_VLN_CACHE", str(tmp_path))
+    first = raster_module._Ground(town, 0.1, tile=256)
+    a = first.region(0, 300, 0, 300)[:300, :300].copy()
+    files = sorted(p.name for p in first._dir.iterdir())
+    assert files == ["0_0.rgba", "0_1.rgba", "1_0.rgba", "1_1.rgba"]
+    (first._dir / "1_1.rgba").write_bytes(b"truncated")  # a damaged entry is rebuilt
+    second = raster_module._Ground(town, 0.1, tile=256)
+    assert second._dir == first._dir
+    assert np.array_equal(second.region(0, 300, 0, 300)[:300, :300], a)
+    assert second._geometry is not None  # it had to rebuild the damaged tile
+    third = raster_module._Ground(town, 0.1, tile=256)
+    third.region(0, 300, 0, 300)
+    assert third._geometry is None  # every tile read from disk
