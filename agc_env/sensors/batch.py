@@ -17,12 +17,23 @@ import threading
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+import cv2
 import numpy as np
 
 from agc_env.sensors.content import town_key
 from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.models import Part, Trees, building_parts, vehicle_parts
 from agc_env.town.model import Town, Vehicle
+
+
+def _ranges(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """``concatenate([arange(s, e) for s, e in zip(starts, ends)])``, vectorised."""
+    sizes = np.maximum(np.asarray(ends) - np.asarray(starts), 0)
+    total = int(sizes.sum())
+    if not total:
+        return np.zeros(0, np.int64)
+    offsets = np.repeat(np.asarray(starts) - (np.cumsum(sizes) - sizes), sizes)
+    return (offsets + np.arange(total)).astype(np.int64)
 
 
 @dataclass
@@ -42,6 +53,7 @@ class Batch:
     has_outline: np.ndarray  # (S,) bool
     outline_width: np.ndarray  # (S,) metres
     detail: np.ndarray  # (S,) bool
+    underside: np.ndarray  # (S,) bool
     layer: np.ndarray  # (S,) int
     convex: np.ndarray  # (S,) bool
     gstart: np.ndarray  # (G + 1,) solid offsets of groups (objects)
@@ -54,6 +66,54 @@ class Batch:
     @property
     def n_groups(self) -> int:
         return len(self.gstart) - 1
+
+    def select(self, groups: np.ndarray) -> Batch:
+        """The objects ``groups`` (ascending group indices) as a batch of their own."""
+        groups = np.asarray(groups, np.int64)
+        solids = _ranges(self.gstart[groups], self.gstart[groups + 1])
+        vs, ve = self.start[solids], self.start[solids + 1]
+        verts = _ranges(vs, ve)
+        remap = np.full(len(self.bottom), -1, np.int64)
+        remap[verts] = np.arange(len(verts))
+        dec = remap[self.decal_face]
+        keep = np.flatnonzero(dec >= 0)
+
+        def cum(sizes):
+            return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+        return Batch(
+            bottom=self.bottom[verts],
+            top=self.top[verts],
+            nxt=remap[self.nxt[verts]],
+            normal=self.normal[verts],
+            face_color=self.face_color[verts],
+            start=cum(ve - vs),
+            top_color=self.top_color[solids],
+            has_top=self.has_top[solids],
+            outline=self.outline[solids],
+            has_outline=self.has_outline[solids],
+            outline_width=self.outline_width[solids],
+            detail=self.detail[solids],
+            underside=self.underside[solids],
+            layer=self.layer[solids],
+            convex=self.convex[solids],
+            gstart=cum(self.gstart[groups + 1] - self.gstart[groups]),
+            decal_quad=self.decal_quad[keep],
+            decal_color=self.decal_color[keep],
+            decal_face=dec[keep],
+            face_paint=None if self.face_paint is None else self.face_paint[verts],
+            decal_paint=None if self.decal_paint is None else self.decal_paint[keep],
+        )
+
+    def group_boxes(self) -> np.ndarray:
+        """``(x0, y0, x1, y1)`` (G, 4) of each object's ground plan."""
+        if not len(self.bottom):
+            return np.zeros((0, 4))
+        vstart = self.start[self.gstart[:-1]]
+        xy = np.concatenate([self.bottom[:, :2], self.top[:, :2]], axis=1)
+        lo = np.minimum.reduceat(np.minimum(xy[:, :2], xy[:, 2:]), vstart)
+        hi = np.maximum.reduceat(np.maximum(xy[:, :2], xy[:, 2:]), vstart)
+        return np.column_stack([lo, hi])
 
     def relit(self, lighting: Lighting) -> Batch:
         """The same objects lit by ``lighting`` (the view-independent painter arrays are
@@ -96,6 +156,8 @@ class _Fixed:
         self.vstart = b.start[b.gstart[:-1]]  # first vertex of each group
         self.sstart = b.start[:-1]
         self.top_z = b.top[np.minimum(self.sstart, max(nv - 1, 0)), 2] if nv else np.zeros(0)
+        box = b.group_boxes()
+        self.extent = np.hypot(box[:, 2] - box[:, 0], box[:, 3] - box[:, 1])  # (G,) metres
         self.convex_v = b.convex[self.solid_of]
         self.vindex = np.arange(nv)
         self.sindex = np.arange(len(counts))
@@ -114,7 +176,8 @@ class _Fixed:
         out.both_t = np.concatenate(
             [f.both_t[:, : f.nv] for f in parts] + [f.both_t[:, f.nv :] for f in parts], axis=1
         )
-        for name in ("ax", "ay", "sx", "sy", "seg_len2", "nb", "counts", "top_z", "convex_v"):
+        names = ("ax", "ay", "sx", "sy", "seg_len2", "nb", "counts", "top_z", "convex_v", "extent")
+        for name in names:
             setattr(out, name, np.concatenate([getattr(f, name) for f in parts]))
         out.normal_t = np.concatenate([f.normal_t for f in parts], axis=1)
         out.decal_t = np.concatenate([f.decal_t for f in parts], axis=2)
@@ -141,6 +204,7 @@ def compile_parts(groups: list[list[Part]], lighting: Lighting = DEFAULT) -> Bat
     """Flatten objects (each a list of parts) into a :class:`Batch` lit by ``lighting``."""
     bottoms, tops, nxts, normals, fcols, fpaint = [], [], [], [], [], []
     start, top_c, has_top, outl, has_outl, detail, layer, convex = [0], [], [], [], [], [], [], []
+    underside = []
     outl_w = []
     gstart = [0]
     decals: list[tuple[int, np.ndarray, tuple]] = []
@@ -170,6 +234,7 @@ def compile_parts(groups: list[list[Part]], lighting: Lighting = DEFAULT) -> Bat
             has_outl.append(p.outline is not None)
             outl_w.append(p.outline_width)
             detail.append(p.detail)
+            underside.append(p.underside)
             layer.append(p.layer)
             convex.append(_is_convex(b) and _is_convex(t))
             for face, quad, col in p.decals:
@@ -205,6 +270,7 @@ def compile_parts(groups: list[list[Part]], lighting: Lighting = DEFAULT) -> Bat
         has_outline=np.array(has_outl, bool),
         outline_width=np.array(outl_w, float),
         detail=np.array(detail, bool),
+        underside=np.array(underside, bool),
         layer=np.array(layer, np.int64),
         convex=np.array(convex, bool),
         gstart=np.array(gstart, np.int64),
@@ -287,6 +353,7 @@ def concat_batches(batches: list[Batch]) -> Batch:
         has_outline=cat("has_outline"),
         outline_width=cat("outline_width"),
         detail=cat("detail"),
+        underside=cat("underside"),
         layer=cat("layer"),
         convex=cat("convex"),
         gstart=np.concatenate([[0]] + [b.gstart[1:] + o for b, o in zip(batches, soff)]).astype(
@@ -325,13 +392,82 @@ def vehicles_batch(vehicles, lighting: Lighting = DEFAULT) -> Batch | None:
     return concat_batches([_batch_of(v, lighting) for v in vs])
 
 
+CELL = 32.0  # metres: side of the spatial index's cells
+SUBSETS = 12  # visible subsets kept per scene (a few per camera)
+
+
+def _cell_lists(boxes: np.ndarray, x0: float, y0: float, nx: int, ny: int) -> tuple:
+    """CSR lists of the items whose box ``(x0, y0, x1, y1)`` meets each grid cell:
+    ``(offsets (nx*ny + 1,), items)``."""
+    cells: list[np.ndarray] = []
+    items: list[np.ndarray] = []
+    for k, (a, b, c, d) in enumerate(boxes.tolist()):
+        i0, i1 = max(0, int((a - x0) // CELL)), min(nx - 1, int((c - x0) // CELL))
+        j0, j1 = max(0, int((b - y0) // CELL)), min(ny - 1, int((d - y0) // CELL))
+        if i1 < i0 or j1 < j0:
+            continue
+        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1))
+        cells.append((jj * nx + ii).ravel())
+        items.append(np.full(ii.size, k))
+    if not cells:
+        return np.zeros(nx * ny + 1, np.int64), np.zeros(0, np.int64)
+    c, it = np.concatenate(cells), np.concatenate(items)
+    order = np.argsort(c, kind="stable")
+    counts = np.bincount(c, minlength=nx * ny)
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), it[order]
+
+
+class _Grid:
+    """Objects and trees by the :data:`CELL` cells of a grid over the town, so that a
+    view projects only what stands in its region of the ground."""
+
+    def __init__(self, group_boxes: np.ndarray, trees: Trees):
+        tree_boxes = np.column_stack(
+            [trees.x - trees.radius, trees.y - trees.radius, trees.x + trees.radius]
+            + [trees.y + trees.radius]
+        ).reshape(-1, 4)
+        boxes = np.concatenate([group_boxes, tree_boxes])
+        lo = boxes[:, :2].min(axis=0) if len(boxes) else np.zeros(2)
+        hi = boxes[:, 2:].max(axis=0) if len(boxes) else np.zeros(2)
+        self.x0, self.y0 = float(lo[0]) - CELL, float(lo[1]) - CELL
+        self.nx = int((hi[0] - self.x0) // CELL) + 2
+        self.ny = int((hi[1] - self.y0) // CELL) + 2
+        self.n_groups, self.n_trees = len(group_boxes), len(tree_boxes)
+        self.groups = _cell_lists(group_boxes, self.x0, self.y0, self.nx, self.ny)
+        self.trees = _cell_lists(tree_boxes, self.x0, self.y0, self.nx, self.ny)
+        self._kernel = np.ones((3, 3), np.uint8)
+
+    def cells(self, region: np.ndarray) -> np.ndarray:
+        """Flat indices of the cells a convex ground polygon ``region`` (N, 2) meets."""
+        mask = np.zeros((self.ny, self.nx), np.uint8)
+        pts = (np.asarray(region, float) - (self.x0, self.y0)) / CELL - 0.5
+        pts = np.rint(np.clip(pts, -1e5, 1e5) * 16).astype(np.int32)
+        cv2.fillConvexPoly(mask, pts, 1, cv2.LINE_8, 4)
+        return np.flatnonzero(cv2.dilate(mask, self._kernel))
+
+    def query(self, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ascending indices of the objects and of the trees in ``cells``."""
+        out = []
+        for (offsets, items), n in ((self.groups, self.n_groups), (self.trees, self.n_trees)):
+            seen = np.zeros(n, bool)
+            seen[items[_ranges(offsets[cells], offsets[cells + 1])]] = True
+            out.append(np.flatnonzero(seen))
+        return out[0], out[1]
+
+
 @dataclass
 class Scene:
-    """The static 3D content of a town: buildings and parked vehicles, trees."""
+    """The static 3D content of a town (buildings and parked vehicles, trees), lit, with
+    a spatial index; it hands a view the objects in its region joined with the dynamic
+    vehicles there (:meth:`visible`), cached across frames."""
 
     batch: Batch
     trees: Trees
     lighting: Lighting = DEFAULT
+    parked: frozenset = frozenset()
+    _subsets: collections.OrderedDict = field(
+        default_factory=collections.OrderedDict, repr=False, compare=False
+    )
     _combos: collections.OrderedDict = field(
         default_factory=collections.OrderedDict, repr=False, compare=False
     )
@@ -340,41 +476,79 @@ class Scene:
     _cache: ClassVar[collections.OrderedDict] = collections.OrderedDict()
     _lock: ClassVar[threading.Lock] = threading.Lock()
 
+    @functools.cached_property
+    def grid(self) -> _Grid:
+        return _Grid(self.batch.group_boxes(), self.trees)
+
+    def visible(self, region: np.ndarray, vehicles) -> tuple[Batch, Trees]:
+        """The objects and trees standing in the cells that the convex ground polygon
+        ``region`` meets, with the ``vehicles`` there (the town's parked vehicles among
+        them are drawn from the scene already and skipped)."""
+        cells = self.grid.cells(region)
+        key = cells.tobytes()
+        with self._lock:
+            hit = self._subsets.get(key)
+            if hit is not None:
+                self._subsets.move_to_end(key)
+        if hit is None:
+            groups, trees = self.grid.query(cells)
+            hit = (self.batch.select(groups), self.trees.select(trees))
+            with self._lock:
+                self._subsets[key] = hit
+                while len(self._subsets) > SUBSETS:
+                    self._subsets.popitem(last=False)
+        base, trees = hit
+        region = np.asarray(region, float)
+        (x0, y0), (x1, y1) = region.min(axis=0) - 10.0, region.max(axis=0) + 10.0
+        vs = [v for v in vehicles if x0 <= v.x <= x1 and y0 <= v.y <= y1 and not self.is_parked(v)]
+        return self._with_vehicles(key, base, vs), trees
+
+    def is_parked(self, v: Vehicle) -> bool:
+        """Whether ``v`` is one of the town's parked vehicles (drawn from the scene)."""
+        try:
+            return v in self.parked
+        except TypeError:  # an unhashable field: not one of the town's
+            return False
+
     def with_vehicles(self, vehicles: list[Vehicle]) -> Batch:
-        """One batch of the scene and ``vehicles``, cached. Consecutive frames usually
-        differ by a vehicle or two (the moving UGV): the unchanged ones keep one cached
-        batch with the scene and only the changed ones are appended to it. Entries are
-        keyed by the vehicles' hashes (computed once) and checked for equality."""
+        """One batch of the whole scene and ``vehicles``, cached (see :meth:`visible`)."""
+        return self._with_vehicles(b"all", self.batch, list(vehicles))
+
+    def _with_vehicles(self, key: bytes, base: Batch, vehicles: list[Vehicle]) -> Batch:
+        """``base`` joined with ``vehicles``, cached. Consecutive frames usually differ
+        by a vehicle or two (the moving UGV): the unchanged ones keep one cached batch
+        with the base and only the changed ones are appended to it. Entries are keyed by
+        the base and the vehicles' hashes (computed once) and checked for equality."""
         if not vehicles:
-            return self.batch
+            return base
         vs = tuple(vehicles)
         try:
             hs = tuple(map(hash, vs))
         except TypeError:  # a vehicle with an unhashable field: no caching
-            return concat_batches([self.batch, *(_batch_of(v, self.lighting) for v in vs)])
+            return concat_batches([base, *(_batch_of(v, self.lighting) for v in vs)])
         with self._lock:
-            hit = self._combos.get(hs)
+            hit = self._combos.get((key, hs))
             last = self._last
         if hit is not None and hit[0] == vs:
             return hit[1]
         old = [h in last for h in hs]
         stable = tuple(v for v, o in zip(vs, old) if o)
         changed = [v for v, o in zip(vs, old) if not o]
-        base = None
+        joined = None
         if stable and changed:
-            skey = tuple(h for h, o in zip(hs, old) if o)
+            skey = (key, tuple(h for h, o in zip(hs, old) if o))
             with self._lock:
                 got = self._combos.get(skey)
             if got is not None and got[0] == stable:
-                base = got[1]
+                joined = got[1]
             else:
-                base = _concat_fixed([self.batch, *(_batch_of(v, self.lighting) for v in stable)])
-                self._store(skey, stable, base)
-        if base is not None:
-            out = _concat_fixed([base, *(_batch_of(v, self.lighting) for v in changed)])
+                joined = _concat_fixed([base, *(_batch_of(v, self.lighting) for v in stable)])
+                self._store(skey, stable, joined)
+        if joined is not None:
+            out = _concat_fixed([joined, *(_batch_of(v, self.lighting) for v in changed)])
         else:
-            out = _concat_fixed([self.batch, *(_batch_of(v, self.lighting) for v in vs)])
-        self._store(hs, vs, out)
+            out = _concat_fixed([base, *(_batch_of(v, self.lighting) for v in vs)])
+        self._store((key, hs), vs, out)
         self._last = frozenset(hs)
         return out
 
@@ -382,7 +556,7 @@ class Scene:
         with self._lock:
             self._combos[key] = (vehicles, batch)
             self._combos.move_to_end(key)
-            while len(self._combos) > 8:
+            while len(self._combos) > 2 * SUBSETS:
                 self._combos.popitem(last=False)
 
     @classmethod
@@ -397,13 +571,21 @@ class Scene:
                 return hit
         if lighting != DEFAULT:
             base = cls.for_town(town)
-            scene = cls(base.batch.relit(lighting), base.trees, lighting)
+            scene = cls(base.batch.relit(lighting), base.trees, lighting, base.parked)
+            scene.__dict__["grid"] = base.grid
         else:
             groups = [building_parts(b) for b in town.buildings]
             groups += [vehicle_parts(v) for v in town.parked]
-            scene = cls(compile_parts(groups), Trees.of(town))
+            scene = cls(compile_parts(groups), Trees.of(town), parked=_parked(town))
         with cls._lock:
             cls._cache[key] = scene
             while len(cls._cache) > 6:
                 cls._cache.popitem(last=False)
         return scene
+
+
+def _parked(town: Town) -> frozenset:
+    try:
+        return frozenset(town.parked)
+    except TypeError:  # an unhashable field
+        return frozenset()

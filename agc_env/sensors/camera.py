@@ -87,6 +87,18 @@ class Camera:
             (SensorNoise(float(config.noise_std)),) if config.noise_std > 0 else ()
         )
         self._memo = FrameMemo()
+        self._buffers: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def _scratch(self, size: tuple[int, int], channels: int = 3) -> np.ndarray:
+        """A reusable work array (never returned to the caller): fresh large arrays
+        cost page faults on every frame."""
+        key = (int(size[0]), int(size[1]), channels)
+        buf = self._buffers.get(key)
+        if buf is None:
+            if len(self._buffers) > 4:
+                self._buffers.clear()
+            buf = self._buffers[key] = np.empty(key, np.uint8)
+        return buf
 
     def _lit(self, raster: TownRaster) -> TownRaster:
         return raster.with_lighting(self.lighting)

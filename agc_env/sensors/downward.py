@@ -29,6 +29,7 @@ from agc_env.sensors.shadows import darken_convex, shadow_outline
 from agc_env.town.model import Town, Vehicle
 
 MIN_ALTITUDE = 0.2  # metres; the camera never renders from below this height
+UNDERSIDE_PX = 48.0  # vehicles shorter than this in the image show no wheels from above
 
 
 class DownwardCamera(Camera):
@@ -58,6 +59,7 @@ class DownwardCamera(Camera):
             near=0.3,
             trunks=False,
             min_face_px=2.0,
+            underside_px=UNDERSIDE_PX,
             lighting=self.lighting,
         )
 
@@ -141,9 +143,19 @@ class DownwardCamera(Camera):
         # would otherwise put the ground at zero depth (non-finite pixels)
         x, y, z, yaw = (float(a) for a in pose[:4])
         pose = (x, y, max(z, MIN_ALTITUDE), yaw)
-        view = self.view(pose)
-        z = float(view.C[2])
-        index = raster.pick(self.gsd(z))
+        index = raster.pick(self.gsd(pose[2]))
+        aligned = self._aligned_ground(raster, index, pose)
+        if aligned is not None:
+            img, pose = aligned
+        else:
+            img = self._warped_ground(raster, index, pose)
+        scene = Scene.for_town(town, self.lighting)
+        self._darken_shadows(img, pose, vehicles, scene)
+        paint_scene(img, self.view(pose), scene, vehicles, self.footprint(pose))
+        return img
+
+    def _warped_ground(self, raster: TownRaster, index: int, pose) -> np.ndarray:
+        """The ground of any view: one affine warp of the lit raster level."""
         res = raster.level_res(index)
         m = self.ground_affine(raster, pose, res)
         corners = np.array([[0, 0, 1], [self.width, 0, 1], [0, self.height, 1]])
@@ -154,22 +166,91 @@ class DownwardCamera(Camera):
             level,
             m,
             (self.width, self.height),
+            self._scratch((self.height, self.width), 4),
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=(*palette.GROUND, 255),
         )
-        img = cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
+        return cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
+
+    def _aligned_ground(self, raster: TownRaster, index: int, pose):
+        """The ground of a view whose yaw is a multiple of 90 degrees (the protocol flies
+        at yaw 0): a crop and a resize of the raster turned to the view, which costs a
+        fraction of a warp. The camera is moved by under half a raster pixel (at most
+        5 cm at level 0) so that the crop starts on a pixel; returns ``(image, that
+        pose)``, or None for other views."""
+        x, y, z, yaw = pose
+        q = round(yaw / (math.pi / 2))
+        if abs(yaw - q * math.pi / 2) > 1e-9:
+            return None
+        res = raster.level_res(index)
+        k = z / self.f / res  # raster pixels per image pixel
+        if not 0.0 < k <= 4.0:
+            return None
+        turned = raster.turned((1 - q) % 4)
+        origin = self._turned_origin(raster, turned, index, pose, k)
+        shift = np.rint(origin) - origin  # in turned pixels, along image right and down
+        c, s = math.cos(yaw), math.sin(yaw)
+        right, back = np.array([s, -c]), np.array([-c, -s])
+        dx, dy = res * (shift[0] * right + shift[1] * back)
+        pose = (x + dx, y + dy, z, yaw)
+        c0, r0 = (int(a) for a in np.rint(self._turned_origin(raster, turned, index, pose, k)))
+        ch, cw = math.ceil(self.height * k) + 2, math.ceil(self.width * k) + 2
+        _, layer = turned.region(index, r0, r0 + ch, c0, c0 + cw)
+        th, tw = layer.shape[:2]
+        if r0 >= 0 and c0 >= 0 and r0 + ch <= th and c0 + cw <= tw:
+            crop = layer[r0 : r0 + ch, c0 : c0 + cw]
+        else:  # partly outside the town: the rest is bare ground, as a warp's border
+            a0, a1, b0, b1 = max(r0, 0), min(r0 + ch, th), max(c0, 0), min(c0 + cw, tw)
+            if a1 <= a0 or b1 <= b0:
+                crop = np.empty((ch, cw, 3), np.uint8)
+                crop[:] = np.array(palette.GROUND, np.uint8)
+            else:
+                crop = cv2.copyMakeBorder(
+                    layer[a0:a1, b0:b1],
+                    a0 - r0,
+                    r0 + ch - a1,
+                    b0 - c0,
+                    c0 + cw - b1,
+                    cv2.BORDER_CONSTANT,
+                    value=palette.GROUND,
+                )
+        size = (round(ch / k), round(cw / k))  # what cv2.resize makes of the crop
+        if size[0] < self.height or size[1] < self.width:
+            return None
+        out = cv2.resize(
+            crop, None, self._scratch(size), 1.0 / k, 1.0 / k, interpolation=cv2.INTER_LINEAR
+        )
+        img = np.empty((self.height, self.width, 3), np.uint8)
+        img[:] = out[: self.height, : self.width]
+        return img, pose
+
+    def _turned_origin(self, raster, turned, index: int, pose, k: float) -> np.ndarray:
+        """Where (turned pixel index, column and row) cv2.resize must start its crop for
+        the view from ``pose``: it samples output pixel ``i`` at ``(i + 0.5) k - 0.5``."""
+        m = self.ground_affine(raster, pose, raster.level_res(index))
+        h, w = raster.level_shape(index)
+        c, r = m[:, 2]  # raster index of output pixel (0, 0)
+        col, row = {0: (c, r), 1: (r, w - 1 - c), 2: (w - 1 - c, h - 1 - r), 3: (h - 1 - r, c)}[
+            turned.q
+        ]
+        return np.array([col, row]) - 0.5 * k + 0.5
+
+    def _darken_shadows(self, img: np.ndarray, pose, vehicles: list[Vehicle], scene) -> None:
+        """The cast shadows of the vehicles in view that the raster does not hold (the
+        town's parked vehicles are in it already)."""
         light = self.lighting
-        seen = self._in_view(pose, vehicles) if light.casts_shadows else []
-        if seen:
-            hulls = [shadow_outline(v, light) for v in seen]
-            uv = self.world_to_pixel(pose, np.concatenate(hulls))
-            k = 0
-            for h in hulls:
-                darken_convex(img, uv[k : k + len(h)], light.shadow_darken)
-                k += len(h)
-        paint_scene(img, view, Scene.for_town(town, light), vehicles)
-        return img
+        if not light.casts_shadows:
+            return
+        seen = [v for v in self._in_view(pose, vehicles) if not scene.is_parked(v)]
+        if not seen:
+            return
+        hulls = [shadow_outline(v, light) for v in seen]
+        uv = self.world_to_pixel(pose, np.concatenate(hulls))
+        k = 0
+        for h in hulls:
+            darken_convex(img, uv[k : k + len(h)], light.shadow_darken)
+            k += len(h)
 
     def _in_view(self, pose, vehicles: list[Vehicle]) -> list[Vehicle]:
         fp = self.footprint(pose)

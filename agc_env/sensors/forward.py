@@ -28,6 +28,7 @@ GROUND_RANGE = 110.0  # metres of ground drawn before the haze takes over
 FOG_START = 25.0
 FOG_FULL = 260.0  # objects are fully hazed (and culled) at this distance
 NEAR = 0.3
+UNDERSIDE_PX = 10.0  # vehicles narrower than this in the image are drawn without wheels
 
 
 def fog_factor(d):
@@ -80,8 +81,19 @@ class ForwardCamera(Camera):
             details=False,
             trunks=True,
             min_decal_face_px=40.0,
+            underside_px=UNDERSIDE_PX,
             lighting=self.lighting,
         )
+
+    def region(self, car_pose) -> np.ndarray:
+        """The ground the camera can see objects on: a wedge of its horizontal field of
+        view out to :data:`FOG_FULL` (convex, world (N, 2))."""
+        x, y, _ = self.position(car_pose)
+        yaw = float(car_pose[2])
+        half = min(self.fov / 2 + 0.1, math.radians(85))
+        angles = yaw + np.linspace(-half, half, 9)
+        arc = np.column_stack([np.cos(angles), np.sin(angles)]) * (FOG_FULL / math.cos(half / 8))
+        return np.vstack([[x, y], arc + (x, y)])
 
     def world_to_pixel(self, car_pose, points_xyz) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates (N, 2) of world points (N, 3) (or (N, 2) at z = 0), and a
@@ -161,7 +173,8 @@ class ForwardCamera(Camera):
             img = np.empty_like(sky)
             r_far = self._draw_ground(img, raster, car_pose)  # fills the rows from r_far
             img[:r_far] = sky[:r_far]
-            paint_scene(img, self.view(car_pose), Scene.for_town(town, self.lighting), others)
+            scene = Scene.for_town(town, self.lighting)
+            paint_scene(img, self.view(car_pose), scene, others, self.region(car_pose))
             self._memo.put(raster, town, others, car_pose, img)
         return self._finish(img, car_pose, rng)
 

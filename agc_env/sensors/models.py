@@ -26,7 +26,9 @@ GROUND_FLOOR = 4.2
 class Part:
     """One loft. ``face_colors`` (N, 3) or a single colour for the N side faces (face i
     joins vertex i to vertex i+1); ``top_color`` None leaves the top open. ``decals``
-    are ``(face index, quad (4, 3) world, colour)``. ``detail`` parts (roof furniture)
+    are ``(face index, quad (4, 3) world, colour)``. ``underside`` parts (wheels, the
+    underbody) are hidden under a vehicle seen from above unless it is large in the
+    image, and skipped then. ``detail`` parts (roof furniture)
     are skipped by cameras that cannot see roofs. ``layer`` orders the parts of one
     object (lower layers first); parts of one layer are ordered by distance."""
 
@@ -40,6 +42,7 @@ class Part:
     outline: tuple | None = None
     outline_width: float = 0.35  # metres
     detail: bool = False
+    underside: bool = False
     decals: list = field(default_factory=list)
 
 
@@ -194,7 +197,9 @@ def _wheels(v: Vehicle, axles: list[float], radius: float, width: float, inset: 
             yc = side * (hw - inset - width / 2)
             bx = _box(ax - radius, ax + radius, width / 2) + (0.0, yc)
             w = _local_to_world(v, bx)
-            out.append(Part(w, w, 0.0, 2 * radius, palette.TIRE, palette.TIRE, layer=0))
+            out.append(
+                Part(w, w, 0.0, 2 * radius, palette.TIRE, palette.TIRE, layer=0, underside=True)
+            )
     return out
 
 
@@ -255,6 +260,7 @@ def _car_parts(v: Vehicle, van: bool) -> list[Part]:
             palette.UNDERBODY,
             None,
             layer=0,
+            underside=True,
         ),
         Part(body_w, body_w, 0.3, belt, paint, paint, layer=1, decals=lights),
         Part(
@@ -354,6 +360,7 @@ def _truck_parts(v: Vehicle) -> list[Part]:
             palette.UNDERBODY,
             None,
             layer=0,
+            underside=True,
         ),
         Part(
             cab_w,
@@ -396,6 +403,10 @@ class Trees:
     def crown_t(self) -> np.ndarray:
         """Crown centres as rows x, y, z (3, N)."""
         return np.stack([self.x, self.y, self.height - self.radius])
+
+    def select(self, idx: np.ndarray) -> Trees:
+        """The trees ``idx``, in that order."""
+        return Trees(self.x[idx], self.y[idx], self.radius[idx], self.height[idx], self.trunk[idx])
 
     @classmethod
     def of(cls, town: Town) -> Trees:

@@ -48,6 +48,7 @@ class View:
     min_face_px: float = 0.6  # cull faces whose projected area is smaller (px^2)
     min_decal_face_px: float = 60.0  # draw decals only on faces at least this big
     min_decal_px: float = 6.0  # and only decals at least this big (px^2)
+    underside_px: float = 0.0  # skip wheels and underbodies of objects smaller (px across)
     lighting: Lighting = DEFAULT  # shades the trees' crowns (faces are lit in the batch)
 
     def to_camera(self, P: np.ndarray) -> np.ndarray:
@@ -230,6 +231,10 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
     vis_solid = keep[fx.group_of_solid]
     if not view.details:
         vis_solid &= ~b.detail
+    if view.underside_px > 0 and b.underside.any():
+        near_z = np.maximum(np.minimum.reduceat(z[:nv], fx.vstart), near)
+        small = view.f * fx.extent < view.underside_px * near_z
+        vis_solid &= ~(b.underside & small[fx.group_of_solid])
     vis = vis_solid[fx.solid_of]
 
     nx = b.nxt
@@ -303,6 +308,10 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
         tops_whole = np.logical_and.reduceat(front_t, fx.sstart)[sel]
         keys = _keys(fx.group_of_solid[sel], srank[sel], _TOP_RANK, 0)
         convex = b.convex[sel]
+        # a top with a rim drawn over its edge needs no anti-aliasing (which doubles the
+        # cost of a large polygon, and roofs are the largest ones)
+        rimmed = b.has_outline[sel] & view.details
+        line = np.where(rimmed, cv2.LINE_8, cv2.LINE_AA)
         for kind, m in ((_FCP, tops_whole & convex), (_FP, tops_whole & ~convex)):
             j = np.flatnonzero(m)
             if len(j):
@@ -311,10 +320,10 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
                     kind,
                     pts if kind == _FCP else [[p] for p in pts],
                     tcol[j].tolist(),
-                    cv2.LINE_AA,
+                    line[j].tolist(),
                     keys[j],
                 )
-        j = np.flatnonzero(tops_whole & b.has_outline[sel]) if view.details else []
+        j = np.flatnonzero(tops_whole & rimmed)
         if len(j):
             s_out = sel[j]
             depth = np.maximum(pct[2, i0s[j]], 1e-3)
@@ -521,6 +530,13 @@ def paint_objects(img: np.ndarray, view: View, scene: Scene, dynamic: Batch | No
     paint_batch(img, view, batch, scene.trees)
 
 
-def paint_scene(img: np.ndarray, view: View, scene: Scene, vehicles: list[Vehicle]) -> None:
-    """:func:`paint_objects` for a list of vehicles, with the combined batch cached."""
-    paint_batch(img, view, scene.with_vehicles(vehicles), scene.trees)
+def paint_scene(
+    img: np.ndarray, view: View, scene: Scene, vehicles: list[Vehicle], region=None
+) -> None:
+    """:func:`paint_objects` for a list of vehicles, with the combined batch cached; with
+    a ``region`` (the convex ground polygon the view can see), only what stands there is
+    projected."""
+    if region is None:
+        paint_batch(img, view, scene.with_vehicles(vehicles), scene.trees)
+    else:
+        paint_batch(img, view, *scene.visible(region, vehicles))

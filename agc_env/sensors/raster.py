@@ -26,6 +26,7 @@ import collections
 import functools
 import hashlib
 import math
+import mmap
 import threading
 from pathlib import Path
 
@@ -83,9 +84,9 @@ def _code_fingerprint() -> str:
 class _Level:
     """One pyramid level as one lazily filled array (see the module docstring)."""
 
-    def __init__(self, res: float, h: int, w: int, tile: int):
+    def __init__(self, res: float, h: int, w: int, tile: int, channels: int = 4):
         self.res = res
-        self.array = np.zeros((h, w, 4), np.uint8)  # zero pages until a tile is written
+        self.array = _lazy_zeros((h, w, channels))
         self.tile = tile
         self.done = np.zeros((-(-h // tile), -(-w // tile)), bool)
 
@@ -115,7 +116,17 @@ class _Level:
 
     def built_bytes(self) -> int:
         t = self.tile
-        return int(self.done.sum()) * t * t * 4
+        return int(self.done.sum()) * t * t * self.array.shape[2]
+
+
+def _lazy_zeros(shape: tuple[int, ...]) -> np.ndarray:
+    """A zero uint8 array whose memory is committed page by page as it is written: an
+    anonymous mapping in small pages (numpy asks large arrays for huge pages, which
+    would commit 2 MB bands of the full width for every tile written)."""
+    size = int(np.prod(shape))
+    if size == 0:
+        return np.zeros(shape, np.uint8)
+    return np.frombuffer(mmap.mmap(-1, size), np.uint8).reshape(shape)
 
 
 def _levels_shape(h: int, w: int) -> list[tuple[int, int]]:
@@ -157,6 +168,7 @@ class TownRaster:
             for k, (lh, lw) in enumerate(_levels_shape(h, w))
         ]
         self._image: np.ndarray | None = None
+        self._turned: dict[int, _Turned] = {}
 
     # -- construction and caches -------------------------------------------------------------
 
@@ -222,6 +234,10 @@ class TownRaster:
                 best = k
         return best
 
+    def level_shape(self, index: int) -> tuple[int, int]:
+        """``(H, W)`` of level ``index``."""
+        return self._levels[index].shape
+
     def level_res(self, index: int) -> float:
         """Metres per pixel of level ``index``."""
         return self._levels[index].res
@@ -242,6 +258,15 @@ class TownRaster:
         k = self.pick(gsd)
         h, w = self._levels[k].shape
         return self.region(k, 0, h, 0, w)
+
+    def turned(self, quarters: int) -> _Turned:
+        """The pyramid turned by ``quarters`` quarter turns counter-clockwise, as RGB:
+        what an axis-aligned view resizes (built lazily like the pyramid itself)."""
+        q = quarters % 4
+        with self._lock:
+            if q not in self._turned:
+                self._turned[q] = _Turned(self, q)
+            return self._turned[q]
 
     @property
     def levels(self) -> list[tuple[float, np.ndarray]]:
@@ -267,9 +292,10 @@ class TownRaster:
         return self.ground.region(0, h, 0, w)[..., 3]
 
     def built_bytes(self) -> int:
-        """Bytes of this lighting's tiles built so far (the shared ground, whose level 0
-        costs as much again, is ``ground.built_bytes()``)."""
-        return sum(lv.built_bytes() for lv in self._levels)
+        """Bytes of this lighting's tiles built so far, turned copies included (the
+        shared ground, whose level 0 costs as much again, is ``ground.built_bytes()``)."""
+        turned = sum(t.built_bytes() for t in self._turned.values())
+        return sum(lv.built_bytes() for lv in self._levels) + turned
 
     # -- building -----------------------------------------------------------------------------
 
@@ -310,6 +336,62 @@ class TownRaster:
             out[:] = ground
         else:
             cv2.multiply(ground, keep, out, scale=1 / 255.0)
+
+
+_ROTATE = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_90_CLOCKWISE}
+
+
+class _Turned:
+    """A lit pyramid turned by ``q`` quarter turns counter-clockwise (``np.rot90``), in
+    RGB, filled tile by tile from the pyramid on demand."""
+
+    def __init__(self, raster: TownRaster, q: int):
+        self.raster = raster
+        self.q = q
+        self._levels = []
+        for lv in raster._levels:
+            h, w = lv.shape
+            if q % 2:
+                h, w = w, h
+            self._levels.append(_Level(lv.res, h, w, lv.tile, channels=3))
+
+    def to_source(self, h: int, w: int, r0: int, r1: int, c0: int, c1: int) -> tuple:
+        """The source rows and columns ``(r0, r1, c0, c1)`` under turned rows
+        ``[r0, r1)``, columns ``[c0, c1)`` (``h``, ``w``: the source's size)."""
+        q = self.q
+        if q == 0:
+            return r0, r1, c0, c1
+        if q == 1:  # B[i, j] = A[j, w - 1 - i]
+            return c0, c1, w - r1, w - r0
+        if q == 2:  # B[i, j] = A[h - 1 - i, w - 1 - j]
+            return h - r1, h - r0, w - c1, w - c0
+        return h - c1, h - c0, r0, r1  # B[i, j] = A[h - 1 - j, i]
+
+    def region(self, index: int, r0: int, r1: int, c0: int, c1: int) -> tuple[float, np.ndarray]:
+        """``(res, rgb)`` of turned level ``index`` with rows ``[r0, r1)``, columns
+        ``[c0, c1)`` built (see :meth:`TownRaster.region`)."""
+        lv = self._levels[index]
+        todo = lv.missing(r0, r1, c0, c1)
+        if todo:
+            src = self.raster._levels[index]
+            h, w = src.shape
+            with self.raster._lock:
+                for i, j in lv.missing(r0, r1, c0, c1):
+                    a0, a1, b0, b1 = lv.box(i, j)
+                    s0, s1, t0, t1 = self.to_source(h, w, a0, a1, b0, b1)
+                    _, rgba = self.raster.region(index, s0, s1, t0, t1)
+                    part = cv2.cvtColor(rgba[s0:s1, t0:t1], cv2.COLOR_RGBA2RGB)
+                    lv.array[a0:a1, b0:b1] = (
+                        part if self.q == 0 else cv2.rotate(part, _ROTATE[self.q])
+                    )
+                    lv.done[i, j] = True
+        return lv.res, lv.array
+
+    def shape(self, index: int) -> tuple[int, int]:
+        return self._levels[index].shape
+
+    def built_bytes(self) -> int:
+        return sum(lv.built_bytes() for lv in self._levels)
 
 
 class _Ground:
