@@ -12,15 +12,18 @@ from __future__ import annotations
 import collections
 import dataclasses
 import functools
+import io
 import math
 import threading
+import zipfile
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 import cv2
 import numpy as np
 
-from agc_env.sensors.content import town_key
+from agc_env import cache
+from agc_env.sensors.content import code_fingerprint, town_key
 from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.models import Part, Trees, building_parts, vehicle_parts
 from agc_env.town.model import Town, Vehicle
@@ -437,16 +440,26 @@ class _Grid:
         self.trees = _cell_lists(tree_boxes, self.x0, self.y0, self.nx, self.ny)
         self._kernel = np.ones((3, 3), np.uint8)
 
-    def cells(self, region: np.ndarray) -> np.ndarray:
-        """Flat indices of the cells a convex ground polygon ``region`` (N, 2) meets."""
+    def cells(self, region: np.ndarray, margin: int = 1) -> np.ndarray:
+        """Mask (ny, nx) of the cells a convex ground polygon ``region`` (N, 2) meets,
+        grown by ``margin`` cells."""
         mask = np.zeros((self.ny, self.nx), np.uint8)
         pts = (np.asarray(region, float) - (self.x0, self.y0)) / CELL - 0.5
         pts = np.rint(np.clip(pts, -1e5, 1e5) * 16).astype(np.int32)
         cv2.fillConvexPoly(mask, pts, 1, cv2.LINE_8, 4)
-        return np.flatnonzero(cv2.dilate(mask, self._kernel))
+        return cv2.dilate(mask, self._kernel, iterations=margin).astype(bool)
 
-    def query(self, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ascending indices of the objects and of the trees in ``cells``."""
+    def bounds(self, mask: np.ndarray) -> tuple[float, float, float, float]:
+        """World box ``(x0, y0, x1, y1)`` of the cells in ``mask``."""
+        rows, cols = np.nonzero(mask)
+        if not len(rows):
+            return (0.0, 0.0, -1.0, -1.0)
+        x0, y0 = self.x0 + cols.min() * CELL, self.y0 + rows.min() * CELL
+        return (x0, y0, self.x0 + (cols.max() + 1) * CELL, self.y0 + (rows.max() + 1) * CELL)
+
+    def query(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ascending indices of the objects and of the trees in the cells of ``mask``."""
+        cells = np.flatnonzero(mask)
         out = []
         for (offsets, items), n in ((self.groups, self.n_groups), (self.trees, self.n_trees)):
             seen = np.zeros(n, bool)
@@ -481,27 +494,34 @@ class Scene:
         return _Grid(self.batch.group_boxes(), self.trees)
 
     def visible(self, region: np.ndarray, vehicles) -> tuple[Batch, Trees]:
-        """The objects and trees standing in the cells that the convex ground polygon
-        ``region`` meets, with the ``vehicles`` there (the town's parked vehicles among
-        them are drawn from the scene already and skipped)."""
-        cells = self.grid.cells(region)
-        key = cells.tobytes()
+        """The objects and trees standing in (at least) the cells that the convex ground
+        polygon ``region`` meets, with the ``vehicles`` there (the town's parked
+        vehicles among them are drawn from the scene already and skipped). A subset is
+        built a cell wider than asked and reused while later regions stay inside it, so
+        a moving camera rebuilds it only every few dozen metres."""
+        need = self.grid.cells(region)
+        hit = None
         with self._lock:
-            hit = self._subsets.get(key)
+            for key in reversed(self._subsets):
+                if not (need & ~self._subsets[key][0]).any():
+                    hit = key
+                    break
             if hit is not None:
-                self._subsets.move_to_end(key)
+                self._subsets.move_to_end(hit)
+                mask, box, base, trees = self._subsets[hit]
         if hit is None:
-            groups, trees = self.grid.query(cells)
-            hit = (self.batch.select(groups), self.trees.select(trees))
+            mask = self.grid.cells(region, margin=2)
+            groups, tree_ids = self.grid.query(mask)
+            box = self.grid.bounds(mask)
+            base, trees = self.batch.select(groups), self.trees.select(tree_ids)
+            hit = mask.tobytes()
             with self._lock:
-                self._subsets[key] = hit
+                self._subsets[hit] = (mask, box, base, trees)
                 while len(self._subsets) > SUBSETS:
                     self._subsets.popitem(last=False)
-        base, trees = hit
-        region = np.asarray(region, float)
-        (x0, y0), (x1, y1) = region.min(axis=0) - 10.0, region.max(axis=0) + 10.0
+        x0, y0, x1, y1 = box
         vs = [v for v in vehicles if x0 <= v.x <= x1 and y0 <= v.y <= y1 and not self.is_parked(v)]
-        return self._with_vehicles(key, base, vs), trees
+        return self._with_vehicles(hit, base, vs), trees
 
     def is_parked(self, v: Vehicle) -> bool:
         """Whether ``v`` is one of the town's parked vehicles (drawn from the scene)."""
@@ -574,14 +594,35 @@ class Scene:
             scene = cls(base.batch.relit(lighting), base.trees, lighting, base.parked)
             scene.__dict__["grid"] = base.grid
         else:
-            groups = [building_parts(b) for b in town.buildings]
-            groups += [vehicle_parts(v) for v in town.parked]
-            scene = cls(compile_parts(groups), Trees.of(town), parked=_parked(town))
+            scene = cls(_compiled_town(town), Trees.of(town), parked=_parked(town))
         with cls._lock:
             cls._cache[key] = scene
             while len(cls._cache) > 6:
                 cls._cache.popitem(last=False)
         return scene
+
+
+def _compiled_town(town: Town) -> Batch:
+    """The town's buildings and parked vehicles compiled, read from the disk cache when
+    this code compiled them before (compiling Town10HD takes a few tenths of a second,
+    reading it a few milliseconds)."""
+    fp = code_fingerprint("models.py", "batch.py", "lighting.py", "palette.py")
+    folder = cache.cache_dir("scene")
+    path = folder / f"{cache.cache_key('scene', town_key(town), fp)}.npz" if folder else None
+    if path is not None and path.is_file():
+        try:
+            with np.load(io.BytesIO(path.read_bytes())) as data:
+                return Batch(**{name: data[name] for name in data.files})
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+            pass  # damaged or from another layout: compiled again below
+    groups = [building_parts(b) for b in town.buildings]
+    groups += [vehicle_parts(v) for v in town.parked]
+    batch = compile_parts(groups)
+    if path is not None:
+        buf = io.BytesIO()
+        np.savez(buf, **{f.name: getattr(batch, f.name) for f in dataclasses.fields(batch)})
+        cache.atomic_write(path, buf.getvalue())
+    return batch
 
 
 def _parked(town: Town) -> frozenset:

@@ -1,4 +1,5 @@
-"""Content keys of towns, for the renderer's caches in memory and on disk.
+"""Content keys of towns (and of the renderer's code), for its caches in memory and on
+disk.
 
 Towns are immutable once built, so a digest of everything the renderer reads (surfaces,
 markings, dressing, bounds) tells two towns apart, and two loads of one map share one
@@ -7,9 +8,11 @@ key: one raster, one compiled scene. Digests are memoised per town object.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import threading
 import weakref
+from pathlib import Path
 
 import numpy as np
 
@@ -79,3 +82,14 @@ def ground_key(town: Town) -> str:
     """A digest of the town's ground only (surfaces, markings, crosswalks, bounds): what
     the lighting-independent ground layer is built from."""
     return _digests(town)["ground"]
+
+
+@functools.lru_cache(maxsize=8)
+def code_fingerprint(*modules: str) -> str:
+    """A digest of the source of ``modules`` (file names in this package): what is
+    cached on disk by an older version of the code that made it is never read."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in modules:
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:16]

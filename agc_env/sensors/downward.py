@@ -242,7 +242,11 @@ class DownwardCamera(Camera):
         light = self.lighting
         if not light.casts_shadows:
             return
-        seen = [v for v in self._in_view(pose, vehicles) if not scene.is_parked(v)]
+        # (a shadow under a vehicle a few pixels long is not worth its cost)
+        big = 4.0 * pose[2] / self.f  # metres: 4 px at the ground
+        seen = [
+            v for v in self._in_view(pose, vehicles) if v.length >= big and not scene.is_parked(v)
+        ]
         if not seen:
             return
         hulls = [shadow_outline(v, light) for v in seen]

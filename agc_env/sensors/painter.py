@@ -28,6 +28,8 @@ from agc_env.town.model import Vehicle
 SHIFT = 4  # sub-pixel bits for cv2 drawing
 _SCALE = 1 << SHIFT
 SMALL_FACE_PX = 30.0  # faces smaller than this (px^2) are drawn without anti-aliasing
+TINY_PX = 6.0  # objects smaller than this across (px) are drawn as their tops only
+TINY_TREE_PX = 2.5  # trees with a smaller crown radius (px) are one unshaded disc
 
 
 @dataclass
@@ -168,7 +170,7 @@ class _Ops:
 
 def _keys(item, solid, face, sub) -> np.ndarray:
     """Sort keys (n, 4) of n operations; scalars apply to all."""
-    sizes = [np.size(a) for a in (item, solid, face, sub) if np.ndim(a) > 0]
+    sizes = [len(a) for a in (item, solid, face, sub) if isinstance(a, list) or np.ndim(a)]
     n = sizes[0] if sizes else 1
     out = np.empty((n, 4), np.int64)
     out[:, 0], out[:, 1], out[:, 2], out[:, 3] = item, solid, face, sub
@@ -231,15 +233,20 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
     vis_solid = keep[fx.group_of_solid]
     if not view.details:
         vis_solid &= ~b.detail
+    # level of detail by an object's size in the image: no wheels under small vehicles,
+    # only the tops of tiny objects (their walls and windows are slivers of a pixel)
+    size_px = view.f * fx.extent / np.maximum(np.minimum.reduceat(z[:nv], fx.vstart), near)
     if view.underside_px > 0 and b.underside.any():
-        near_z = np.maximum(np.minimum.reduceat(z[:nv], fx.vstart), near)
-        small = view.f * fx.extent < view.underside_px * near_z
+        small = size_px < view.underside_px
         vis_solid &= ~(b.underside & small[fx.group_of_solid])
+    # (only where the camera looks down on them: seen from below, their sides show)
+    tiny = (size_px < TINY_PX)[fx.group_of_solid] & (C[2] > fx.top_z)
+    vis_solid &= ~(tiny & (b.detail | b.underside))
     vis = vis_solid[fx.solid_of]
 
     nx = b.nxt
     facing = C @ fx.normal_t - fx.nb > 1e-9
-    cand = vis & facing
+    cand = vis & facing & ~tiny[fx.solid_of]
     front_v = z >= near
     front_t = front_v[nv:]
     front = front_v[:nv] & front_v[nx] & front_t & front_t[nx]
@@ -310,7 +317,9 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
         convex = b.convex[sel]
         # a top with a rim drawn over its edge needs no anti-aliasing (which doubles the
         # cost of a large polygon, and roofs are the largest ones)
-        rimmed = b.has_outline[sel] & view.details
+        # (rims at least half a pixel wide)
+        rim_px = b.outline_width[sel] * view.f / np.maximum(pct[2, i0s], 1e-3)
+        rimmed = b.has_outline[sel] & view.details & (rim_px >= 0.5)
         line = np.where(rimmed, cv2.LINE_8, cv2.LINE_AA)
         for kind, m in ((_FCP, tops_whole & convex), (_FP, tops_whole & ~convex)):
             j = np.flatnonzero(m)
@@ -409,7 +418,7 @@ _RINGS = (
     (palette.TREE_CROWN, 0.82, 0.14),
     (palette.TREE_LIGHT, 0.42, 0.4),
 )
-_RING_MIN = (_SCALE // 2, 2 * _SCALE, 2 * _SCALE)  # per ring, fixed-point px
+_RING_MIN = (_SCALE // 2, 2 * _SCALE, 4 * _SCALE)  # per ring, fixed-point px
 
 
 @functools.lru_cache(maxsize=8)
@@ -450,7 +459,8 @@ def _add_discs(ops: _Ops, cu, cv, radii, cols, line: int, keys: np.ndarray) -> N
 
 def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
     """Add the trees' crowns (three shaded discs) and trunks; returns the distance of
-    each tree in view, whose item ids are ``item0 + i``."""
+    each tree in view, whose item ids are ``item0 + i``, and (last, +inf) the item of
+    the trees too small for shading, drawn first and together."""
     if len(trees.x) == 0:
         return np.zeros(0)
     v = view
@@ -471,9 +481,17 @@ def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
     n = len(idx)
     if not n:
         return np.zeros(0)
+    rad = v.f * r[idx] / cc[2, idx]
+    tiny = rad < TINY_TREE_PX
+    if tiny.any():
+        _add_tiny_trees(v, ops, cc[:, idx[tiny]], rad[tiny], dist[idx[tiny]], item0)
+        idx, rad = idx[~tiny], rad[~tiny]
+        item0 += 1
+    n = len(idx)
+    if not n:
+        return np.full(1, np.inf)
     cc, r = cc[:, idx], r[idx]
     u, w = _image(v, cc)
-    rad = v.f * r / cc[2]
     # the lit side of a crown faces the sun: its direction in the image
     su, sw = _image(v, _camera(v, crown[:, idx] + v.lighting.sun[:, None] * (0.5 * r)))
     du, dw = su - u, sw - w
@@ -502,11 +520,37 @@ def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
         corners = [np.hstack([lo, zero]), np.hstack([hi, zero]), np.hstack([hi, zt])]
         pts = np.stack([*corners, np.hstack([lo, zt])], axis=1)
         pc = v.to_camera(pts.reshape(-1, 3)).reshape(-1, 4, 3)
-        tok = np.flatnonzero((pc[..., 2] >= v.near).all(axis=1) & (v.C[2] < trees.height[idx]))
+        wide = 2 * trees.trunk[idx] * v.f >= np.maximum(pc[:, 0, 2], v.near)  # >= 1 px
+        tok = np.flatnonzero(
+            (pc[..., 2] >= v.near).all(axis=1) & (v.C[2] < trees.height[idx]) & wide
+        )
         tq = _fx(np.clip(v.project(pc[tok]), -_LIMIT, _LIMIT))
         tcols = _fog_color(palette.TRUNK, k, n)[tok].tolist()
         ops.add(_FCP, list(tq), tcols, cv2.LINE_AA, _keys(items[tok], 0, 0, 0))
-    return dist[idx] - r
+    out = dist[idx] - r
+    return np.concatenate([[np.inf], out]) if tiny.any() else out
+
+
+def _add_tiny_trees(view: View, ops: _Ops, cc: np.ndarray, rad: np.ndarray, dist, item: int):
+    """Trees a few pixels across: one dark diamond-to-octagon each, all in one
+    cv2.fillPoly call per (haze-quantised) colour. They are drawn before every object
+    (their painter's order is lost, and so is the even-odd overlap of two crowns: a pixel
+    or two)."""
+    u, w = _image(view, cc)
+    cos, sin = _unit_circle(45)
+    poly = np.empty((len(u), len(cos), 2), np.int32)
+    rr = np.maximum(rad, 0.5)[:, None] * _SCALE
+    poly[..., 0] = np.rint((u[:, None] - 0.5) * _SCALE + rr * cos)
+    poly[..., 1] = np.rint((w[:, None] - 0.5) * _SCALE + rr * sin)
+    dark = _RINGS[0][0]
+    if view.fog is None:
+        ops.add(_FP, [list(poly)], [list(dark)], cv2.LINE_8, _keys(item, 0, 0, 0))
+        return
+    level = np.round(np.asarray(view.fog(dist), float) * 8).astype(np.int64)
+    for q in np.unique(level).tolist():
+        j = np.flatnonzero(level == q)
+        col = _fog_color(dark, np.array([q / 8]), 1)[0].tolist()
+        ops.add(_FP, [list(poly[j])], [col], cv2.LINE_8, _keys(item, 0, 0, q))
 
 
 def paint_batch(img: np.ndarray, view: View, batch: Batch, trees: Trees) -> None:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import collections
 import functools
-import hashlib
 import math
 import mmap
 import threading
@@ -35,7 +34,7 @@ import numpy as np
 
 from agc_env import cache
 from agc_env.sensors import palette
-from agc_env.sensors.content import ground_key, town_key
+from agc_env.sensors.content import code_fingerprint, ground_key, town_key
 from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.shadows import TREE_SHADOW, StaticShadows
 from agc_env.town.model import Town
@@ -68,17 +67,6 @@ DASH = 3.0  # dashed markings: paint length and gap, metres
 GAP = 5.0
 STRIPE = 0.5  # zebra crosswalks: stripe width and gap, metres
 STRIPE_GAP = 0.6
-
-
-@functools.lru_cache(maxsize=1)
-def _code_fingerprint() -> str:
-    """A digest of the code and colours that draw the ground: tiles cached by an older
-    version of them are never read."""
-    here = Path(__file__).resolve().parent
-    h = hashlib.sha256()
-    for name in ("raster.py", "palette.py"):
-        h.update((here / name).read_bytes())
-    return h.hexdigest()[:16]
 
 
 class _Level:
@@ -169,6 +157,13 @@ class TownRaster:
         ]
         self._image: np.ndarray | None = None
         self._turned: dict[int, _Turned] = {}
+        # the fixed look's lit tiles are cached on disk too; a lighting drawn per episode
+        # is composited in memory (it would fill the disk with one-off tiles)
+        self._dir: Path | None = None
+        if ground.disk and lighting == DEFAULT:
+            fp = code_fingerprint("raster.py", "palette.py", "shadows.py", "lighting.py")
+            key = cache.cache_key("lit", town_key(town), self.res, ground.tile, fp)
+            self._dir = cache.cache_dir("raster", key)
 
     # -- construction and caches -------------------------------------------------------------
 
@@ -317,7 +312,14 @@ class TownRaster:
         for i, j in todo:
             a0, a1, b0, b1 = lv.box(i, j)
             if index == 0:
-                self._composite(a0, a1, b0, b1)
+                path = self._dir / f"{i}_{j}.rgba" if self._dir is not None else None
+                tile = _read_tile(path, (a1 - a0, b1 - b0, 4)) if path is not None else None
+                if tile is not None:
+                    lv.array[a0:a1, b0:b1] = tile
+                else:
+                    self._composite(a0, a1, b0, b1)
+                    if path is not None:
+                        cache.atomic_write(path, lv.array[a0:a1, b0:b1].tobytes())
             else:
                 fine = self._levels[index - 1].array[2 * a0 : 2 * a1, 2 * b0 : 2 * b1]
                 lv.array[a0:a1, b0:b1] = cv2.resize(
@@ -415,8 +417,10 @@ class _Ground:
         self._lock = threading.RLock()
         self._lit: collections.OrderedDict = collections.OrderedDict()
         self._dir: Path | None = None
+        self.disk = disk
         if disk:
-            key = cache.cache_key("ground", ground_key(town), res, tile, _code_fingerprint())
+            fp = code_fingerprint("raster.py", "palette.py")
+            key = cache.cache_key("ground", ground_key(town), res, tile, fp)
             self._dir = cache.cache_dir("raster", key)
 
     @classmethod

@@ -4,7 +4,7 @@ cached scene-and-vehicles batch."""
 import numpy as np
 import pytest
 
-from agc_env.sensors import DownwardCamera, models, painter
+from agc_env.sensors import DownwardCamera, ForwardCamera, models, painter
 from agc_env.sensors import batch as compiled
 from agc_env.sensors.lighting import DEFAULT
 from agc_env.town.model import Building, Vehicle
@@ -99,3 +99,43 @@ def test_joined_painter_arrays_equal_recomputed_ones(town):
             assert got.dtype == value.dtype and np.array_equal(got, value), name
         else:
             assert got == value, name
+
+
+def test_selected_groups_equal_their_own_compilation(town):
+    scene = compiled.Scene.for_town(town)
+    groups = np.array([0, 3, 4, len(town.buildings), len(town.buildings) + 2])
+    parts = [models.building_parts(b) for b in town.buildings]
+    parts += [models.vehicle_parts(v) for v in town.parked]
+    sub = scene.batch.select(groups)
+    fresh = compiled.compile_parts([parts[g] for g in groups])
+    for name in compiled.Batch.__dataclass_fields__:
+        a, b = getattr(sub, name), getattr(fresh, name)
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(a, b, atol=1e-9, err_msg=name)
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+@pytest.mark.parametrize("camera", ["downward", "forward"])
+def test_visible_subset_draws_what_the_whole_scene_draws(town, raster, camera):
+    scene = compiled.Scene.for_town(town)
+    trucks = [vehicle("truck", -55, 2, 0.1), vehicle("car", 30, -3, 1.0)]
+    if camera == "downward":
+        cam, poses = DownwardCamera(), [(-60.0, 0.0, 60.0, 0.3), (-58.0, 1.0, 60.0, 0.3)]
+        poses.append((40.0, -30.0, 90.0, 2.0))
+    else:
+        cam, poses = ForwardCamera(), [(-60.0, -2.0, 0.0), (-59.0, -2.0, 0.1), (5.0, 40.0, -1.5)]
+    for pose in poses:
+        view = cam.view(pose)
+        region = cam.footprint(pose) if camera == "downward" else cam.region(pose)
+        sub = np.zeros((cam.height, cam.width, 3), np.uint8)
+        painter.paint_scene(sub, view, scene, trucks, region)
+        whole = np.zeros_like(sub)
+        painter.paint_scene(whole, view, scene, trucks)
+        assert (sub != whole).any(axis=2).mean() < 1e-4
+
+    # a camera moving a metre reuses the subset it has
+    def region(pose):
+        return cam.footprint(pose) if camera == "downward" else cam.region(pose)
+
+    assert scene.visible(region(poses[1]), [])[0] is scene.visible(region(poses[0]), [])[0]

@@ -214,3 +214,38 @@ def test_env_drone_descending_to_the_ground_keeps_rendering():
                 break
     assert landed > 40
     assert obs["uav"]["image"].shape == (48, 64, 3) and obs["uav"]["image"].std() > 1
+
+
+@pytest.mark.parametrize("quarter", [0, 1, 2, 3])
+@pytest.mark.parametrize("altitude", [30.0, 60.0, 120.0])
+def test_axis_aligned_view_is_the_warp_of_a_pose_moved_by_under_half_a_pixel(
+    raster, cam, quarter, altitude
+):
+    """At yaw k * 90 deg the ground is a crop and a resize: it equals the general warp
+    seen from the pose it snapped to, which is under half a raster pixel away."""
+    pose = (-40.3217, 12.0911, altitude, quarter * math.pi / 2)
+    index = raster.pick(cam.gsd(altitude))
+    fast, snapped = cam._aligned_ground(raster, index, pose)
+    res = raster.level_res(index)
+    assert np.abs(np.subtract(snapped[:2], pose[:2])).max() <= res / 2 + 1e-9
+    assert snapped[2:] == pose[2:]
+    warped = cam._warped_ground(raster, index, snapped)
+    d = np.abs(fast.astype(int) - warped).max(axis=2)
+    assert (d > 2).mean() < 2e-3 and d.mean() < 0.5
+
+
+def test_axis_aligned_view_past_the_town_edge_shows_bare_ground(raster, cam):
+    pose = (108.0, -30.0, 60.0, 0.0)  # the image's lower half is outside the town
+    index = raster.pick(cam.gsd(60.0))
+    fast, snapped = cam._aligned_ground(raster, index, pose)
+    warped = cam._warped_ground(raster, index, snapped)
+    assert np.abs(fast.astype(int) - warped).max(axis=2).mean() < 0.5
+
+
+def test_parked_vehicles_passed_again_are_drawn_once(town, raster):
+    """The simulator hands the cameras the town's parked vehicles with the scenario's:
+    they are in the scene (and their shadows in the raster) already."""
+    pose = (-36.0, 6.0, 40.0, 0.2)
+    alone = DownwardCamera().render(raster, town, [], pose)
+    again = DownwardCamera().render(raster, town, list(town.parked), pose)
+    assert np.array_equal(alone, again)

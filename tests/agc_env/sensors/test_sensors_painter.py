@@ -1,5 +1,6 @@
 """The shared painter: near-plane clipping, disc polygons, small and empty views."""
 
+import dataclasses
 import math
 
 import cv2
@@ -8,6 +9,7 @@ import pytest
 
 from agc_env.config import DownwardCameraConfig, ForwardCameraConfig
 from agc_env.sensors import DownwardCamera, ForwardCamera, painter, palette
+from agc_env.sensors.batch import vehicles_batch
 from agc_env.town.model import Vehicle
 
 
@@ -73,3 +75,27 @@ def test_small_forward_views(town, raster, yaw):
     cam = ForwardCamera(ForwardCameraConfig(width=96, height=54))
     img = cam.render(raster, town, [vehicle("truck", 10.0, 0.0)], (0.0, 0.0, yaw))
     assert img.shape == (54, 96, 3) and img.std() > 3
+
+
+def test_small_vehicles_seen_from_above_show_no_wheels():
+    """Wheels and underbodies hide under a vehicle seen from above; they are skipped
+    when it is small in the image, and drawn when it is large or seen from the side."""
+    truck = vehicles_batch([vehicle("truck", -60.0, -4.0, 0.3)])
+
+    def skipped(view) -> int:
+        full = painter._Ops()
+        painter._plan_batch(dataclasses.replace(view, underside_px=0.0), truck, full)
+        lod = painter._Ops()
+        painter._plan_batch(view, truck, lod)
+        return len(full.kind) - len(lod.kind)
+
+    assert skipped(DownwardCamera().view((-40.0, -4.0, 80.0, 0.0))) >= 6  # wheels, chassis
+    assert skipped(DownwardCamera().view((-52.0, -4.0, 12.0, 0.0))) == 0  # 200 px long
+    assert skipped(ForwardCamera().view((-70.0, -4.0, 0.0))) == 0
+
+
+def test_tiny_trees_are_drawn_as_discs(town, raster):
+    cam = DownwardCamera(DownwardCameraConfig(width=64, height=48))
+    img = cam.render(raster, town, [], (0.0, 0.0, 120.0, 0.0))
+    dark = (np.abs(img.astype(int) - palette.TREE_DARK).sum(axis=2) <= 6).sum()
+    assert dark >= 10  # about one pixel per tree in view

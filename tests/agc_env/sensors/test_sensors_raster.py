@@ -156,3 +156,13 @@ def test_ground_tiles_are_cached_on_disk(town, tmp_path, monkeypatch):
     third = raster_module._Ground(town, 0.1, tile=256)
     third.region(0, 300, 0, 300)
     assert third._geometry is None  # every tile read from disk
+
+
+@pytest.mark.parametrize("quarters", [0, 1, 2, 3])
+def test_turned_layers_are_the_pyramid_rotated(raster, quarters):
+    turned = raster.turned(quarters)
+    for index in (0, 2):
+        _, lit = raster.region(index, 0, 10**6, 0, 10**6)
+        h, w = turned.shape(index)
+        _, layer = turned.region(index, 0, h, 0, w)
+        assert np.array_equal(layer, np.rot90(lit, quarters)[..., :3])
