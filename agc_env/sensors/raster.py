@@ -296,48 +296,53 @@ class TownRaster:
 
     def _ensure(self, index: int, r0: int, r1: int, c0: int, c1: int) -> None:
         lv = self._levels[index]
-        todo = lv.missing(r0, r1, c0, c1)
-        if not todo:
-            return
-        if index > 0:  # the finer level under the missing tiles first
-            rows = [lv.box(i, j)[:2] for i, j in todo]
-            cols = [lv.box(i, j)[2:] for i, j in todo]
-            self._ensure(
-                index - 1,
-                2 * min(r for r, _ in rows),
-                2 * max(r for _, r in rows),
-                2 * min(c for c, _ in cols),
-                2 * max(c for _, c in cols),
-            )
-        for i, j in todo:
+        for i, j in lv.missing(r0, r1, c0, c1):
             a0, a1, b0, b1 = lv.box(i, j)
-            if index == 0:
-                path = self._dir / f"{i}_{j}.rgba" if self._dir is not None else None
-                tile = _read_tile(path, (a1 - a0, b1 - b0, 4)) if path is not None else None
-                if tile is not None:
-                    lv.array[a0:a1, b0:b1] = tile
-                else:
-                    self._composite(a0, a1, b0, b1)
-                    if path is not None:
-                        cache.atomic_write(path, lv.array[a0:a1, b0:b1].tobytes())
-            else:
-                fine = self._levels[index - 1].array[2 * a0 : 2 * a1, 2 * b0 : 2 * b1]
-                lv.array[a0:a1, b0:b1] = cv2.resize(
-                    fine, (b1 - b0, a1 - a0), interpolation=cv2.INTER_AREA
-                )
+            lv.array[a0:a1, b0:b1] = self._tile(index, i, j, keep=True)
             lv.done[i, j] = True
 
-    def _composite(self, r0: int, r1: int, c0: int, c1: int) -> None:
+    def _tile(self, index: int, i: int, j: int, keep: bool = False) -> np.ndarray:
+        """Tile ``(i, j)`` of level ``index``: the level's own if built, else read from
+        disk or made (a coarse tile from the four finer ones under it, which are kept
+        only if built already: a far view at a coarse level does not fill the memory
+        with the fine tiles of all the ground it covers). ``keep``: a finest-level tile
+        kept in the pyramid keeps its ground tile too, for the next lighting."""
+        lv = self._levels[index]
+        a0, a1, b0, b1 = lv.box(i, j)
+        if lv.done[i, j]:
+            return lv.array[a0:a1, b0:b1]
+        path = self._dir / f"{index}_{i}_{j}.rgba" if self._dir is not None else None
+        tile = _read_tile(path, (a1 - a0, b1 - b0, 4)) if path is not None else None
+        if tile is not None:
+            return tile
+        if index == 0:
+            tile = self._composite(a0, a1, b0, b1, keep)
+        else:
+            fine = np.empty((2 * (a1 - a0), 2 * (b1 - b0), 4), np.uint8)
+            t = lv.tile  # the same at every level: a coarse tile covers 2 x 2 fine ones
+            n_i, n_j = self._levels[index - 1].done.shape
+            for di in (0, 1):
+                for dj in (0, 1):
+                    if 2 * i + di < n_i and 2 * j + dj < n_j:
+                        part = self._tile(index - 1, 2 * i + di, 2 * j + dj)
+                        fine[di * t : di * t + part.shape[0], dj * t : dj * t + part.shape[1]] = (
+                            part
+                        )
+            tile = cv2.resize(fine, (b1 - b0, a1 - a0), interpolation=cv2.INTER_AREA)
+        if path is not None:
+            cache.atomic_write(path, tile.tobytes())
+        return tile
+
+    def _composite(self, r0: int, r1: int, c0: int, c1: int, keep: bool) -> np.ndarray:
         """The finest level's window: the ground darkened by the static shadows."""
-        ground = self.ground.region(r0, r1, c0, c1)[r0:r1, c0:c1]
-        out = self._levels[0].array[r0:r1, c0:c1]
+        if keep:
+            ground = self.ground.region(r0, r1, c0, c1)[r0:r1, c0:c1]
+        else:
+            ground = self.ground.block(r0, r1, c0, c1)
         if self._shadows is None:
             self._shadows = _ShadowWindows(self._town, self.lighting, self.ground)
         keep = self._shadows.keep(r0, r1, c0, c1)
-        if keep is None:
-            out[:] = ground
-        else:
-            cv2.multiply(ground, keep, out, scale=1 / 255.0)
+        return ground.copy() if keep is None else cv2.multiply(ground, keep, scale=1 / 255.0)
 
 
 _ROTATE = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_90_CLOCKWISE}
@@ -462,17 +467,26 @@ class _Ground:
     def _fill(self, i: int, j: int) -> None:
         lv = self.level
         r0, r1, c0, c1 = lv.box(i, j)
-        shape = (r1 - r0, c1 - c0, 4)
+        lv.array[r0:r1, c0:c1] = self.block(r0, r1, c0, c1)
+        lv.done[i, j] = True
+
+    def block(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """The ground of one tile's rows ``[r0, r1)`` and columns ``[c0, c1)``: the
+        level's own if built, else read from disk or drawn (and then not kept)."""
+        lv = self.level
+        i, j = r0 // lv.tile, c0 // lv.tile
+        if lv.done[i, j]:
+            return lv.array[r0:r1, c0:c1]
         path = self._dir / f"{i}_{j}.rgba" if self._dir is not None else None
-        tile = _read_tile(path, shape) if path is not None else None
+        tile = _read_tile(path, (r1 - r0, c1 - c0, 4)) if path is not None else None
         if tile is None:
-            if self._geometry is None:
-                self._geometry = _GroundGeometry(self._town, self.res, self.origin, lv.shape)
+            with self._lock:
+                if self._geometry is None:
+                    self._geometry = _GroundGeometry(self._town, self.res, self.origin, lv.shape)
             tile = self._geometry.build(r0, r1, c0, c1)
             if path is not None:
                 cache.atomic_write(path, tile.tobytes())
-        lv.array[r0:r1, c0:c1] = tile
-        lv.done[i, j] = True
+        return tile
 
 
 def _read_tile(path: Path, shape: tuple[int, int, int]) -> np.ndarray | None:

@@ -139,3 +139,15 @@ def test_visible_subset_draws_what_the_whole_scene_draws(town, raster, camera):
         return cam.footprint(pose) if camera == "downward" else cam.region(pose)
 
     assert scene.visible(region(poses[1]), [])[0] is scene.visible(region(poses[0]), [])[0]
+
+
+def test_compiled_town_is_cached_on_disk(town, tmp_path, monkeypatch):
+    monkeypatch.setenv("AGC_VLN_CACHE", str(tmp_path))
+    first = compiled._compiled_town(town)
+    files = list((tmp_path / "scene").iterdir())
+    assert len(files) == 1
+    again = compiled._compiled_town(town)  # read back
+    for name in compiled.Batch.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(first, name), getattr(again, name), err_msg=name)
+    files[0].write_bytes(b"not a zip")  # a damaged entry is compiled again
+    np.testing.assert_array_equal(compiled._compiled_town(town).bottom, first.bottom)

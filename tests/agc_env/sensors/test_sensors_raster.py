@@ -136,8 +136,11 @@ def test_only_the_tiles_a_view_needs_are_built(town):
     assert res == 0.1 and level.shape[:2] == r.shape
     tile = 256 * 256 * 4
     assert r.built_bytes() == tile and r.ground.built_bytes() == tile  # one lit, one ground
-    r.region(2, 0, 10, 0, 10)  # a coarse tile builds the fine ones under it (once)
-    assert r.built_bytes() == (1 + 1 + 4 + 15) * tile and r.ground.built_bytes() == 16 * tile
+    # a coarse tile is made from the fine ones under it, which are not kept
+    _, coarse = r.region(2, 0, 10, 0, 10)
+    assert r.built_bytes() == 2 * tile and r.ground.built_bytes() == tile
+    whole = TownRaster.build(town, 0.1, tile=256)
+    assert np.array_equal(coarse[:256, :256], whole.levels[2][1][:256, :256])
 
 
 def test_ground_tiles_are_cached_on_disk(town, tmp_path, monkeypatch):
