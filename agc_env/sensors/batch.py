@@ -341,15 +341,17 @@ def concat_batches(batches: list[Batch]) -> Batch:
     def cat(name):
         return np.concatenate([getattr(b, name) for b in batches])
 
+    def offsets(name, shifts):
+        parts = [getattr(b, name)[1:] + o for b, o in zip(batches, shifts)]
+        return np.concatenate([[0], *parts]).astype(np.int64)
+
     return Batch(
         bottom=cat("bottom"),
         top=cat("top"),
         nxt=np.concatenate([b.nxt + o for b, o in zip(batches, voff)]),
         normal=cat("normal"),
         face_color=cat("face_color"),
-        start=np.concatenate([[0]] + [b.start[1:] + o for b, o in zip(batches, voff)]).astype(
-            np.int64
-        ),
+        start=offsets("start", voff),
         top_color=cat("top_color"),
         has_top=cat("has_top"),
         outline=cat("outline"),
@@ -359,9 +361,7 @@ def concat_batches(batches: list[Batch]) -> Batch:
         underside=cat("underside"),
         layer=cat("layer"),
         convex=cat("convex"),
-        gstart=np.concatenate([[0]] + [b.gstart[1:] + o for b, o in zip(batches, soff)]).astype(
-            np.int64
-        ),
+        gstart=offsets("gstart", soff),
         decal_quad=cat("decal_quad"),
         decal_color=cat("decal_color"),
         decal_face=np.concatenate([b.decal_face + o for b, o in zip(batches, voff)]),

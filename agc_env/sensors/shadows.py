@@ -109,7 +109,7 @@ def _keep_lut(amount: float) -> np.ndarray:
 
 def darken_convex(img: np.ndarray, poly_uv: np.ndarray, amount: float) -> None:
     """Darken ``img`` inside one convex polygon (continuous pixel coords) by ``amount``
-    (0..1), with soft edges: :func:`darken_polygons` for a single convex polygon."""
+    (0..1), with soft edges; works on the polygon's bounding box only."""
     h, w = img.shape[:2]
     u0 = max(0, int(math.floor(poly_uv[:, 0].min())) - 2)
     v0 = max(0, int(math.floor(poly_uv[:, 1].min())) - 2)
@@ -119,29 +119,6 @@ def darken_convex(img: np.ndarray, poly_uv: np.ndarray, amount: float) -> None:
         return
     mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
     cv2.fillConvexPoly(mask, _fx(poly_uv - (u0, v0)), 255, cv2.LINE_AA, SHIFT)
-    keep = cv2.LUT(mask, _keep_lut(amount))
-    roi = img[v0:v1, u0:u1]
-    cv2.multiply(roi, cv2.merge([keep, keep, keep]), roi, scale=1 / 255.0)
-
-
-def darken_polygons(img: np.ndarray, polys_uv: list[np.ndarray], amount: float) -> None:
-    """Darken ``img`` inside the union of polygons given in continuous pixel coords,
-    by ``amount`` (0..1), with soft edges; works on the polygons' bounding box only."""
-    polys_uv = [p for p in polys_uv if len(p) >= 3]
-    if not polys_uv:
-        return
-    h, w = img.shape[:2]
-    allp = np.concatenate(polys_uv)
-    u0 = max(0, int(math.floor(allp[:, 0].min())) - 2)
-    v0 = max(0, int(math.floor(allp[:, 1].min())) - 2)
-    u1 = min(w, int(math.ceil(allp[:, 0].max())) + 2)
-    v1 = min(h, int(math.ceil(allp[:, 1].max())) + 2)
-    if u1 <= u0 or v1 <= v0:
-        return
-    mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
-    off = np.array([u0, v0], float)
-    for p in polys_uv:
-        cv2.fillPoly(mask, [_fx(p - off)], 255, cv2.LINE_AA, SHIFT)
     keep = cv2.LUT(mask, _keep_lut(amount))
     roi = img[v0:v1, u0:u1]
     cv2.multiply(roi, cv2.merge([keep, keep, keep]), roi, scale=1 / 255.0)

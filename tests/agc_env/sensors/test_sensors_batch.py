@@ -10,6 +10,15 @@ from agc_env.sensors.lighting import DEFAULT
 from agc_env.town.model import Building, Vehicle
 
 
+def assert_same_batch(a, b):
+    for name in compiled.Batch.__dataclass_fields__:
+        x, y = getattr(a, name), getattr(b, name)
+        if x.dtype.kind == "f":
+            np.testing.assert_allclose(x, y, atol=1e-9, err_msg=name)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+
+
 def truck(yaw=0.3):
     return Vehicle(5.0, -2.0, yaw, 5.4, 2.3, 3.2, (200, 30, 30), "red", "truck", "T")
 
@@ -57,12 +66,7 @@ def test_posed_vehicle_batch_equals_compiling_its_parts(kind, yaw):
     v = vehicle(kind, 12.3, -45.6, yaw)
     fast = compiled._vehicle_batch(v)
     slow = compiled.compile_parts([models.vehicle_parts(v)])
-    for name in compiled.Batch.__dataclass_fields__:
-        a, b = getattr(fast, name), getattr(slow, name)
-        if a.dtype.kind == "f":
-            np.testing.assert_allclose(a, b, atol=1e-9, err_msg=name)
-        else:
-            np.testing.assert_array_equal(a, b, err_msg=name)
+    assert_same_batch(fast, slow)
 
 
 def test_cached_scene_batch_draws_like_a_fresh_concatenation(town, raster):
@@ -108,12 +112,7 @@ def test_selected_groups_equal_their_own_compilation(town):
     parts += [models.vehicle_parts(v) for v in town.parked]
     sub = scene.batch.select(groups)
     fresh = compiled.compile_parts([parts[g] for g in groups])
-    for name in compiled.Batch.__dataclass_fields__:
-        a, b = getattr(sub, name), getattr(fresh, name)
-        if a.dtype.kind == "f":
-            np.testing.assert_allclose(a, b, atol=1e-9, err_msg=name)
-        else:
-            np.testing.assert_array_equal(a, b, err_msg=name)
+    assert_same_batch(sub, fresh)
 
 
 @pytest.mark.parametrize("camera", ["downward", "forward"])
@@ -146,8 +145,6 @@ def test_compiled_town_is_cached_on_disk(town, tmp_path, monkeypatch):
     first = compiled._compiled_town(town)
     files = list((tmp_path / "scene").iterdir())
     assert len(files) == 1
-    again = compiled._compiled_town(town)  # read back
-    for name in compiled.Batch.__dataclass_fields__:
-        np.testing.assert_array_equal(getattr(first, name), getattr(again, name), err_msg=name)
+    assert_same_batch(first, compiled._compiled_town(town))  # read back
     files[0].write_bytes(b"not a zip")  # a damaged entry is compiled again
     np.testing.assert_array_equal(compiled._compiled_town(town).bottom, first.bottom)
