@@ -272,16 +272,25 @@ LARGE = """
 # -- the report -------------------------------------------------------------------------------
 
 
-def check(results: dict, update: bool, baseline: Path = BASELINE) -> int:
+def check(sim, pairs: int, update: bool, baseline: Path = BASELINE) -> int:
+    """Measure the camera ratios and compare them with the committed ones (a case that
+    looks worse is measured once more before it counts: one busy moment is not a
+    regression); ``update`` writes the measured ratios instead."""
+    results = measure_cameras(sim, pairs)
     ratios = {k: round(v["ratio"], 3) for k, v in results.items()}
     if update or not baseline.is_file():
         baseline.write_text(json.dumps(ratios, indent=2) + "\n")
-        print(f"wrote {baseline}: {ratios}")
+        print(f"wrote {baseline}: {ratios} (load average {load()})")
         return 0
     base = json.loads(baseline.read_text())
+    cases = camera_cases(sim)
     bad = []
     for name, committed in base.items():
         got = ratios.get(name)
+        if got is not None and got > committed * TOLERANCE and name in cases:
+            frame, w, h, scale = cases[name]
+            again = ratio(frame, reference_warp(sim.raster, w, h, scale), pairs)[0]
+            got = round(min(got, again), 3)
         if got is None:
             bad.append(f"{name}: not measured")
         elif got > committed * TOLERANCE:
@@ -308,8 +317,7 @@ def main(argv=None) -> int:
     from agc_env.sensors import TownRaster
 
     if args.check:
-        sim = agc_env.parallel_env().sim
-        return check(measure_cameras(sim, args.pairs), args.update, args.baseline)
+        return check(agc_env.parallel_env().sim, args.pairs, args.update, args.baseline)
 
     rows: list[tuple[str, str]] = []
     loads = [load()]

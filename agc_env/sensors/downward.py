@@ -29,7 +29,8 @@ from agc_env.sensors.shadows import darken_convex, shadow_outline
 from agc_env.town.model import Town, Vehicle
 
 MIN_ALTITUDE = 0.2  # metres; the camera never renders from below this height
-UNDERSIDE_PX = 48.0  # vehicles shorter than this in the image show no wheels from above
+UNDERSIDE_PX = 24.0  # vehicles smaller than this in the image show no wheels from above
+ALIGN_STEPS = 64  # offsets an axis-aligned view may cut its resize at (see _aligned_ground)
 
 
 class DownwardCamera(Camera):
@@ -144,10 +145,8 @@ class DownwardCamera(Camera):
         x, y, z, yaw = (float(a) for a in pose[:4])
         pose = (x, y, max(z, MIN_ALTITUDE), yaw)
         index = raster.pick(self.gsd(pose[2]))
-        aligned = self._aligned_ground(raster, index, pose)
-        if aligned is not None:
-            img, pose = aligned
-        else:
+        img = self._aligned_ground(raster, index, pose)
+        if img is None:
             img = self._warped_ground(raster, index, pose)
         scene = Scene.for_town(town, self.lighting)
         self._darken_shadows(img, pose, vehicles, scene)
@@ -173,12 +172,16 @@ class DownwardCamera(Camera):
         )
         return cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
 
-    def _aligned_ground(self, raster: TownRaster, index: int, pose):
+    def _aligned_ground(self, raster: TownRaster, index: int, pose) -> np.ndarray | None:
         """The ground of a view whose yaw is a multiple of 90 degrees (the protocol flies
         at yaw 0): a crop and a resize of the raster turned to the view, which costs a
-        fraction of a warp. The camera is moved by under half a raster pixel (at most
-        5 cm at level 0) so that the crop starts on a pixel; returns ``(image, that
-        pose)``, or None for other views."""
+        fraction of a warp; None for other views (or when the resize cannot sample
+        where the warp would, within the warp's own 1/32 pixel).
+
+        cv2.resize samples its output pixel ``i`` at ``(i + 0.5) k - 0.5`` from the
+        crop's first pixel, which starts on a whole pixel; so the resize is made a few
+        pixels larger and the image cut from it at the offset ``d`` whose ``d k`` best
+        makes up the fraction."""
         x, y, z, yaw = pose
         q = round(yaw / (math.pi / 2))
         if abs(yaw - q * math.pi / 2) > 1e-9:
@@ -189,13 +192,16 @@ class DownwardCamera(Camera):
             return None
         turned = raster.turned((1 - q) % 4)
         origin = self._turned_origin(raster, turned, index, pose, k)
-        shift = np.rint(origin) - origin  # in turned pixels, along image right and down
-        c, s = math.cos(yaw), math.sin(yaw)
-        right, back = np.array([s, -c]), np.array([-c, -s])
-        dx, dy = res * (shift[0] * right + shift[1] * back)
-        pose = (x + dx, y + dy, z, yaw)
-        c0, r0 = (int(a) for a in np.rint(self._turned_origin(raster, turned, index, pose, k)))
-        ch, cw = math.ceil(self.height * k) + 2, math.ceil(self.width * k) + 2
+        d = np.arange(ALIGN_STEPS)[:, None]
+        start = origin[None, :] - d * k  # crop start (turned px) for each offset d
+        err = np.abs(start - np.rint(start))
+        best = np.argmin(err, axis=0)  # per axis (column, row)
+        if err[best, [0, 1]].max() > 1 / 32:  # the warp's own sub-pixel step
+            return None
+        du, dv = (int(a) for a in best)
+        c0, r0 = (int(a) for a in np.rint(start[best, [0, 1]]))
+        ch = math.ceil((self.height + dv) * k) + 2
+        cw = math.ceil((self.width + du) * k) + 2
         _, layer = turned.region(index, r0, r0 + ch, c0, c0 + cw)
         th, tw = layer.shape[:2]
         if r0 >= 0 and c0 >= 0 and r0 + ch <= th and c0 + cw <= tw:
@@ -216,14 +222,14 @@ class DownwardCamera(Camera):
                     value=palette.GROUND,
                 )
         size = (round(ch / k), round(cw / k))  # what cv2.resize makes of the crop
-        if size[0] < self.height or size[1] < self.width:
+        if size[0] < self.height + dv or size[1] < self.width + du:
             return None
         out = cv2.resize(
             crop, None, self._scratch(size), 1.0 / k, 1.0 / k, interpolation=cv2.INTER_LINEAR
         )
         img = np.empty((self.height, self.width, 3), np.uint8)
-        img[:] = out[: self.height, : self.width]
-        return img, pose
+        img[:] = out[dv : dv + self.height, du : du + self.width]
+        return img
 
     def _turned_origin(self, raster, turned, index: int, pose, k: float) -> np.ndarray:
         """Where (turned pixel index, column and row) cv2.resize must start its crop for

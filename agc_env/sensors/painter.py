@@ -317,9 +317,7 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
         convex = b.convex[sel]
         # a top with a rim drawn over its edge needs no anti-aliasing (which doubles the
         # cost of a large polygon, and roofs are the largest ones)
-        # (rims at least half a pixel wide)
-        rim_px = b.outline_width[sel] * view.f / np.maximum(pct[2, i0s], 1e-3)
-        rimmed = b.has_outline[sel] & view.details & (rim_px >= 0.5)
+        rimmed = b.has_outline[sel] & view.details & ~tiny[sel]
         line = np.where(rimmed, cv2.LINE_8, cv2.LINE_AA)
         for kind, m in ((_FCP, tops_whole & convex), (_FP, tops_whole & ~convex)):
             j = np.flatnonzero(m)

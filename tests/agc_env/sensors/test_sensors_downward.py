@@ -218,27 +218,25 @@ def test_env_drone_descending_to_the_ground_keeps_rendering():
 
 @pytest.mark.parametrize("quarter", [0, 1, 2, 3])
 @pytest.mark.parametrize("altitude", [30.0, 60.0, 120.0])
-def test_axis_aligned_view_is_the_warp_of_a_pose_moved_by_under_half_a_pixel(
-    raster, cam, quarter, altitude
-):
-    """At yaw k * 90 deg the ground is a crop and a resize: it equals the general warp
-    seen from the pose it snapped to, which is under half a raster pixel away."""
+def test_axis_aligned_view_is_the_warp_as_a_crop_and_resize(raster, cam, quarter, altitude):
+    """At yaw k * 90 deg the ground is a crop and a resize of the turned raster: the
+    same samples as the general warp (cut at the offset that puts them where the warp
+    puts them), up to interpolation rounding."""
     pose = (-40.3217, 12.0911, altitude, quarter * math.pi / 2)
     index = raster.pick(cam.gsd(altitude))
-    fast, snapped = cam._aligned_ground(raster, index, pose)
-    res = raster.level_res(index)
-    assert np.abs(np.subtract(snapped[:2], pose[:2])).max() <= res / 2 + 1e-9
-    assert snapped[2:] == pose[2:]
-    warped = cam._warped_ground(raster, index, snapped)
+    fast = cam._aligned_ground(raster, index, pose)
+    assert fast is not None
+    warped = cam._warped_ground(raster, index, pose)
     d = np.abs(fast.astype(int) - warped).max(axis=2)
-    assert (d > 2).mean() < 2e-3 and d.mean() < 0.5
+    assert (d > 2).mean() < 1e-3 and d.mean() < 0.5
+    assert cam._aligned_ground(raster, index, (*pose[:3], quarter * math.pi / 2 + 0.01)) is None
 
 
 def test_axis_aligned_view_past_the_town_edge_shows_bare_ground(raster, cam):
     pose = (108.0, -30.0, 60.0, 0.0)  # the image's lower half is outside the town
     index = raster.pick(cam.gsd(60.0))
-    fast, snapped = cam._aligned_ground(raster, index, pose)
-    warped = cam._warped_ground(raster, index, snapped)
+    fast = cam._aligned_ground(raster, index, pose)
+    warped = cam._warped_ground(raster, index, pose)
     assert np.abs(fast.astype(int) - warped).max(axis=2).mean() < 0.5
 
 
