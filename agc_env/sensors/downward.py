@@ -21,40 +21,25 @@ import numpy as np
 
 from agc_env.config import DownwardCameraConfig
 from agc_env.sensors import palette
-from agc_env.sensors.draw import (
-    FrameMemo,
-    Scene,
-    View,
-    darken_convex,
-    paint_scene,
-    shadow_outline,
-)
+from agc_env.sensors.batch import Scene
+from agc_env.sensors.camera import Camera
+from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
+from agc_env.sensors.shadows import darken_convex, shadow_outline
 from agc_env.town.model import Town, Vehicle
 
 MIN_ALTITUDE = 0.2  # metres; the camera never renders from below this height
+UNDERSIDE_PX = 24.0  # vehicles smaller than this in the image show no wheels from above
+ALIGN_STEPS = 64  # offsets an axis-aligned view may cut its resize at (see _aligned_ground)
 
 
-def add_noise(img: np.ndarray, std: float, rng: np.random.Generator | None) -> np.ndarray:
-    """Add gaussian sensor noise of ``std`` grey levels (a generator seeded 0 if ``rng``
-    is None, so that results stay deterministic)."""
-    if std <= 0:
-        return img
-    rng = rng if rng is not None else np.random.default_rng(0)
-    noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(std)
-    return np.clip(img.astype(np.float32) + noise, 0, 255).astype(np.uint8)
-
-
-class DownwardCamera:
+class DownwardCamera(Camera):
     """A nadir pinhole camera at the drone (see module docstring for conventions)."""
 
+    kind = "downward"
+
     def __init__(self, config: DownwardCameraConfig | None = None):
-        self.config = config if config is not None else DownwardCameraConfig()
-        self.width = int(self.config.width)
-        self.height = int(self.config.height)
-        self.fov = math.radians(self.config.fov_deg)
-        self.f = (self.width / 2) / math.tan(self.fov / 2)
-        self._memo = FrameMemo()
+        super().__init__(config if config is not None else DownwardCameraConfig())
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -75,6 +60,8 @@ class DownwardCamera:
             near=0.3,
             trunks=False,
             min_face_px=2.0,
+            underside_px=UNDERSIDE_PX,
+            lighting=self.lighting,
         )
 
     def world_to_pixel(self, pose, points) -> np.ndarray:
@@ -145,36 +132,135 @@ class DownwardCamera:
         vehicles are drawn from the town itself.
         """
         vehicles = list(vehicles)
+        raster = self._lit(raster)
         img = self._memo.get(raster, town, vehicles, pose)
         if img is None:
             img = self._draw(raster, town, vehicles, pose)
             self._memo.put(raster, town, vehicles, pose, img)
-        return add_noise(img, self.config.noise_std, rng)
+        return self._finish(img, pose, rng)
 
     def _draw(self, raster: TownRaster, town: Town, vehicles: list[Vehicle], pose) -> np.ndarray:
-        view = self.view(pose)
-        z = float(view.C[2])
-        res, level = raster.level(self.gsd(z))
+        # every projection below uses the clamped height: a drone on the ground (z = 0)
+        # would otherwise put the ground at zero depth (non-finite pixels)
+        x, y, z, yaw = (float(a) for a in pose[:4])
+        pose = (x, y, max(z, MIN_ALTITUDE), yaw)
+        index = raster.pick(self.gsd(pose[2]))
+        img = self._aligned_ground(raster, index, pose)
+        if img is None:
+            img = self._warped_ground(raster, index, pose)
+        scene = Scene.for_town(town, self.lighting)
+        self._darken_shadows(img, pose, vehicles, scene)
+        paint_scene(img, self.view(pose), scene, vehicles, self.footprint(pose))
+        return img
+
+    def _warped_ground(self, raster: TownRaster, index: int, pose) -> np.ndarray:
+        """The ground of any view: one affine warp of the lit raster level."""
+        res = raster.level_res(index)
         m = self.ground_affine(raster, pose, res)
+        corners = np.array([[0, 0, 1], [self.width, 0, 1], [0, self.height, 1]])
+        corners = np.vstack([corners, [self.width, self.height, 1]]) @ m.T
+        (c0, r0), (c1, r1) = np.floor(corners.min(axis=0)), np.ceil(corners.max(axis=0))
+        _, level = raster.region(index, int(r0) - 1, int(r1) + 2, int(c0) - 1, int(c1) + 2)
         ground = cv2.warpAffine(
             level,
             m,
             (self.width, self.height),
+            self._scratch((self.height, self.width), 4),
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=(*palette.GROUND, 255),
         )
-        img = cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
-        seen = self._in_view(pose, vehicles)
-        if seen:
-            hulls = [shadow_outline(v) for v in seen]
-            uv = self.world_to_pixel(pose, np.concatenate(hulls))
-            k = 0
-            for h in hulls:
-                darken_convex(img, uv[k : k + len(h)], palette.SHADOW_DARKEN)
-                k += len(h)
-        paint_scene(img, view, Scene.for_town(town), vehicles)
+        return cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
+
+    def _aligned_ground(self, raster: TownRaster, index: int, pose) -> np.ndarray | None:
+        """The ground of a view whose yaw is a multiple of 90 degrees (the protocol flies
+        at yaw 0): a crop and a resize of the raster turned to the view, which costs a
+        fraction of a warp; None for other views (or when the resize cannot sample
+        where the warp would, within the warp's own 1/32 pixel).
+
+        cv2.resize samples its output pixel ``i`` at ``(i + 0.5) k - 0.5`` from the
+        crop's first pixel, which starts on a whole pixel; so the resize is made a few
+        pixels larger and the image cut from it at the offset ``d`` whose ``d k`` best
+        makes up the fraction."""
+        x, y, z, yaw = pose
+        q = round(yaw / (math.pi / 2))
+        if abs(yaw - q * math.pi / 2) > 1e-9:
+            return None
+        res = raster.level_res(index)
+        k = z / self.f / res  # raster pixels per image pixel
+        if not 0.0 < k <= 4.0:
+            return None
+        turned = raster.turned((1 - q) % 4)
+        origin = self._turned_origin(raster, turned, index, pose, k)
+        d = np.arange(ALIGN_STEPS)[:, None]
+        start = origin[None, :] - d * k  # crop start (turned px) for each offset d
+        err = np.abs(start - np.rint(start))
+        best = np.argmin(err, axis=0)  # per axis (column, row)
+        if err[best, [0, 1]].max() > 1 / 32:  # the warp's own sub-pixel step
+            return None
+        du, dv = (int(a) for a in best)
+        c0, r0 = (int(a) for a in np.rint(start[best, [0, 1]]))
+        ch = math.ceil((self.height + dv) * k) + 2
+        cw = math.ceil((self.width + du) * k) + 2
+        _, layer = turned.region(index, r0, r0 + ch, c0, c0 + cw)
+        th, tw = layer.shape[:2]
+        if r0 >= 0 and c0 >= 0 and r0 + ch <= th and c0 + cw <= tw:
+            crop = layer[r0 : r0 + ch, c0 : c0 + cw]
+        else:  # partly outside the town: the rest is bare ground, as a warp's border
+            a0, a1, b0, b1 = max(r0, 0), min(r0 + ch, th), max(c0, 0), min(c0 + cw, tw)
+            if a1 <= a0 or b1 <= b0:
+                crop = np.empty((ch, cw, 3), np.uint8)
+                crop[:] = np.array(palette.GROUND, np.uint8)
+            else:
+                crop = cv2.copyMakeBorder(
+                    layer[a0:a1, b0:b1],
+                    a0 - r0,
+                    r0 + ch - a1,
+                    b0 - c0,
+                    c0 + cw - b1,
+                    cv2.BORDER_CONSTANT,
+                    value=palette.GROUND,
+                )
+        size = (round(ch / k), round(cw / k))  # what cv2.resize makes of the crop
+        if size[0] < self.height + dv or size[1] < self.width + du:
+            return None
+        out = cv2.resize(
+            crop, None, self._scratch(size), 1.0 / k, 1.0 / k, interpolation=cv2.INTER_LINEAR
+        )
+        img = np.empty((self.height, self.width, 3), np.uint8)
+        img[:] = out[dv : dv + self.height, du : du + self.width]
         return img
+
+    def _turned_origin(self, raster, turned, index: int, pose, k: float) -> np.ndarray:
+        """Where (turned pixel index, column and row) cv2.resize must start its crop for
+        the view from ``pose``: it samples output pixel ``i`` at ``(i + 0.5) k - 0.5``."""
+        m = self.ground_affine(raster, pose, raster.level_res(index))
+        h, w = raster.level_shape(index)
+        c, r = m[:, 2]  # raster index of output pixel (0, 0)
+        col, row = {0: (c, r), 1: (r, w - 1 - c), 2: (w - 1 - c, h - 1 - r), 3: (h - 1 - r, c)}[
+            turned.q
+        ]
+        return np.array([col, row]) - 0.5 * k + 0.5
+
+    def _darken_shadows(self, img: np.ndarray, pose, vehicles: list[Vehicle], scene) -> None:
+        """The cast shadows of the vehicles in view that the raster does not hold (the
+        town's parked vehicles are in it already)."""
+        light = self.lighting
+        if not light.casts_shadows:
+            return
+        # (a shadow under a vehicle a few pixels long is not worth its cost)
+        big = 4.0 * pose[2] / self.f  # metres: 4 px at the ground
+        seen = [
+            v for v in self._in_view(pose, vehicles) if v.length >= big and not scene.is_parked(v)
+        ]
+        if not seen:
+            return
+        hulls = [shadow_outline(v, light) for v in seen]
+        uv = self.world_to_pixel(pose, np.concatenate(hulls))
+        k = 0
+        for h in hulls:
+            darken_convex(img, uv[k : k + len(h)], light.shadow_darken)
+            k += len(h)
 
     def _in_view(self, pose, vehicles: list[Vehicle]) -> list[Vehicle]:
         fp = self.footprint(pose)
