@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from agc_env.sensors.draw import Part
+from agc_env.sensors.models import Part
 from agc_env.town.model import Vehicle
 
 SKIN = ((241, 200, 170), (224, 172, 130), (190, 135, 95), (141, 95, 62), (95, 62, 40))

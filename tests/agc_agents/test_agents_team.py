@@ -14,7 +14,7 @@ from agc_env.config import ConfigError
 
 def run(team, episode=0, until=None, **env_options):
     """Step ``team`` through an episode (or until sim time ``until``); the env and infos."""
-    env = agc_env.parallel_env(suite="town10hd", episode=episode, seed=0, **env_options)
+    env = agc_env.parallel_env(suite="town10hd", episodes=episode, seed=0, **env_options)
     observations, infos = env.reset(seed=0)
     team.reset(infos)
     while env.agents and (until is None or infos["uav"]["time"] < until):
@@ -149,4 +149,4 @@ def test_an_unreachable_vlm_runs_to_the_time_limit():
         agent = "uav" if name == "uav-3dspf" else "ugv"
         log = team.episode_log()[agent]
         assert log["vlm"]["stats"]["calls"] >= 2 and log["vlm"]["stats"]["ok"] == 0
-        assert log["failures"] and {f["error"] for f in log["failures"]} <= {"connection", "server"}
+        assert log["failures"] and {f["error"] for f in log["failures"]} <= {"unreachable"}

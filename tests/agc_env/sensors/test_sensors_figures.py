@@ -5,8 +5,8 @@ import math
 import numpy as np
 
 from agc_env.sensors import DownwardCamera
-from agc_env.sensors.draw import vehicle_parts
 from agc_env.sensors.figures import HAIR, pedestrian_parts
+from agc_env.sensors.models import vehicle_parts
 from agc_env.town.model import Vehicle
 
 PERSON = Vehicle(10.0, 5.0, 0.7, 0.3, 0.5, 1.75, (200, 40, 40), "", "pedestrian", "p")
