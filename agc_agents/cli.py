@@ -136,7 +136,8 @@ def route_settings(items: Sequence[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
+def _add_run_options(p: argparse.ArgumentParser, default_methods: str | None) -> None:
+    """The options of a run; ``default_methods=None``: the command fills them in."""
     p.add_argument(
         "--suite",
         default="town10hd",
@@ -146,7 +147,7 @@ def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
         "--methods",
         default=default_methods,
         help=f"comma-separated team names, or a factory of your own as module:function "
-        f"(default: {default_methods}; see agc_agents.register_team)",
+        f"(default: {default_methods or 'those of the axis'}; see agc_agents.register_team)",
     )
     p.add_argument("--runs", type=int, default=2, help="runs per episode (default 2)")
     p.add_argument("--episodes", default=None, help='indices: "0-9", "3,7,12" (default: all)')
@@ -429,17 +430,17 @@ def cmd_bench(args: argparse.Namespace, variants=()) -> int:
 
 
 def cmd_ablate(args: argparse.Namespace) -> int:
-    from agc_agents.bench.batch import ablation_variants
+    from agc_agents.bench.ablations import get_axis
 
-    values: list[Any] | None = None
-    if args.axis == "backbone":
-        values = [m.strip() for m in (args.models or "").split(",") if m.strip()]
-    elif args.values:
-        values = [v.strip() for v in args.values.split(",") if v.strip()]
+    axis = get_axis(args.axis)
+    text = args.models if args.axis == "backbone" else args.values
+    values = [v.strip() for v in (text or "").split(",") if v.strip()] or None
     try:
-        variants = ablation_variants(args.axis, values)
+        variants = axis.variants(values)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if args.methods is None:
+        args.methods = ",".join(axis.methods)
     return cmd_bench(args, variants)
 
 
@@ -506,21 +507,29 @@ def add_bench(sub: Any) -> None:
 
 
 def add_ablate(sub: Any) -> None:
-    from agc_agents.bench.batch import ABLATIONS
+    from agc_agents.bench.ablations import AXES
 
-    p = sub.add_parser(
-        "ablate", help="the paper's sweeps: altitude, annotation, backbone; and traffic"
+    axes = "; ".join(
+        f"{a.name}: {a.description} ({', '.join(str(lv.label) for lv in a.levels) or 'given'};"
+        f" methods {','.join(a.methods)})"
+        for a in AXES.values()
     )
-    p.add_argument("axis", choices=ABLATIONS)
+    p = sub.add_parser(
+        "ablate",
+        help="a sweep of one factor: " + ", ".join(AXES),
+        description=f"Run the methods at each level of one factor. Axes: {axes}.",
+    )
+    p.add_argument("axis", choices=tuple(AXES))
     p.add_argument(
         "--values",
         default=None,
-        help="override the sweep's values (altitude: metres; annotation, traffic: levels)",
+        help="comma-separated levels instead of the axis's own (altitude: metres; traffic: "
+        "0, a density name or N cars and N pedestrians)",
     )
     p.add_argument(
         "--models", default=None, help="backbone: comma-separated model strings (offline allowed)"
     )
-    _add_run_options(p, "agc-vln")
+    _add_run_options(p, None)
     p.set_defaults(func=cmd_ablate)
 
 

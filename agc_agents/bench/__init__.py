@@ -18,7 +18,8 @@ import importlib
 _EXPORTS = {
     "BenchConfig": "agc_agents.bench.batch",
     "Variant": "agc_agents.bench.batch",
-    "ablation_variants": "agc_agents.bench.batch",
+    "ablation_variants": "agc_agents.bench.ablations",
+    "AXES": "agc_agents.bench.ablations",
     "make_specs": "agc_agents.bench.batch",
     "run_benchmark": "agc_agents.bench.batch",
     "EpisodeSpec": "agc_agents.bench.runner",

@@ -27,10 +27,6 @@ from agc_agents.vlm.breaker import DEFAULT_THRESHOLD as DEFAULT_BREAKER_THRESHOL
 from agc_agents.vlm.breaker import CircuitBreaker
 
 DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
-ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")
-ALTITUDES = (30.0, 60.0, 90.0, 120.0)
-TRAFFIC_LEVELS = ("off", "moderate", "heavy")
-ABLATIONS = ("altitude", "annotation", "backbone", "traffic")
 DEFAULT_WALL_LIMIT_S = 1800.0
 """Default wall-time limit of one episode: far above a healthy one (seconds offline, a few
 minutes against a remote model), low enough that a stuck one cannot hold a batch."""
@@ -49,41 +45,6 @@ class Variant:
     @property
     def suffix(self) -> str:
         return f"@{self.axis}={self.value}"
-
-
-def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Variant]:
-    """The paper's sweeps: ``altitude`` (UAV start height, m: 30/60/90/120), ``annotation``
-    (the shared map's five levels), ``backbone`` (VLM model strings, ``values`` needed);
-    and ``traffic`` (density of cars and pedestrians: off/moderate/heavy, any key of
-    :data:`agc_env.config.TRAFFIC_DENSITIES`)."""
-    if axis == "altitude":
-        vals = [float(v) for v in (values or ALTITUDES)]
-        return [Variant("altitude", _num(v), env_options={"uav_altitude": v}) for v in vals]
-    if axis == "annotation":
-        vals = _levels("annotation", values, ANNOTATION_LEVELS, ANNOTATION_LEVELS)
-        return [Variant("annotation", v, team_options={"annotation": v}) for v in vals]
-    if axis == "traffic":
-        from agc_env.config import TRAFFIC_DENSITIES
-
-        vals = _levels("traffic", values, TRAFFIC_LEVELS, tuple(TRAFFIC_DENSITIES))
-        return [Variant("traffic", v, env_options={"traffic.density": v}) for v in vals]
-    if axis == "backbone":
-        if not values:
-            raise ValueError("the backbone sweep needs model strings (--models a,b,...)")
-        return [Variant("backbone", v, model=str(v)) for v in values]
-    raise ValueError(f"ablation axis must be one of {ABLATIONS}, got {axis!r}")
-
-
-def _levels(axis: str, values, default: Sequence[str], allowed: Sequence[str]) -> list:
-    vals = list(values or default)
-    bad = [v for v in vals if v not in allowed]
-    if bad:
-        raise ValueError(f"{axis} levels are {tuple(allowed)}, got {bad}")
-    return vals
-
-
-def _num(v: float) -> int | float:
-    return int(v) if float(v).is_integer() else v
 
 
 @dataclass

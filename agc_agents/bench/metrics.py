@@ -25,7 +25,7 @@ compute them; ``None`` with fewer than two values. Error records count for nothi
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -93,6 +93,10 @@ class MethodSummary:
     cost_usd: float
     tokens: int
     extra: dict[str, Any] = field(default_factory=dict)
+    collisions_by_kind: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Per controlled agent: contact events per episode (mean) by what was hit
+    (``building``, ``vehicle`` for a parked one, ``traffic`` for a moving car,
+    ``pedestrian``, ...; see :data:`agc_env.physics.car.COLLISION_KINDS`)."""
 
     def summary_row(self) -> dict[str, Any]:
         """The ``summary.json`` entry: exactly :data:`SUMMARY_KEYS`, plain numbers (means)."""
@@ -225,6 +229,7 @@ def summarize_method(records: list[EpisodeRecord]) -> MethodSummary:
         collisions_ugv=(
             Stat.of(r.agents["ugv"].collisions for r in ok) if "ugv" in agents else None
         ),
+        collisions_by_kind={a: collisions_by_kind(ok, a) for a in agents},
         cost_usd=float(sum(r.agents[a].vlm.get("cost_usd", 0.0) for r in ok for a in agents)),
         tokens=int(
             sum(
@@ -235,6 +240,15 @@ def summarize_method(records: list[EpisodeRecord]) -> MethodSummary:
             )
         ),
     )
+
+
+def collisions_by_kind(records: Sequence[EpisodeRecord], agent: str) -> dict[str, float]:
+    """Mean contact events per episode of ``agent`` by kind, over ``records``."""
+    totals: dict[str, float] = {}
+    for r in records:
+        for kind, n in (r.agents[agent].collisions_by_kind or {}).items():
+            totals[kind] = totals.get(kind, 0.0) + float(n)
+    return {k: v / len(records) for k, v in totals.items()} if records else {}
 
 
 def summarize(records: Iterable[EpisodeRecord]) -> dict[str, MethodSummary]:

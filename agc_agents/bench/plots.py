@@ -1,7 +1,8 @@
 """Figures from records (matplotlib is an optional extra: ``pip install agc-vln[plots]``).
 
 - :func:`plot_ablation`: success bars per agent with the joint success as a line, one
-  group per ablation value (as the paper's Figure 3).
+  group per ablation value (as the paper's Figure 3);
+- :func:`plot_ablation_methods`: the joint success of each method along one axis;
 - :func:`plot_trajectory`: one episode over its town: roads, buildings, trees, target
   and distractor trucks, both agents' trajectories, the UGV's planned paths and the
   UAV's localisations.
@@ -69,13 +70,19 @@ def plot_ablation(rows: Sequence[Any], axis: str, path: str | os.PathLike, title
             fontsize=8,
             color=JOINT_COLOR,
         )
-    ax.set_xticks(x, labels, rotation=20 if max(map(len, labels), default=0) > 8 else 0)
+    ax.legend(fontsize=8, loc="upper right", ncols=3)
+    return _save_sweep(plt, fig, ax, labels, "success rate (%)", axis, title, path)
+
+
+def _save_sweep(plt, fig, ax, labels, ylabel: str, axis: str, title: str, path) -> Path:
+    """Label a sweep's axes (values along x, percent up), save the figure, close it."""
+    ax.set_xticks(np.arange(len(labels)), labels,
+                  rotation=20 if max(map(len, labels), default=0) > 8 else 0)  # fmt: skip
     ax.set_ylim(0, 105)
-    ax.set_ylabel("success rate (%)")
+    ax.set_ylabel(ylabel)
     ax.set_xlabel(axis)
     if title:
         ax.set_title(title)
-    ax.legend(fontsize=8, loc="upper right", ncols=3)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     path = Path(path)
@@ -83,6 +90,28 @@ def plot_ablation(rows: Sequence[Any], axis: str, path: str | os.PathLike, title
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_ablation_methods(
+    teams: dict[str, Sequence[Any]], axis: str, path: str | os.PathLike, title: str = ""
+) -> Path:
+    """SR_joint of each method (a line each) at each value of one ablation axis.
+
+    ``teams`` maps a method to its :class:`~agc_agents.bench.metrics.MethodSummary` rows
+    (``variant["value"]`` the ablation value); values are plotted in order of first
+    appearance."""
+    plt = _pyplot()
+    values: list[Any] = []
+    for rows in teams.values():
+        values += [r.variant.get("value") for r in rows if r.variant.get("value") not in values]
+    x = np.arange(len(values))
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(values) + 2.5), 3.4), dpi=120)
+    for team, rows in teams.items():
+        at = {r.variant.get("value"): r.SR_joint for r in rows}
+        y = [100 * at[v] if at.get(v) is not None else np.nan for v in values]
+        ax.plot(x, y, "o-", lw=2, label=team)
+    ax.legend(fontsize=8, loc="lower left")
+    return _save_sweep(plt, fig, ax, [str(v) for v in values], "SR_joint (%)", axis, title, path)
 
 
 @functools.lru_cache(maxsize=4)

@@ -138,6 +138,41 @@ def ablation_groups(
     return out
 
 
+COLLISION_ORDER = ("traffic", "pedestrian", "vehicle", "target", "building", "tree", "border")
+"""Collision kinds in the report's column order (others follow, sorted): a moving car,
+a pedestrian, a parked vehicle, the target truck, static obstacles."""
+
+
+def collisions_markdown(summaries: dict[str, MethodSummary]) -> list[str]:
+    """A table of each method's contact events per episode by kind, one row per agent."""
+    seen = {k for s in summaries.values() for kinds in s.collisions_by_kind.values() for k in kinds}
+    kinds = [k for k in COLLISION_ORDER if k in seen] + sorted(seen - set(COLLISION_ORDER))
+    if not kinds:
+        return ["No collisions recorded."]
+    out = [
+        "| Method | agent | " + " | ".join(kinds) + " |",
+        "|---|---|" + "---|" * len(kinds),
+    ]
+    for m, s in summaries.items():
+        for agent, by_kind in s.collisions_by_kind.items():
+            cells = " | ".join(f"{by_kind.get(k, 0.0):.2f}" for k in kinds)
+            out.append(f"| {m} | {agent.upper()} | {cells} |")
+    return out
+
+
+def by_method_markdown(teams: dict[str, list[MethodSummary]]) -> list[str]:
+    """SR_joint of each method (columns) at each level of one axis (rows)."""
+    levels: list[Any] = []
+    for rows in teams.values():
+        levels += [s.variant.get("value") for s in rows if s.variant.get("value") not in levels]
+    at = {(t, s.variant.get("value")): s for t, rows in teams.items() for s in rows}
+    out = ["| value | " + " | ".join(teams) + " |", "|---|" + "---|" * len(teams)]
+    for v in levels:
+        cells = [_fmt_rate(at[(t, v)].SR_joint) if (t, v) in at else "—" for t in teams]
+        out.append(f"| {v} | " + " | ".join(cells) + " |")
+    return out
+
+
 @dataclass
 class Report:
     """What :func:`build_report` wrote.
@@ -286,6 +321,10 @@ def build_report(
             )
         if plots.available():
             for axis, teams in ablation_groups(summaries).items():
+                if len(teams) > 1:
+                    fp = rd.path / "figures" / f"ablation_{axis}.png"
+                    plots.plot_ablation_methods(teams, axis, fp, title=f"SR_joint by {axis}")
+                    figure_files.append(fp)
                 for team, rows_ in teams.items():
                     fp = rd.path / "figures" / f"ablation_{axis}_{team}.png"
                     plots.plot_ablation(rows_, axis, fp, title=f"{team}: {axis}")
@@ -329,10 +368,14 @@ def build_report(
             f"{_fmt_stat(s.vlm_failures)} | {s.tokens} | {s.cost_usd:.4f} | "
             f"{_fmt_stat(s.collisions_ugv)} | {s.errors} |"
         )
+    md += ["", "## Collisions by kind (contact events per episode, mean)", ""]
+    md += collisions_markdown(summaries)
     groups = ablation_groups(summaries)
     if groups:
         md += ["", "## Ablations", ""]
         for axis, teams in groups.items():
+            if len(teams) > 1:
+                md += [f"### {axis}: SR_joint of each method", "", *by_method_markdown(teams), ""]
             for team, rows_ in teams.items():
                 md += [f"### {team}: {axis}", "", "| value | SR_UAV | SR_UGV | SR_joint | SPL |"]
                 md.append("|---|---|---|---|---|")

@@ -295,16 +295,39 @@ def test_serve_is_wired():
 
 
 def test_ablate_traffic_sweeps_the_density(tmp_path):
-    from agc_agents.bench.batch import ablation_variants
+    from agc_agents.bench.ablations import ablation_variants
 
     variants = ablation_variants("traffic")
-    assert [v.value for v in variants] == ["off", "moderate", "heavy"]
-    assert variants[0].env_options == {"traffic.density": "off"}
+    assert [v.value for v in variants] == [0, "moderate", "heavy"]
+    assert variants[0].env_options == {"traffic.cars": 0, "traffic.pedestrians": 0}
+    assert [v.value for v in ablation_variants("traffic", ["light", "30"])] == ["light", 30]
     with pytest.raises(ValueError, match="traffic levels"):
         ablation_variants("traffic", ["rush hour"])
     out = tmp_path / "abl"
-    args = ["ablate", "traffic", "--values", "off,heavy", "--episodes", "0", "--runs", "1"]
+    args = ["ablate", "traffic", "--values", "0,heavy", "--episodes", "0", "--runs", "1"]
+    args += ["--methods", "agc-vln,ugv-fpv"]
     args += ["--set", "env.time_budget=4", "--executor", "serial", "--no-progress"]
     assert main([*args, "--out", str(out)]) == 0
     records = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-    assert sorted(r["config"]["env"]["traffic"]["density"] for r in records) == ["heavy", "off"]
+    traffic = sorted((r["method"], r["config"]["env"]["traffic"]["cars"]) for r in records)
+    assert traffic == [("agc-vln@traffic=0", 0), ("agc-vln@traffic=heavy", None),
+                       ("ugv-fpv@traffic=0", 0), ("ugv-fpv@traffic=heavy", None)]  # fmt: skip
+    summary = (out / "summary.md").read_text()
+    assert "### traffic: SR_joint of each method" in summary
+    assert "| agc-vln@traffic=heavy | UGV |" in summary  # collisions by kind
+    pytest.importorskip("matplotlib")
+    assert (out / "figures" / "ablation_traffic.png").is_file()
+
+
+def test_an_axis_is_one_registry_entry(monkeypatch, tmp_path, capsys):
+    from agc_agents.bench import ablations
+
+    levels = (ablations.Level("fine", {"dt": 0.02}), ablations.Level("coarse", {"dt": 0.1}))
+    axis = ablations.Axis("step", "physics step", levels)
+    monkeypatch.setitem(ablations.AXES, "step", axis)
+    [fine, coarse] = ablations.ablation_variants("step")
+    assert (fine.suffix, fine.env_options, coarse.value) == ("@step=fine", {"dt": 0.02}, "coarse")
+    assert main(["ablate", "step", "--values", "medium", "--out", str(tmp_path / "s")]) == 2
+    assert "step levels are fine, coarse" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="axis must be one of"):
+        ablations.ablation_variants("weather")

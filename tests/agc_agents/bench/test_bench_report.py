@@ -142,3 +142,32 @@ def test_missing_matplotlib_is_said(tmp_path, paper_like_records, monkeypatch):
     report = build_report(tmp_path, records=paper_like_records)
     assert any("matplotlib is not installed" in n for n in report.notes)
     assert "pip install 'agc-vln[plots]'" in (tmp_path / "summary.md").read_text()
+
+
+def test_collisions_by_kind_and_each_method_along_an_axis(run_dir, make_record, make_agent):
+    from agc_agents.bench.records import RecordWriter
+
+    with RecordWriter(run_dir.records_path) as w:
+        for team, hits in (("agc-vln", 2), ("ugv-fpv", 0)):
+            for value, ok in ((0, True), ("heavy", False)):
+                ugv = make_agent(ok, 40.0 if ok else None, 3.0, 60.0, 60.0, 60.0,
+                                 collisions_by_kind={"traffic": hits, "pedestrian": 1,
+                                                     "building": 0})  # fmt: skip
+                w.write(make_record(f"{team}@traffic={value}", team=team, ugv=ugv,
+                                    variant={"axis": "traffic", "value": value}))  # fmt: skip
+    report = build_report(run_dir.path, figures=plots_available(), trajectories=[])
+    s = report.summaries["agc-vln@traffic=heavy"]
+    assert s.collisions_by_kind["ugv"] == {"traffic": 2.0, "pedestrian": 1.0, "building": 0.0}
+    md = (run_dir.path / "summary.md").read_text()
+    assert "| traffic | pedestrian | building |" in md
+    assert "| agc-vln@traffic=heavy | UGV | 2.00 | 1.00 | 0.00 |" in md
+    assert "| ugv-fpv@traffic=0 | UGV | 0.00 | 1.00 | 0.00 |" in md
+    assert "### traffic: SR_joint of each method" in md and "| heavy | 0.0% | 0.0% |" in md
+    if plots_available():
+        assert run_dir.path / "figures" / "ablation_traffic.png" in report.files
+
+
+def plots_available() -> bool:
+    from agc_agents.bench import plots
+
+    return plots.available()
