@@ -16,6 +16,7 @@ import io
 import math
 import threading
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -380,6 +381,62 @@ def _concat_fixed(batches: list[Batch]) -> Batch:
     return out
 
 
+MOVER_IDS = ("traffic-", "pedestrian-", "parked-")
+"""Id prefixes of the vehicles that :mod:`agc_env.traffic` moves: dozens change pose every
+frame, so they are posed together (:func:`movers_batch`) instead of one by one through
+the posed-vehicle cache; every other vehicle keeps that path and its exact arrays."""
+
+
+def movers_batch(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> Batch:
+    """The vehicles as one batch, each shape (compiled once per shape) turned and moved
+    to its pose in one vectorised pass, lit once: the arrays :func:`_posed` gives each,
+    up to rounding."""
+    local = concat_batches(
+        [_shape_batch(v.kind, v.length, v.width, v.height, tuple(v.color)) for v in vehicles]
+    )
+    pose = np.array([(v.x, v.y, v.yaw) for v in vehicles], float).reshape(-1, 3)
+    group_of = np.repeat(np.arange(len(vehicles)), np.diff(local.gstart))  # per solid
+    vgroup = np.repeat(group_of, np.diff(local.start))  # per vertex
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+
+    def place(p: np.ndarray, g: np.ndarray, shift: bool = True) -> np.ndarray:
+        """Points ``p`` (N, 3), or decal quads (N, 4, 3), of groups ``g`` (N,) posed."""
+        k = (slice(None),) + (None,) * (p.ndim - 2)  # one pose per row
+        cg, sg = c[g][k], s[g][k]
+        x, y = (pose[g, 0][k], pose[g, 1][k]) if shift else (0.0, 0.0)
+        out = p.copy()
+        out[..., 0] = p[..., 0] * cg - p[..., 1] * sg + x
+        out[..., 1] = p[..., 0] * sg + p[..., 1] * cg + y
+        return out
+
+    normal = place(local.normal, vgroup, shift=False)
+    has_decals = len(local.decal_face) > 0
+    dgroup = vgroup[local.decal_face]
+    return dataclasses.replace(
+        local,
+        bottom=place(local.bottom, vgroup),
+        top=place(local.top, vgroup),
+        normal=normal,
+        face_color=lighting.lit(local.face_paint, normal),
+        decal_quad=place(local.decal_quad, dgroup) if has_decals else local.decal_quad,
+        decal_color=(
+            lighting.lit(local.decal_paint, normal[local.decal_face])
+            if has_decals
+            else local.decal_color
+        ),
+    )
+
+
+def _batches_of(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> list[Batch]:
+    """Batches of ``vehicles``: one each (cached by pose), the traffic's together at the
+    end (:data:`MOVER_IDS`)."""
+    movers = [v for v in vehicles if isinstance(v.id, str) and v.id.startswith(MOVER_IDS)]
+    if not movers:
+        return [_batch_of(v, lighting) for v in vehicles]
+    out = [_batch_of(v, lighting) for v in vehicles if not v.id.startswith(MOVER_IDS)]
+    return [*out, movers_batch(movers, lighting)]
+
+
 def _batch_of(v: Vehicle, lighting: Lighting = DEFAULT) -> Batch:
     try:
         return _vehicle_batch(v, lighting)
@@ -392,7 +449,7 @@ def vehicles_batch(vehicles, lighting: Lighting = DEFAULT) -> Batch | None:
     vs = list(vehicles)
     if not vs:
         return None
-    return concat_batches([_batch_of(v, lighting) for v in vs])
+    return concat_batches(_batches_of(vs, lighting))
 
 
 CELL = 32.0  # metres: side of the spatial index's cells
@@ -545,7 +602,7 @@ class Scene:
         try:
             hs = tuple(map(hash, vs))
         except TypeError:  # a vehicle with an unhashable field: no caching
-            return concat_batches([base, *(_batch_of(v, self.lighting) for v in vs)])
+            return concat_batches([base, *_batches_of(vs, self.lighting)])
         with self._lock:
             hit = self._combos.get((key, hs))
             last = self._last
@@ -562,12 +619,12 @@ class Scene:
             if got is not None and got[0] == stable:
                 joined = got[1]
             else:
-                joined = _concat_fixed([base, *(_batch_of(v, self.lighting) for v in stable)])
+                joined = _concat_fixed([base, *_batches_of(stable, self.lighting)])
                 self._store(skey, stable, joined)
         if joined is not None:
-            out = _concat_fixed([joined, *(_batch_of(v, self.lighting) for v in changed)])
+            out = _concat_fixed([joined, *_batches_of(changed, self.lighting)])
         else:
-            out = _concat_fixed([base, *(_batch_of(v, self.lighting) for v in vs)])
+            out = _concat_fixed([base, *_batches_of(vs, self.lighting)])
         self._store((key, hs), vs, out)
         self._last = frozenset(hs)
         return out
