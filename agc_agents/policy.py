@@ -12,6 +12,9 @@ plugs in beside ours::
         observations, rewards, terms, truncs, infos = env.step(team.act(observations, infos))
 
 Policies keep their own clock from ``info["time"]``; the env has no notion of decisions.
+``team.reset(infos, seed=s)`` hands every policy the episode's seed as ``info["seed"]``:
+policies that draw (VLM request seeds, sampled latencies) draw from it, so an episode
+is fully determined by its seed.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ Info = Mapping[str, Any]
 @runtime_checkable
 class Policy(Protocol):
     """One agent's policy. ``reset`` gets the agent's reset info (episode facts, camera,
-    pose frame); the first ``act`` gets the reset observation."""
+    pose frame, and ``seed``: the episode's seed, when the team was given one); the
+    first ``act`` gets the reset observation."""
 
     def reset(self, info: Info) -> None: ...
 
@@ -41,10 +45,11 @@ class TeamPolicy(Protocol):
 
     ``act`` returns actions only for the agents present in ``observations`` (finished
     agents leave the env). ``episode_log`` returns a JSON-serialisable record of the
-    episode so far.
+    episode so far. ``reset``'s ``seed`` is the episode's: the team's own draws come
+    from it (``None``: as the team sees fit, the built-in ones draw as seed 0).
     """
 
-    def reset(self, infos: Mapping[str, Info]) -> None: ...
+    def reset(self, infos: Mapping[str, Info], seed: int | None = None) -> None: ...
 
     def act(
         self, observations: Mapping[str, Observation], infos: Mapping[str, Info]
@@ -88,9 +93,12 @@ class Team:
             a for a, p in self.policies.items() if not isinstance(p, (Hover, Park))
         )
 
-    def reset(self, infos: Mapping[str, Info]) -> None:
+    def reset(self, infos: Mapping[str, Info], seed: int | None = None) -> None:
         for agent, policy in self.policies.items():
-            policy.reset(infos.get(agent, {}))
+            info = infos.get(agent, {})
+            if seed is not None:
+                info = {**info, "seed": int(seed)}
+            policy.reset(info)
 
     def act(
         self, observations: Mapping[str, Observation], infos: Mapping[str, Info]

@@ -138,10 +138,10 @@ class AGCVLN(_ConfiguredTeam):
         )
         super().__init__({"uav": uav, "ugv": ugv}, name="agc-vln")
 
-    def reset(self, infos: Mapping[str, Info]) -> None:
+    def reset(self, infos: Mapping[str, Info], seed: int | None = None) -> None:
         self.board.reset()
         self.publisher.skipped = 0
-        super().reset(infos)
+        super().reset(infos, seed)
 
     def extra_log(self) -> dict[str, Any]:
         return {

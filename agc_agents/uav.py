@@ -146,7 +146,7 @@ class ThreeDSPF:
         publisher: MapPublisher | None = None,
     ):
         self.config = config or UAVConfig()
-        self.vlm = DelayedVLM(vlm, latency or LatencyConfig())
+        self.vlm = DelayedVLM(vlm, latency or LatencyConfig(), agent="uav")
         self.instruction_in_prompt = instruction_in_prompt
         self.publisher = publisher
         self.reset({})
@@ -171,7 +171,7 @@ class ThreeDSPF:
         self._fly_budget = 0.0
         self._climb_budget = 0.0
         self._goal_world: np.ndarray | None = None
-        self.vlm.reset()
+        self.vlm.reset(info.get("seed"))
         self.decisions = 0
         self.localisations: list[_Localisation] = []
         self.failures: list[dict[str, Any]] = []

@@ -313,7 +313,7 @@ class MapRoadPlanner(_UGVBase):
         instruction_in_prompt: bool = False,
     ):
         self.config = config or UGVConfig()
-        self.vlm = DelayedVLM(vlm, latency or LatencyConfig())
+        self.vlm = DelayedVLM(vlm, latency or LatencyConfig(), agent="ugv")
         self.board = board
         self.coords_in_prompt = coords_in_prompt
         self.instruction_in_prompt = instruction_in_prompt
@@ -331,7 +331,7 @@ class MapRoadPlanner(_UGVBase):
         self._attempt_start = np.zeros(2)
         self._moves = Maneuvers()
         self.tracker = self.config.make_tracker()
-        self.vlm.reset()
+        self.vlm.reset(info.get("seed"))
         self.decisions = 0
         self.paths: list[dict[str, Any]] = []
         self.events: list[dict[str, Any]] = []
@@ -497,7 +497,7 @@ class FirstPersonDriver(_UGVBase):
         instruction_in_prompt: bool = False,
     ):
         self.config = config or FPVConfig()
-        self.vlm = DelayedVLM(vlm, latency or LatencyConfig())
+        self.vlm = DelayedVLM(vlm, latency or LatencyConfig(), agent="ugv")
         self.instruction_in_prompt = instruction_in_prompt
         self.reset({})
 
@@ -510,7 +510,7 @@ class FirstPersonDriver(_UGVBase):
         self._phase_start = 0.0
         self._next_decision = 0.0
         self._moves = Maneuvers()
-        self.vlm.reset()
+        self.vlm.reset(info.get("seed"))
         self.decisions = 0
         self.actions: list[dict[str, Any]] = []
         self.failures: list[dict[str, Any]] = []

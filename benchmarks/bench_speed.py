@@ -129,7 +129,7 @@ def profile_episode(team: str = "agc-vln", episode: int = 0) -> str:
         suite="town10hd",
         episode=episode,
         run=0,
-        seed=derive_seed(0, team, episode, 0),
+        seed=derive_seed(0, episode, 0),
     )
     run_episode(spec)  # warm: town, raster and suite caches, imports
     prof = cProfile.Profile(time.process_time)  # CPU time: other load does not count

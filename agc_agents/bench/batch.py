@@ -171,7 +171,7 @@ def make_specs(config: BenchConfig) -> list[EpisodeSpec]:
                             suite=config.suite,
                             episode=ep,
                             run=run,
-                            seed=derive_seed(config.seed, method, ep, run),
+                            seed=derive_seed(config.seed, ep, run),
                             env_options={**config.env_options, **(v.env_options if v else {})},
                             team_options={**config.team_options, **(v.team_options if v else {})},
                             vlm=vlm,

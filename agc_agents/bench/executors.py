@@ -303,7 +303,9 @@ class LimitedClient:
         if slot > now:
             self._sleep(slot - now)
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
         attempt = 0
         while True:
             self._pace()
@@ -312,7 +314,7 @@ class LimitedClient:
                     self.in_flight += 1
                     self.peak_in_flight = max(self.peak_in_flight, self.in_flight)
                 try:
-                    reply = self.inner.query(task, prompt, images)
+                    reply = self.inner.query(task, prompt, images, seed=seed)
                 finally:
                     with self._lock:
                         self.in_flight -= 1

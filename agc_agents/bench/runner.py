@@ -44,10 +44,15 @@ MAX_LOG = {"localisations": 300, "planned_paths": 100, "tracker_events": 300}
 """Caps on the per-episode logs kept in a record (a line stays small)."""
 
 
-def derive_seed(base: int, method: str, episode: int, run: int) -> int:
-    """A 31-bit seed from (base seed, method, episode index, run index), stable across
-    processes, machines and Python versions (SHA-256, not ``hash``)."""
-    text = f"{int(base)}|{method}|{int(episode)}|{int(run)}"
+def derive_seed(base: int, episode: int, run: int) -> int:
+    """The seed of run ``run`` of episode ``episode``: a 31-bit number from (bench seed,
+    episode index, run index), stable across processes, machines and Python versions
+    (SHA-256 of ``"base|episode|run"``, not ``hash``).
+
+    The method is deliberately not part of it: every method (and every ablation value)
+    faces the same draw of conditions and agent draws in run ``r`` of episode ``e``, so
+    the table is a paired comparison."""
+    text = f"{int(base)}|{int(episode)}|{int(run)}"
     return int.from_bytes(hashlib.sha256(text.encode("utf-8")).digest()[:4], "big") & 0x7FFFFFFF
 
 
@@ -296,7 +301,7 @@ def _loop(
 ) -> EpisodeRecord:
     observations, infos = env.reset(seed=spec.seed)
     sim = env.unwrapped.sim
-    team.reset(infos)
+    team.reset(infos, seed=spec.seed)
     active = active_agents(spec.team, team)
     min_dist = {a: sim.distance(a) for a in AGENTS}
     start = {a: sim.position(a).copy() for a in AGENTS}

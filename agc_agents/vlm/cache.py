@@ -1,8 +1,9 @@
 """An on-disk reply cache: record a run with a real model, replay it offline, bit for bit.
 
 The key is a SHA-256 over the model string, the task, the prompt, every image's raw
-bytes with its shape and dtype, and the inner client's answer-changing parameters
-(``cache_params()``: temperature, max_tokens, JPEG quality, ...). API keys and the
+bytes with its shape and dtype, the inner client's answer-changing parameters
+(``cache_params()``: temperature, max_tokens, JPEG quality, ...) and the request's
+sampling seed when one is given (a run replays its own draws). API keys and the
 api_base are never part of a key or a row. A row stores the raw text, the parsed JSON,
 usage, cost, the original latency and the error kind.
 
@@ -108,21 +109,26 @@ class CachedClient:
         fn = getattr(self.inner, "cache_params", None)
         return dict(fn()) if callable(fn) else {}
 
-    def key(self, task: str, prompt: str, images: list[np.ndarray]) -> str:
-        """The cache key this request maps to."""
-        return cache_key(self.model, task, prompt, images, self._params())
+    def key(self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None) -> str:
+        """The cache key this request maps to (a seedless request keys as before seeds)."""
+        params = self._params()
+        if seed is not None:
+            params["request_seed"] = int(seed)
+        return cache_key(self.model, task, prompt, images, params)
 
     def __len__(self) -> int:
         if self.mode == "off":
             return 0
         return int(self._conn().execute("SELECT COUNT(*) FROM replies").fetchone()[0])
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
         """A stored reply (``cached=True``, ``latency_s=0``, the original latency in
         ``extra["latency_s_original"]``) or ``inner``'s, per the mode."""
         if self.mode == "off":
-            return self.inner.query(task, prompt, images)
-        key = self.key(task, prompt, images)
+            return self.inner.query(task, prompt, images, seed=seed)
+        key = self.key(task, prompt, images, seed)
         row = (
             self._conn()
             .execute(
@@ -148,7 +154,7 @@ class CachedClient:
                 ),
             )
         self.misses += 1
-        reply = self.inner.query(task, prompt, images)
+        reply = self.inner.query(task, prompt, images, seed=seed)
         self._store(key, reply)
         return reply
 

@@ -170,6 +170,7 @@ class LiteLLMClient:
             )
         self.mock_response = mock_response
         self._json_supported: bool | None = None
+        self._seed_supported: bool | None = None
 
     def cache_params(self) -> dict[str, Any]:
         """The parameters that change the answer (for cache keys): no credentials and no
@@ -181,6 +182,23 @@ class LiteLLMClient:
             "json_mode": self._use_json_mode(),
             **{k: v for k, v in sorted(self.extra.items()) if not is_secret_param(k)},
         }
+
+    def _supports_seed(self) -> bool:
+        """Whether litellm says the provider takes a ``seed`` (it refuses unknown params)."""
+        if self._seed_supported is None:
+            if self.mock_response is not None:
+                self._seed_supported = True
+            else:
+                try:
+                    lit = _import_litellm()
+                    prov, _, name = self.model.partition("/")
+                    if not name:
+                        prov, name = None, self.model
+                    params = lit.get_supported_openai_params(model=name, custom_llm_provider=prov)
+                    self._seed_supported = bool(params) and "seed" in params
+                except Exception:
+                    self._seed_supported = False
+        return self._seed_supported
 
     def _use_json_mode(self) -> bool:
         if self.json_mode is not None:
@@ -208,7 +226,7 @@ class LiteLLMClient:
             )
         return [{"role": "user", "content": content}]
 
-    def _completion(self, messages: list[dict[str, Any]]) -> Any:
+    def _completion(self, messages: list[dict[str, Any]], seed: int | None = None) -> Any:
         lit = _import_litellm()
         kwargs: dict[str, Any] = dict(
             model=self.model,
@@ -226,12 +244,19 @@ class LiteLLMClient:
                 kwargs["api_key"] = "no-key"  # a local server needs none; openai wants one
         if self._use_json_mode():
             kwargs["response_format"] = {"type": "json_object"}
+        if seed is not None and self._supports_seed():
+            kwargs["seed"] = int(seed)
         if self.mock_response is not None:
             kwargs["mock_response"] = self.mock_response
         return lit.completion(**kwargs)
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
-        """Ask the model; parse the reply. Never raises for model or network failures."""
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
+        """Ask the model; parse the reply. Never raises for model or network failures.
+
+        ``seed`` is sent as the request's ``seed`` where the provider takes one (it
+        overrides a ``seed`` in ``extra``)."""
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; expected one of {TASKS}")
         reply = VLMReply(task=task, model=self.model)
@@ -246,7 +271,7 @@ class LiteLLMClient:
         while True:
             attempts += 1
             try:
-                resp = self._completion(messages)
+                resp = self._completion(messages, seed)
                 reply.error = None
                 break
             except Exception as exc:  # litellm raises many types; classify them all

@@ -43,6 +43,7 @@ import numpy as np
 
 from agc_agents.vlm.parsing import parse_reply
 from agc_agents.vlm.prompts import PromptInfo, parse_prompt
+from agc_agents.vlm.sampling import request_rng, sample_index
 from agc_agents.vlm.stats import estimate_prompt_tokens, estimate_text_tokens
 from agc_agents.vlm.types import TASKS, VLMError, VLMReply
 
@@ -589,19 +590,37 @@ class OfflineVLM:
     """The offline perception responder, a :class:`~agc_agents.vlm.types.VLMClient`.
 
     :meth:`respond` returns the reply text a model would send; :meth:`query` parses it
-    like any other backend's reply.
+    like any other backend's reply. ``temperature`` (the protocol's 0.1) makes it sample
+    among its scored candidate answers from the request's seed
+    (:mod:`agc_agents.vlm.sampling`); 0 is greedy.
     """
 
-    def __init__(self, config: OfflineConfig | None = None, model: str = "agc-offline"):
+    def __init__(
+        self,
+        config: OfflineConfig | None = None,
+        model: str = "agc-offline",
+        temperature: float = 0.1,
+    ):
+        if not 0.0 <= float(temperature) <= 2.0:
+            raise ValueError(f"temperature must be in [0, 2], got {temperature}")
         self.config = config or OfflineConfig()
         self.model = model
+        self.temperature = float(temperature)
 
     def cache_params(self) -> dict:
-        """The tunables (they change the answers), for cache keys."""
-        return dataclasses.asdict(self.config)
+        """The tunables and the temperature (they change the answers), for cache keys."""
+        return {**dataclasses.asdict(self.config), "temperature": self.temperature}
 
-    def respond(self, task: str, prompt: str, images: list[np.ndarray]) -> str:
-        """The reply text (one JSON object) to ``prompt`` about ``images``."""
+    def respond(
+        self,
+        task: str,
+        prompt: str,
+        images: list[np.ndarray],
+        temperature: float | None = None,
+        seed: int | None = None,
+    ) -> str:
+        """The reply text (one JSON object) to ``prompt`` about ``images``, drawn at
+        ``temperature`` (default: the client's) from ``seed`` (see the class doc)."""
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; expected one of {TASKS}")
         if not images:
@@ -610,18 +629,29 @@ class OfflineVLM:
         if img.ndim == 2:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
         info = parse_prompt(prompt)
+        temp = self.temperature if temperature is None else float(temperature)
+        rng = request_rng(seed, task, prompt, images) if temp > 0 else None
         if task in ("locate", "locate_planar"):
-            return json.dumps(self._locate(task, img, info))
+            return json.dumps(self._locate(task, img, info, temp, rng))
         if task == "plan_path":
-            return json.dumps(self._plan(img, info))
+            return json.dumps(self._plan(img, info, temp, rng))
         return json.dumps(
             {"action": drive_action(free_space(img), info.goal_distance_m, info.goal_bearing_deg)}
         )
 
-    def _locate(self, task: str, img: np.ndarray, info: PromptInfo) -> dict:
+    def _locate(
+        self,
+        task: str,
+        img: np.ndarray,
+        info: PromptInfo,
+        temperature: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ) -> dict:
         h, w = img.shape[:2]
         cands = find_vehicles(img, info.colors, self.config)
         if cands:
+            k = sample_index([c.score for c in cands], temperature, rng)
+            cands = [cands[k], *cands[:k], *cands[k + 1 :]]
             point = [round(cands[0].u, 1), round(cands[0].v, 1)]
         else:
             point = [round(w / 2.0, 1), round(h / 2.0, 1)]
@@ -630,7 +660,13 @@ class OfflineVLM:
             out["height"] = height_command(cands, w, self.config)
         return out
 
-    def _plan(self, img: np.ndarray, info: PromptInfo) -> dict:
+    def _plan(
+        self,
+        img: np.ndarray,
+        info: PromptInfo,
+        temperature: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ) -> dict:
         h, w = img.shape[:2]
         n = info.n_waypoints or 10
         car_m, goal_m, marks = _marker_masks(img)
@@ -642,10 +678,12 @@ class OfflineVLM:
         pts = plan_route(img, car, goal, n, self.config, marks)
         return {"waypoints": [[round(float(u), 1), round(float(v), 1)] for u, v in pts]}
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
         """Answer and parse, timing the call; never raises for perception failures."""
         t0 = time.perf_counter()
-        raw = self.respond(task, prompt, images)
+        raw = self.respond(task, prompt, images, seed=seed)
         reply = VLMReply(task=task, raw=raw, model=self.model)
         size = (images[0].shape[1], images[0].shape[0]) if images else None
         try:

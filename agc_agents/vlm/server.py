@@ -4,6 +4,8 @@ Endpoints: ``POST /v1/chat/completions`` (messages with text parts and ``image_u
 parts holding ``data:`` URLs; the task is read from the prompt, see
 :func:`agc_agents.vlm.prompts.infer_task`), ``GET /v1/models``, ``GET /health``.
 Replies carry ``choices[0].message.content`` = the JSON text and estimated ``usage``.
+The request's ``temperature`` and ``seed`` reach the responder (it samples among its
+candidate answers at ``temperature > 0``, from ``seed``).
 Malformed requests get 4xx JSON errors (400 bad JSON / messages / images, 404 unknown
 path, 411 no length, 413 body too large). Loopback by default. With it running::
 
@@ -180,6 +182,22 @@ class _Handler(BaseHTTPRequestHandler):
             left -= len(chunk)
 
 
+def sampling_params(body: dict[str, Any]) -> tuple[float | None, int | None]:
+    """The request's ``temperature`` and ``seed`` (None where absent); 400 if malformed."""
+    temperature, seed = body.get("temperature"), body.get("seed")
+    if temperature is not None:
+        if isinstance(temperature, bool) or not isinstance(temperature, (int, float)):
+            raise RequestError(400, f"temperature must be a number, got {temperature!r}")
+        if not 0.0 <= temperature <= 2.0:
+            raise RequestError(400, f"temperature must be in [0, 2], got {temperature}")
+        temperature = float(temperature)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise RequestError(400, f"seed must be an integer, got {seed!r}")
+        seed = int(seed)
+    return temperature, seed
+
+
 class OfflineVLMServer(ThreadingHTTPServer):
     """The threaded server; ``server_address`` gives the bound (host, port)."""
 
@@ -215,7 +233,8 @@ class OfflineVLMServer(ThreadingHTTPServer):
             )
         if not images:
             raise RequestError(400, f"task {task!r} needs an image")
-        content = self.responder.respond(task, prompt, images)
+        temperature, seed = sampling_params(body)
+        content = self.responder.respond(task, prompt, images, temperature=temperature, seed=seed)
         with self._lock:
             n = next(self._ids)
         pt = estimate_text_tokens(prompt) + sum(

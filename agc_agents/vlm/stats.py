@@ -180,7 +180,9 @@ class RecordingClient:
         fn = getattr(self.inner, "cache_params", None)
         return dict(fn()) if callable(fn) else {}
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
-        reply = self.inner.query(task, prompt, images)
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
+        reply = self.inner.query(task, prompt, images, seed=seed)
         self.stats.add(reply)
         return reply

@@ -158,8 +158,16 @@ class VLMClient(Protocol):
 
     ``images`` are uint8 RGB arrays (H, W, 3). Implementations never raise for model
     failures: they return a reply whose ``error`` is set.
+
+    ``seed`` is the request's sampling seed, as the OpenAI API's ``seed`` field: a
+    backend that samples (temperature > 0) draws its answer from it, so the same
+    request with the same seed gets the same answer where the backend honours it;
+    ``None`` leaves the choice to the backend. The agents send one per call, derived
+    from the episode's seed (:func:`agc_agents.latency.call_seed`).
     """
 
     model: str
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply: ...
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply: ...

@@ -49,7 +49,7 @@ def test_bench_three_episodes(tmp_path):
     assert sorted(r["episode"] for r in records) == [0, 1, 2]
     for r in records:
         assert r["status"] == "ok", r.get("error")
-        assert r["seed"] == derive_seed(0, "agc-vln", r["episode"], 0)
+        assert r["seed"] == derive_seed(0, r["episode"], 0)
         assert r["config"]["env"]["time_budget"] == 20.0
     summary = json.loads((out / "summary.json").read_text())
     assert tuple(summary["agc-vln"]) == SUMMARY_KEYS and summary["agc-vln"]["episodes"] == 3

@@ -48,7 +48,7 @@ def specs(n, **team_options):
             suite="s",
             episode=i,
             run=0,
-            seed=derive_seed(0, "m", i, 0),
+            seed=derive_seed(0, i, 0),
             team_options=team_options,
         )
         for i in range(n)
@@ -84,12 +84,12 @@ def test_dead_worker_is_recorded_and_pool_rebuilt():
 
 
 def test_seed_derivation_is_stable():
-    assert derive_seed(0, "agc-vln", 3, 1) == derive_seed(0, "agc-vln", 3, 1)
-    seeds = {derive_seed(0, m, e, r) for m in ("a", "b") for e in range(20) for r in range(2)}
+    assert derive_seed(0, 3, 1) == derive_seed(0, 3, 1)
+    seeds = {derive_seed(b, e, r) for b in (0, 1) for e in range(20) for r in range(2)}
     assert len(seeds) == 80
     # the documented recipe, so seeds stay the same across versions and machines
-    digest = hashlib.sha256(b"0|agc-vln|0|0").digest()
-    assert derive_seed(0, "agc-vln", 0, 0) == int.from_bytes(digest[:4], "big") & 0x7FFFFFFF
+    digest = hashlib.sha256(b"0|0|0").digest()
+    assert derive_seed(0, 0, 0) == int.from_bytes(digest[:4], "big") & 0x7FFFFFFF
 
 
 def test_scrub(monkeypatch):
@@ -110,7 +110,7 @@ class SlowClient:
         self.lock = threading.Lock()
         self.rate_limit_first = rate_limit_first
 
-    def query(self, task, prompt, images):
+    def query(self, task, prompt, images, seed=None):
         with self.lock:
             self.active += 1
             self.calls += 1

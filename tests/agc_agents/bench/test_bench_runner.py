@@ -20,7 +20,7 @@ def spec(team: str, episode: int = 0, **kw) -> EpisodeSpec:
         suite="town10hd",
         episode=episode,
         run=0,
-        seed=derive_seed(0, team, episode, 0),
+        seed=derive_seed(0, episode, 0),
         env_options={**BUDGET, **kw.pop("env", {})},
         **kw,
     )

@@ -84,6 +84,25 @@ def test_http_agrees_with_in_process(offline_url, scene):
     assert np.hypot(*np.subtract(local.parsed["point"], remote.parsed["point"])) < 4.0
 
 
+def test_request_seed_reaches_the_server(offline_url):
+    """litellm sends the seed; the server samples from it as the in-process responder."""
+    twins = vlm_synth.town(
+        seed=1, px_per_m=7.75, target_color="blue", same_color_distractors=1, other_trucks=2
+    )
+    p = prompts.locate("the blue truck", (1280, 960))
+    client = _client(offline_url, jpeg_quality=95)
+
+    def points():
+        return [
+            tuple(client.query("locate", p, [twins.image], seed=s).parsed["point"])
+            for s in range(8)
+        ]
+
+    remote = points()
+    assert len(set(remote)) == 2
+    assert points() == remote
+
+
 # -- misbehaving servers ------------------------------------------------------------------
 class _Scripted(BaseHTTPRequestHandler):
     """Replies per the server's script: "hang", a status code, or "ok"."""

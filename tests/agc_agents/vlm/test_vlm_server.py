@@ -133,6 +133,16 @@ def test_malformed_requests_are_4xx_json(port, payload, status, match):
     assert match in body["error"]["message"]
 
 
+@pytest.mark.parametrize(
+    "params,match",
+    [({"seed": "7"}, "seed must be an integer"), ({"temperature": 5}, "temperature must be")],
+)
+def test_bad_sampling_parameters_are_400(port, params, match):
+    body = {**_chat(prompts.locate(None, (160, 120)), [IMG]), **params}
+    got, reply = _req(port, "POST", "/v1/chat/completions", body)
+    assert got == 400 and match in reply["error"]["message"]
+
+
 def test_oversized_body_is_413(port):
     big = b"x" * (1 << 20 + 1)
     got, body = _req(port, "POST", "/v1/chat/completions", raw=big)
