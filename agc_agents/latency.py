@@ -4,10 +4,12 @@ A request issued at sim time ``t`` is answered at once (the model sees the world
 was at ``t``) but its reply is only *delivered* at ``t + latency``; meanwhile the agent
 that asked waits and the other agent keeps acting. Modes:
 
-- ``fixed``: ``seconds`` (3 s by default, the protocol's decision interval);
-- ``sampled``: a lognormal draw, median ``seconds`` and log-space standard deviation
-  ``sigma`` (``median * exp(sigma * z)``, ``z`` standard normal), from the episode's
-  seed: a run's latencies are a sample, and the same seed draws them again;
+- ``sampled`` (default): a lognormal draw, median ``seconds`` (3 s) and log-space
+  standard deviation ``sigma`` (0.4): ``median * exp(sigma * z)``, ``z`` standard
+  normal, from the episode's seed: a run's latencies are a sample, and the same seed
+  draws them again. Both numbers are parameters, not a measurement of a hosted model
+  (3 s is the delay the first release fixed, equal to the decision interval);
+- ``fixed``: ``seconds`` every call (the first release's default);
 - ``measured``: the call's own wall-clock time (realistic, not reproducible);
 - ``none``: delivered on the same step.
 
@@ -46,7 +48,7 @@ class LatencyConfig:
             for ``agc-vln serve`` through litellm (docs/vlm.md).
     """
 
-    mode: str = "fixed"
+    mode: str = "sampled"
     seconds: float = 3.0
     sigma: float = 0.4
 

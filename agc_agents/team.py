@@ -5,6 +5,9 @@
   it as its ``teammate`` observation) and the map.
 - ``uav-3dspf``, ``uav-spf``: the UAV alone (the UGV stays parked).
 - ``ugv-fpv``: the UGV alone with its hood camera (the UAV hovers).
+- ``agc-vln-perceived``: AGC-VLN with nothing drawn or stated from ground truth: GOAL
+  at the UAV's own localisation, no pixel coordinates in the path prompt
+  (``goal_source="perceived"``, ``coords_in_prompt=False``).
 
 ``make_team(name, vlm=..., **options)`` builds one; options are the team config's fields,
 dotted for nested ones (``make_team("agc-vln", **{"uav.k_p": 2.0, "annotation": "goal"})``),
@@ -64,6 +67,14 @@ class AGCVLNConfig:
 
 
 @dataclass(frozen=True)
+class PerceivedAGCVLNConfig(AGCVLNConfig):
+    """AGC-VLN's options with a perceived GOAL and no pixels in the path prompt."""
+
+    goal_source: str = "perceived"
+    coords_in_prompt: bool = False
+
+
+@dataclass(frozen=True)
 class UAVOnlyConfig:
     """Options of the UAV-only baselines (3D-SPF, SPF)."""
 
@@ -74,9 +85,12 @@ class UAVOnlyConfig:
 
 @dataclass(frozen=True)
 class UGVOnlyConfig:
-    """Options of the UGV-only first-person baseline."""
+    """Options of the UGV-only first-person baseline. ``goal_in_prompt``: each prompt
+    states the goal's distance and bearing (ours; the paper does not say its baseline
+    had them); False leaves the driver the camera (and the instruction, if sent)."""
 
     instruction_in_prompt: bool = False
+    goal_in_prompt: bool = True
     latency: LatencyConfig = field(default_factory=LatencyConfig)
     ugv: FPVConfig = field(default_factory=FPVConfig)
 
@@ -191,12 +205,13 @@ class UGVOnly(_ConfiguredTeam):
         self.config = config or UGVOnlyConfig()
         c = self.config
         vlm = _first(ugv_vlm, vlm)
-        ugv = FirstPersonDriver(vlm, c.ugv, c.latency, c.instruction_in_prompt)
+        ugv = FirstPersonDriver(vlm, c.ugv, c.latency, c.instruction_in_prompt, c.goal_in_prompt)
         super().__init__({"uav": Hover(), "ugv": ugv}, name="ugv-fpv")
 
 
 TEAMS: dict[str, tuple[type, type]] = {
     "agc-vln": (AGCVLN, AGCVLNConfig),
+    "agc-vln-perceived": (AGCVLN, PerceivedAGCVLNConfig),
     "uav-3dspf": (UAVOnly, UAVOnlyConfig),
     "uav-spf": (SPFOnly, UAVOnlyConfig),
     "ugv-fpv": (UGVOnly, UGVOnlyConfig),

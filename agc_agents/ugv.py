@@ -487,7 +487,8 @@ def drive_action(action: str, throttle: float, steer: float) -> Control:
 
 class FirstPersonDriver(_UGVBase):
     """UGV-only baseline: each decision, the VLM sees the hood camera plus the goal's
-    distance and bearing (from the episode's goal coordinate) and picks a primitive."""
+    distance and bearing (from the episode's goal coordinate; ``goal_in_prompt=False``
+    leaves them out) and picks a primitive."""
 
     def __init__(
         self,
@@ -495,10 +496,12 @@ class FirstPersonDriver(_UGVBase):
         config: FPVConfig | None = None,
         latency: LatencyConfig | None = None,
         instruction_in_prompt: bool = False,
+        goal_in_prompt: bool = True,
     ):
         self.config = config or FPVConfig()
         self.vlm = DelayedVLM(vlm, latency or LatencyConfig(), agent="ugv")
         self.instruction_in_prompt = instruction_in_prompt
+        self.goal_in_prompt = goal_in_prompt
         self.reset({})
 
     def reset(self, info: Info) -> None:
@@ -560,13 +563,15 @@ class FirstPersonDriver(_UGVBase):
 
     def _ask(self, t: float, frame) -> None:
         image, _, pose = frame
-        if self._goal_world is None:
-            self.failures.append({"time": t, "error": "no_goal"})
-            self._phase, self._next_decision = "decide", t + self.config.decision_interval
-            return
-        g = self._goal_world
-        dist = float(np.hypot(g[0] - pose[0], g[1] - pose[1]))
-        bearing = math.degrees(heading_error(pose, g))
+        dist = bearing = None
+        if self.goal_in_prompt:
+            if self._goal_world is None:
+                self.failures.append({"time": t, "error": "no_goal"})
+                self._phase, self._next_decision = "decide", t + self.config.decision_interval
+                return
+            g = self._goal_world
+            dist = float(np.hypot(g[0] - pose[0], g[1] - pose[1]))
+            bearing = math.degrees(heading_error(pose, g))
         instruction = self._info.get("instruction") if self.instruction_in_prompt else None
         size = (int(image.shape[1]), int(image.shape[0]))
         prompt = prompts.drive_fpv(instruction, size, dist, bearing)

@@ -21,7 +21,7 @@ from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
 from agc_agents.bench.report import Report, build_report
 from agc_agents.bench.runner import EpisodeSpec, VLMSpec, derive_seed, run_episode
 
-DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
+DEFAULT_METHODS = ("agc-vln", "agc-vln-perceived", "uav-3dspf", "uav-spf", "ugv-fpv")
 ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")
 ALTITUDES = (30.0, 60.0, 90.0, 120.0)
 ABLATIONS = ("altitude", "annotation", "backbone")

@@ -19,13 +19,21 @@ Definitions (docs/metrics.md has the long form):
   for an agent the method does not control.
 
 Standard deviations are sample standard deviations (``ddof=1``), as the paper's scripts
-compute them; ``None`` with fewer than two values. Error records count for nothing.
+compute them, over the method's *distinct draws*: a run whose outcome is identical to an
+earlier run of the same episode (:func:`outcome_fingerprint`: trajectories, VLM use,
+logs) is the same sample again and adds nothing to the spread, so it is counted once
+there (``Stat.n`` is the number of distinct values behind the std); means and rates are
+over all runs, as the protocol counts them. ``None`` with fewer than two values. The
+summary counts distinct episodes and distinct draws and lists identical runs. Error
+records count for nothing.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -57,13 +65,25 @@ class Stat:
 
     @classmethod
     def of(cls, values: Iterable[float]) -> Stat:
-        xs = [float(v) for v in values if v is not None and math.isfinite(v)]
+        xs = _finite(values)
         n = len(xs)
         if n == 0:
             return cls(None, None, 0)
         m = sum(xs) / n
         s = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1)) if n > 1 else None
         return cls(m, s, n)
+
+    @classmethod
+    def over_draws(cls, values: Iterable[float], distinct: Iterable[float]) -> Stat:
+        """The mean of ``values`` (every run) with the std and ``n`` of ``distinct`` (the
+        same quantity over the distinct draws only)."""
+        mean = cls.of(values).mean
+        spread = cls.of(distinct)
+        return cls(mean, spread.std, spread.n)
+
+
+def _finite(values: Iterable[float | None]) -> list[float]:
+    return [float(v) for v in values if v is not None and math.isfinite(v)]
 
 
 @dataclass
@@ -92,6 +112,9 @@ class MethodSummary:
     collisions_ugv: Stat | None
     cost_usd: float
     tokens: int
+    distinct_episodes: int = 0
+    distinct_draws: int = 0
+    identical_runs: list[dict[str, Any]] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def summary_row(self) -> dict[str, Any]:
@@ -168,12 +191,52 @@ def _rate(flags: list[bool]) -> float | None:
     return sum(flags) / len(flags) if flags else None
 
 
+_VOLATILE = frozenset({"method", "run", "seed", "config", "variant", "version"})
+
+
+def outcome_fingerprint(record: EpisodeRecord) -> str:
+    """A hash of what happened in an episode (agents' outcomes and trajectories, VLM
+    use, localisations, paths, tracker events, timing): equal for two runs that were the
+    same sample, whatever their run index or seed."""
+    d = {k: v for k, v in record.to_dict().items() if k not in _VOLATILE}
+    text = json.dumps(d, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def identical_runs(records: Iterable[EpisodeRecord]) -> list[dict[str, Any]]:
+    """Runs whose outcome repeats an earlier run of the same episode (same method):
+    ``{"suite", "episode", "run", "same_as_run"}`` each, in record order."""
+    first: dict[tuple[str, str, int, str], int] = {}
+    out = []
+    for r in sorted(records, key=lambda r: (r.method, r.suite, r.episode, r.run)):
+        k = (r.method, r.suite, int(r.episode), outcome_fingerprint(r))
+        if k in first:
+            out.append(
+                {"suite": r.suite, "episode": r.episode, "run": r.run, "same_as_run": first[k]}
+            )
+        else:
+            first[k] = int(r.run)
+    return out
+
+
+def _stat(
+    ok: list[EpisodeRecord],
+    distinct: list[EpisodeRecord],
+    fn: Callable[[EpisodeRecord], float | None],
+    keep: Callable[[EpisodeRecord], bool] = lambda r: True,
+) -> Stat:
+    return Stat.over_draws((fn(r) for r in ok if keep(r)), (fn(r) for r in distinct if keep(r)))
+
+
 def summarize_method(records: list[EpisodeRecord]) -> MethodSummary:
     """The table row of one method's records (all with the same ``method`` label)."""
     if not records:
         raise ValueError("no records")
     ok = [r for r in records if r.ok]
     errors = len(records) - len(ok)
+    repeats = identical_runs(ok)
+    repeated = {(x["suite"], x["episode"], x["run"]) for x in repeats}
+    distinct = [r for r in ok if (r.suite, r.episode, r.run) not in repeated]
     agents: tuple[str, ...] = tuple(a for a in AGENTS if any(a in r.active_agents() for r in ok))
     first = records[0]
 
@@ -190,7 +253,7 @@ def summarize_method(records: list[EpisodeRecord]) -> MethodSummary:
     def path(agent: str) -> Stat | None:
         if agent not in agents:
             return None
-        return Stat.of(r.agents[agent].path_length for r in ok)
+        return _stat(ok, distinct, lambda r: r.agents[agent].path_length)
 
     sr_uav, sr_ugv = sr("uav"), sr("ugv")
     sr_joint = _rate([joint_success(r) for r in ok])
@@ -213,17 +276,17 @@ def summarize_method(records: list[EpisodeRecord]) -> MethodSummary:
         SPL=(sum(episode_spl(r) for r in ok) / len(ok)) if ok else None,
         SPL_UAV=spl("uav"),
         SPL_UGV=spl("ugv"),
-        NE=Stat.of(episode_ne(r) for r in ok),
+        NE=_stat(ok, distinct, episode_ne),
         CG=cg,
-        time=Stat.of(first_arrival(r)[1] for r in ok if joint_success(r)),
-        vlm_calls=Stat.of(episode_vlm_calls(r) for r in ok),
-        vlm_failures=Stat.of(
-            sum(vlm_failed(r.agents[a].vlm) for a in r.active_agents()) for r in ok
+        time=_stat(ok, distinct, lambda r: first_arrival(r)[1], joint_success),
+        vlm_calls=_stat(ok, distinct, episode_vlm_calls),
+        vlm_failures=_stat(
+            ok, distinct, lambda r: sum(vlm_failed(r.agents[a].vlm) for a in r.active_agents())
         ),
         path_uav=path("uav"),
         path_ugv=path("ugv"),
         collisions_ugv=(
-            Stat.of(r.agents["ugv"].collisions for r in ok) if "ugv" in agents else None
+            _stat(ok, distinct, lambda r: r.agents["ugv"].collisions) if "ugv" in agents else None
         ),
         cost_usd=float(sum(r.agents[a].vlm.get("cost_usd", 0.0) for r in ok for a in agents)),
         tokens=int(
@@ -234,6 +297,9 @@ def summarize_method(records: list[EpisodeRecord]) -> MethodSummary:
                 for a in agents
             )
         ),
+        distinct_episodes=len({(r.suite, r.episode) for r in ok}),
+        distinct_draws=len(distinct),
+        identical_runs=repeats,
     )
 
 

@@ -15,6 +15,7 @@ from typing import Any
 from agc_agents.bench.metrics import SUMMARY_KEYS
 
 LABEL = "published (paper)"
+BASIS = "paper: CARLA-Air frames, gemini-3.7-flash"
 EPISODES = 100  # 50 Town10HD start/goal pairs x 2 runs
 SOURCE = "AGC-VLN paper / README 'Main results' table (ZSN2024/AGC-VLN)"
 

@@ -21,6 +21,7 @@ from typing import Any
 
 from agc_agents.bench import published
 from agc_agents.bench.attribution import STAGES, attribution_table
+from agc_agents.bench.basis import row_basis
 from agc_agents.bench.metrics import MethodSummary, Stat, summarize
 from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
 
@@ -66,21 +67,66 @@ def format_cell(column: str, value: Any) -> str:
     return _fmt_stat(value)
 
 
-def markdown_table(summaries: dict[str, MethodSummary], with_published: bool = True) -> str:
-    """The results table, each method followed by its published row where there is one."""
-    head = ["Method", "Episodes"] + [label for _, label in TABLE_COLUMNS]
+def runs_cell(s: MethodSummary) -> str:
+    """``runs (distinct episodes)``, and how many runs repeat an earlier run exactly."""
+    text = f"{s.episodes} ({s.distinct_episodes})"
+    if s.identical_runs:
+        text += f" ⚠ {len(s.identical_runs)} identical"
+    return text
+
+
+def markdown_table(
+    summaries: dict[str, MethodSummary],
+    with_published: bool = True,
+    bases: dict[str, str] | None = None,
+) -> str:
+    """The results table, each method followed by its published row where there is one;
+    ``bases`` (method -> note) fill the last column, what each row rests on."""
+    bases = bases or {}
+    head = ["Method", "Runs (episodes)"] + [label for _, label in TABLE_COLUMNS] + ["Rests on"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, s in summaries.items():
-        cells = [name, str(s.episodes)] + [format_cell(k, getattr(s, k)) for k, _ in TABLE_COLUMNS]
+        cells = [name, runs_cell(s)] + [format_cell(k, getattr(s, k)) for k, _ in TABLE_COLUMNS]
+        cells.append(bases.get(name) or DASH)
         lines.append("| " + " | ".join(cells) + " |")
         pub = published.published_row(s.team) if with_published and not s.variant else None
         if pub is not None:
             label = f"{published.PAPER_NAMES.get(s.team, s.team)}, {published.LABEL}"
-            cells = [label, str(published.EPISODES)] + [
+            cells = [label, f"{published.EPISODES} ({published.EPISODES // 2})"] + [
                 format_cell(k, pub[k]) for k, _ in TABLE_COLUMNS
             ]
+            cells.append(published.BASIS)
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def row_bases(records: Sequence[EpisodeRecord]) -> dict[str, str]:
+    """What each method's row rests on (:func:`agc_agents.bench.basis.row_basis` of its
+    first ok record)."""
+    out: dict[str, str] = {}
+    for r in records:
+        if r.ok and r.method not in out:
+            out[r.method] = row_basis(r)
+    return out
+
+
+def identical_runs_markdown(summaries: dict[str, MethodSummary]) -> list[str]:
+    """Lines flagging runs that repeat an earlier run of their episode exactly."""
+    flagged = {m: s.identical_runs for m, s in summaries.items() if s.identical_runs}
+    if not flagged:
+        return []
+    lines = [
+        "",
+        "**Identical runs.** These runs repeat an earlier run of the same episode exactly "
+        "(same trajectories, VLM use and logs): they are one draw, counted once in the "
+        "standard deviations.",
+        "",
+    ]
+    for m, runs in flagged.items():
+        shown = ", ".join(f"ep {x['episode']} run {x['run']}" for x in runs[:12])
+        more = f" and {len(runs) - 12} more" if len(runs) > 12 else ""
+        lines.append(f"- {m}: {len(runs)} ({shown}{more})")
+    return lines
 
 
 def attribution_markdown(table: dict[str, dict[str, Any]]) -> str:
@@ -173,7 +219,7 @@ def build_report(
     summaries = summarize(records)
     attr = attribution_table(records)
     errors = [r for r in records if not r.ok]
-    table = markdown_table(summaries)
+    table = markdown_table(summaries, bases=row_bases(records))
     files: list[Path] = []
 
     summary_json = {m: s.summary_row() for m, s in summaries.items()}
@@ -235,12 +281,14 @@ def build_report(
         "",
         _config_line(config, records),
         "",
-        "Rates in percent of episodes; NE, time and path lengths in metres / sim seconds as "
-        "mean±std (sample std). Rows labelled "
+        "Rates in percent of runs; NE, time and path lengths in metres / sim seconds as "
+        "mean±std (means over all runs, sample std over the distinct draws). Runs "
+        "(episodes): runs counted and the distinct episodes they cover. Rows labelled "
         f"*{published.LABEL}* are the paper's numbers ({published.SOURCE}), not ours. "
         "Definitions: docs/metrics.md.",
         "",
         table,
+        *identical_runs_markdown(summaries),
         "",
         "## Failure attribution (jointly failed episodes, first deviating stage)",
         "",

@@ -23,6 +23,7 @@ from agc_agents.bench.records import AGENTS, AgentOutcome, EpisodeRecord, jsonab
 
 METHOD_AGENTS: dict[str, tuple[str, ...]] = {
     "agc-vln": ("uav", "ugv"),
+    "agc-vln-perceived": ("uav", "ugv"),
     "uav-3dspf": ("uav",),
     "uav-spf": ("uav",),
     "ugv-fpv": ("ugv",),
@@ -31,6 +32,7 @@ METHOD_AGENTS: dict[str, tuple[str, ...]] = {
 
 CAMERAS_READ: dict[str, tuple[str, ...]] = {
     "agc-vln": ("uav",),
+    "agc-vln-perceived": ("uav",),
     "uav-3dspf": ("uav",),
     "uav-spf": ("uav",),
     "ugv-fpv": ("ugv",),

@@ -181,23 +181,28 @@ def plan_path(
 def drive_fpv(
     instruction: str | None,
     image_size: tuple[int, int],
-    goal_distance_m: float,
-    goal_bearing_deg: float,
+    goal_distance_m: float | None,
+    goal_bearing_deg: float | None,
 ) -> str:
     """The first-person driving prompt (the UGV-only baseline).
 
     ``goal_bearing_deg`` is the goal's direction relative to the car's heading, in
     degrees, counter-clockwise positive like world yaw: positive = to the LEFT. The
-    prompt states it in words ("20 degrees to your left").
+    prompt states it in words ("20 degrees to your left"). ``None`` for both: the goal's
+    whereabouts are not given (the driver has the view and the instruction only).
     """
     w, h = _size(image_size)
-    b = float(goal_bearing_deg)
-    b = (b + 180.0) % 360.0 - 180.0
-    if abs(b) < 0.5:
-        bearing = "straight ahead"
+    if goal_distance_m is None or goal_bearing_deg is None:
+        goal = "The goal's direction is not given: find the target from what you see.\n"
     else:
-        side = "left" if b > 0 else "right"
-        bearing = f"{abs(b):.0f} degrees to your {side}"
+        b = float(goal_bearing_deg)
+        b = (b + 180.0) % 360.0 - 180.0
+        if abs(b) < 0.5:
+            bearing = "straight ahead"
+        else:
+            side = "left" if b > 0 else "right"
+            bearing = f"{abs(b):.0f} degrees to your {side}"
+        goal = f"The goal is {float(goal_distance_m):.1f} m away, {bearing}.\n"
     actions = ", ".join(DRIVE_ACTIONS)
     return (
         "TASK: drive_fpv\n"
@@ -205,8 +210,8 @@ def drive_fpv(
         + _image_line(w, h, "the road ahead of the car")
         + "\n"
         + _instruction_line(instruction)
-        + f"The goal is {float(goal_distance_m):.1f} m away, {bearing}.\n"
-        f"Choose the driving action for the next few seconds, one of: {actions}. Stay on "
+        + goal
+        + f"Choose the driving action for the next few seconds, one of: {actions}. Stay on "
         "the road and avoid buildings, trees and vehicles.\n"
         'Reply with one JSON object and nothing else: {"action": "<action>"}\n'
     )

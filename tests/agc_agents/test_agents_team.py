@@ -34,7 +34,8 @@ def without_wall_clock(log):
 
 
 def test_registry_and_options():
-    assert list_teams() == ["agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv"]
+    assert list_teams() == ["agc-vln", "agc-vln-perceived", "uav-3dspf", "uav-spf", "ugv-fpv"]
+    assert team_config("agc-vln-perceived").goal_source == "perceived"
     options = {"uav.k_p": "2", "ugv.tracking.reach_radius": 3, "annotation": "goal"}
     team = make_team("agc-vln", **options, **{"latency.mode": "none"})
     assert isinstance(team, AGCVLN) and isinstance(team, TeamPolicy)

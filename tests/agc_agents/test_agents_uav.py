@@ -39,7 +39,7 @@ def run(team_name, episode, until, **options):
 
 
 def test_3dspf_decision_loop_timing_and_altitude_steps():
-    team, traj, _ = run("agc-vln", episode=0, until=70.0)
+    team, traj, _ = run("agc-vln", episode=0, until=70.0, **{"latency.mode": "fixed"})
     uav = team.policies["uav"]
     log = team.episode_log()["uav"]
     locs, calls = log["localisations"], log["vlm"]["calls"]

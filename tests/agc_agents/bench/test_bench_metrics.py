@@ -109,3 +109,30 @@ def test_stat_edge_cases():
     assert Stat.of([]) == Stat(None, None, 0)
     assert Stat.of([3.0]) == Stat(3.0, None, 1)
     assert Stat.of([1.0, float("inf"), 3.0]) == Stat(2.0, math.sqrt(2.0), 2)
+
+
+def test_identical_runs_are_one_draw(paper_like_records):
+    from dataclasses import replace
+
+    from agc_agents.bench.metrics import identical_runs, outcome_fingerprint
+
+    again = [replace(r, run=1, seed=r.seed + 7) for r in paper_like_records[:2]]
+    other = replace(paper_like_records[2], run=1, seed=99)
+    other.agents = {**other.agents, "ugv": replace(other.agents["ugv"], final_distance=8.0)}
+    records = [*paper_like_records, *again, other]
+    assert outcome_fingerprint(again[0]) == outcome_fingerprint(paper_like_records[0])
+    assert outcome_fingerprint(other) != outcome_fingerprint(paper_like_records[2])
+    assert identical_runs(records) == [
+        {"suite": "town10hd", "episode": 0, "run": 1, "same_as_run": 0},
+        {"suite": "town10hd", "episode": 1, "run": 1, "same_as_run": 0},
+    ]
+    s = summarize(records)["agc-vln"]
+    assert (s.episodes, s.distinct_episodes, s.distinct_draws) == (7, 4, 5)
+    assert len(s.identical_runs) == 2
+    # NE: the mean over all 7 runs, the std (and n) over the 5 distinct draws
+    ne_all = [3.0, 2.0, 20.0, 1.0, 3.0, 2.0, 8.0]
+    ne_distinct = [3.0, 2.0, 20.0, 1.0, 8.0]
+    assert s.NE.mean == pytest.approx(sum(ne_all) / 7)
+    assert s.NE.n == 5 and s.NE.std == pytest.approx(Stat.of(ne_distinct).std)
+    # rates still count every run
+    assert s.SR_joint == pytest.approx(5 / 7)

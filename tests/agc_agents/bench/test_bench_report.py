@@ -83,7 +83,7 @@ def test_cli_report_reproduces_summary(run_dir, capsys):
     assert main(["report", str(run_dir.path), "--no-figures"]) == 0
     assert (run_dir.path / "summary.json").read_text() == first
     out = capsys.readouterr().out
-    assert "| agc-vln | 4 | 50.0% | 50.0% | 75.0% |" in out
+    assert "| agc-vln | 4 (4) | 50.0% | 50.0% | 75.0% |" in out
 
 
 def test_console_script_report(run_dir):
@@ -133,3 +133,29 @@ def test_figures(run_dir, make_record, make_agent):
     fig = run_dir.path / "figures" / "ablation_altitude_agc-vln.png"
     assert fig in report.files and fig.stat().st_size > 5000
     assert "### agc-vln: altitude" in (run_dir.path / "summary.md").read_text()
+
+
+def test_rows_say_what_they_rest_on(make_record, make_agent):
+    from agc_agents.bench.report import row_bases
+
+    def rec(team, **team_options):
+        r = make_record(team, uav=make_agent(), ugv=make_agent())
+        r.config = {"team_options": team_options, "env": {"uav_altitude": 60.0}}
+        return r
+
+    bases = row_bases(
+        [
+            rec("agc-vln"),
+            rec("agc-vln-perceived"),
+            rec("uav-spf"),
+            rec("ugv-fpv"),
+            rec("uav-3dspf"),
+        ]
+    )
+    assert bases["agc-vln"].startswith("oracle GOAL") and "as released" in bases["agc-vln"]
+    assert bases["agc-vln-perceived"].startswith("perceived GOAL")
+    assert "no pixels in prompt" in bases["agc-vln-perceived"]
+    assert "3D success rule at a fixed 60 m" in bases["uav-spf"]
+    assert "distance and bearing" in bases["ugv-fpv"]
+    assert bases["uav-3dspf"] == ""
+    assert row_bases([rec("ugv-fpv", goal_in_prompt=False)])["ugv-fpv"].startswith("no goal")

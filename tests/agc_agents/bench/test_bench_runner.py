@@ -68,6 +68,20 @@ def test_same_spec_same_record(agc_record):
     assert again.to_json() == agc_record.to_json()
 
 
+def test_another_run_is_another_draw(agc_record):
+    """Run 1 of the episode has its own seed: its VLM requests and latencies are drawn
+    anew (the outcome differs), and a rerun of run 1 repeats it exactly."""
+    from dataclasses import replace
+
+    from agc_agents.bench.metrics import outcome_fingerprint
+
+    run1 = replace(spec("agc-vln"), run=1, seed=derive_seed(0, 0, 1))
+    assert run1.seed != agc_record.seed
+    other = run_episode(run1)
+    assert outcome_fingerprint(other) != outcome_fingerprint(agc_record)
+    assert run_episode(run1).to_json() == other.to_json()
+
+
 @pytest.mark.parametrize("team,active", [("uav-3dspf", ["uav"]), ("ugv-fpv", ["ugv"])])
 def test_single_agent_methods(team, active):
     r = run_episode(spec(team, env={"time_budget": 12.0}))
