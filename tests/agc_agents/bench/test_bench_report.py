@@ -159,3 +159,12 @@ def test_rows_say_what_they_rest_on(make_record, make_agent):
     assert "distance and bearing" in bases["ugv-fpv"]
     assert bases["uav-3dspf"] == ""
     assert row_bases([rec("ugv-fpv", goal_in_prompt=False)])["ugv-fpv"].startswith("no goal")
+
+
+def test_missing_matplotlib_is_said(tmp_path, paper_like_records, monkeypatch):
+    from agc_agents.bench import plots
+
+    monkeypatch.setattr(plots, "available", lambda: False)
+    report = build_report(tmp_path, records=paper_like_records)
+    assert any("matplotlib is not installed" in n for n in report.notes)
+    assert "pip install 'agc-vln[plots]'" in (tmp_path / "summary.md").read_text()
