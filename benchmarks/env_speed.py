@@ -48,14 +48,6 @@ def load() -> str:
     return f"{os.getloadavg()[0]:.1f}"
 
 
-def rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
-
-
 # -- cameras as ratios ------------------------------------------------------------------------
 
 
@@ -238,6 +230,23 @@ WORKER = """
     print(json.dumps({"begin_s": t1 - t0}))
 """
 
+FIRST_ENV = """
+    import json
+    import agc_env
+    def rss():
+        for line in open("/proc/self/status"):
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    before = rss()
+    env = agc_env.parallel_env(
+        config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
+    )
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step({"uav": [0.3, 0.2, 0.0, 0.1], "ugv": [0.5, 0.1, 0.0]})
+    print(json.dumps({"env_mb": rss() - before, "rss_mb": rss()}))
+"""
+
 LARGE = """
     import json, os, time, resource
     t0 = time.perf_counter()
@@ -263,7 +272,11 @@ LARGE = """
         "driving_m2": town.surface_area("driving"), "extent_m": [x1 - x0, y1 - y0],
         "buildings": len(town.buildings), "trees": len(town.trees),
         "raster_full_mb": raster.shape[0] * raster.shape[1] * 4 * 4 / 3 / 2**20,
-        "raster_built_mb": (raster.built_bytes() + raster.ground.built_bytes()) / 2**20,
+        "raster_built_mb": (
+            (raster.built_bytes() + raster.ground.built_bytes()) / 2**20
+            if hasattr(raster, "built_bytes")  # (a raster built whole has no tiles)
+            else sum(a.nbytes for _, a in raster.levels) / 2**20
+        ),
         "rss_mb": rss(),
     }))
 """
@@ -333,12 +346,10 @@ def main(argv=None) -> int:
     os.environ.pop("AGC_VLN_CACHE")
     rows.append(("Town10HD raster at 0.1 m/px, every tile built, no disk cache", f"{whole:.2f} s"))
 
-    base_rss = rss_mb()
     decision = agc_env.parallel_env(
         config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
     )
     decision.reset(seed=0)
-    rss_one = rss_mb() - base_rss
     sim = decision.sim
 
     cams = measure_cameras(sim, args.pairs)
@@ -419,8 +430,9 @@ def main(argv=None) -> int:
     )
     rss = f"{warm['rss_mb']:.0f} MB"
     rows.append(("  resident memory of that process (target <= 400 MB)", rss))
-    name = "resident memory of the first Town10HD env (town, raster tiles, scene)"
-    rows.append((name, f"{rss_one:.0f} MB"))
+    first = in_subprocess(FIRST_ENV)
+    name = "memory of one Town10HD env after 20 steps with both cameras (process resident)"
+    rows.append((name, f"{first['env_mb']:.0f} MB ({first['rss_mb']:.0f} MB)"))
     loads.append(load())
 
     body = "\n".join(
