@@ -40,7 +40,7 @@ def main(argv=None) -> None:
     parser.add_argument("--episode", type=int, default=3, help="Town10HD episode (default 3)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    env = agc_env.parallel_env(suite="town10hd", episode=args.episode, seed=args.seed)
+    env = agc_env.parallel_env(suite="town10hd", episodes=args.episode, seed=args.seed)
     team = Team({"uav": ThreeDSPF(OfflineVLM()), "ugv": TowardsGoal()}, name="3dspf+greedy")
     observations, infos = env.reset(seed=args.seed)
     team.reset(infos)
