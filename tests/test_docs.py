@@ -27,6 +27,8 @@ import os
 import re
 import shlex
 import signal
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -263,3 +265,44 @@ def test_command_parses(where, argv):
 def test_inline_commands_name_real_options():
     problems = [(where, span, unknown_names(shlex.split(span))) for where, span in INLINE]
     assert not [p for p in problems if p[2]], [p for p in problems if p[2]]
+
+
+# -- the API reference -----------------------------------------------------------------------
+
+API_PAGES = sorted((ROOT / "docs" / "api").glob("*.md"))
+
+
+def test_api_pages_name_importable_modules():
+    import importlib
+
+    targets = [
+        (page.name, m.group(1))
+        for page in API_PAGES
+        for m in re.finditer(r"^::: ([\w.]+)", page.read_text(encoding="utf-8"), re.MULTILINE)
+    ]
+    assert len(targets) > 20
+    missing = []  # a renamed module fails here, not only in the slow build
+    for page, target in targets:
+        try:
+            importlib.import_module(target)
+        except ImportError as e:
+            missing.append(f"docs/api/{page}: ::: {target}: {e}")
+    assert not missing, missing
+
+
+@pytest.mark.slow
+def test_api_reference_builds_strict(tmp_path):
+    """``mkdocs build --strict``: a docstring naming something that does not exist, a
+    broken link or a page missing from the nav fails (about 40 s)."""
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings_handlers.python")
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr[-5000:]
+    assert (tmp_path / "api" / "env" / "index.html").is_file()

@@ -4,9 +4,10 @@
 in a row. A failed call is one the transport or the account failed (any error kind but
 the model's own unusable answers, :data:`~agc_agents.vlm.types.ANSWER_KINDS`: a model
 that answers badly is a result, not an outage). A usable reply or an answer resets the
-count. After ``threshold`` failures in a row the circuit is open: :attr:`is_open` is
-true and every later :meth:`query` raises :class:`CircuitOpen` (the inner client is not
-asked again) with the last error's scrubbed text, until :meth:`reset`. No half-open
+count. After ``threshold`` failures in a row the circuit is open:
+:attr:`CircuitBreaker.is_open` is true and every later :meth:`CircuitBreaker.query`
+raises :class:`CircuitOpen` (the inner client is not asked again) with the last error's
+scrubbed text, until :meth:`CircuitBreaker.reset`. No half-open
 state, no timers: a batch that sees it open stops and says why.
 
 The count lives in the process: with worker processes each worker has its own.

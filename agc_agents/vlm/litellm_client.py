@@ -176,7 +176,8 @@ class LiteLLMClient:
             ``"hosted_vllm/Qwen/Qwen2.5-VL-7B-Instruct"``, ``"ollama_chat/qwen2.5vl"``,
             ``"openai/agc-offline"`` (with the ``agc-vln serve`` api_base).
         api_base: the server URL, for self-hosted models.
-        temperature, max_tokens: sampling parameters.
+        temperature: sampling temperature.
+        max_tokens: the reply's token limit.
         timeout: seconds per attempt.
         retries: extra attempts after a transient failure (rate limit, timeout, 5xx,
             dropped or refused connection); 0 = one attempt only.

@@ -318,7 +318,8 @@ class OfflineVLMServer(HTTPServer):
     """The HTTP server; ``server_address`` gives the bound (host, port).
 
     Args:
-        host, port: where to listen (port 0: any free port).
+        host: the address to listen on.
+        port: the port (0: any free port).
         responder: the :class:`OfflineVLM` answering (a default one if None).
         max_body_mb: largest request body, MiB (413 beyond).
         verbose: log every request to stderr.

@@ -177,7 +177,8 @@ class FaultServer(OfflineVLMServer):
         fault: one of :data:`FAULTS` for every request, or ``script``: one per request.
         api_key: if set, requests without ``Authorization: Bearer <api_key>`` get 401.
         hang_s: how long ``hang`` holds a request (it ends early on :meth:`close`).
-        host, port: where to listen (port 0: a free port).
+        host: the address to listen on.
+        port: the port (0: a free port).
         **options: :class:`~agc_agents.vlm.server.OfflineVLMServer` arguments.
     """
 

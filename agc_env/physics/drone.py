@@ -163,7 +163,10 @@ class Drone:
     """A kinematic quadrotor: acceleration-limited tracking of velocity commands.
 
     Args:
-        x, y, z, yaw: start pose (world frame, metres, radians), at rest.
+        x: start position east (world frame, metres); the drone starts at rest.
+        y: start position north.
+        z: start altitude.
+        yaw: start heading (radians, counter-clockwise from east).
         params: limits (default ``DroneParams()``).
         obstacles: the height grid to collide with; None: only the ground.
     """
