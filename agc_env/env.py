@@ -521,7 +521,7 @@ class AirGroundEnv(ParallelEnv, EzPickle):
             sim.raster,
             sim.town,
             [*sim.static_vehicles, sim.ugv_vehicle()],
-            agents={"uav": sim.pose("uav"), "ugv": sim.pose("ugv")},
+            agents={"uav": sim.pose("uav"), "ugv": sim.ugv_vehicle()},  # the car as a car
             trajectories={a: np.asarray(r.trajectory) for a, r in sim.records.items()},
             footprint=sim.drone_footprint(),
             target=sim.scenario.target,

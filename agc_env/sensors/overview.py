@@ -129,13 +129,17 @@ def render_overview(
     img = base.copy()
     for v in vehicles:
         _vehicle_box(img, m, v, tuple(int(c) for c in v.color))
+    labels: list[tuple[str, tuple[int, int], tuple, tuple[int, int, int, int]]] = []
     if target is not None:
         _vehicle_box(img, m, target, tuple(int(c) for c in target.color))
         c = m.fx([[target.x, target.y]])[0]
         r = int(max(9.0, 4.0 * m.scale) * _SCALE)
         cv2.circle(img, (int(c[0]), int(c[1])), r, palette.TARGET_MARK, 2, cv2.LINE_AA, SHIFT)
         u, v = m.pt([[target.x, target.y]])
-        text(img, "target", (u + 11, v - 8), palette.TARGET_MARK)
+        ring = r // _SCALE + 2
+        labels.append(
+            ("target", (u, v), palette.TARGET_MARK, (u - ring, v - ring, u + ring, v + ring))
+        )
     for name, traj in trajectories.items():
         pts = np.asarray(traj, dtype=float)
         if pts.ndim == 2 and len(pts) >= 2:
@@ -144,13 +148,14 @@ def render_overview(
     if footprint is not None:
         fp = np.asarray(footprint, dtype=float)[:, :2]
         cv2.polylines(img, [m.fx(fp)], True, palette.FOOTPRINT, 2, cv2.LINE_AA, SHIFT)
-    for name, agent in agents.items():
-        _draw_agent(img, m, name, agent)
+    labels = [_draw_agent(img, m, name, agent) for name, agent in agents.items()] + labels
+    draw_labels(img, labels)
     _scale_bar(img, m)
     return img
 
 
-def _draw_agent(img: np.ndarray, m: _Map, name: str, agent) -> None:
+def _draw_agent(img: np.ndarray, m: _Map, name: str, agent):
+    """Draw the agent's marker; return its label ``(text, anchor, colour, marker box)``."""
     if isinstance(agent, Vehicle):
         car = agent
     else:
@@ -164,8 +169,12 @@ def _draw_agent(img: np.ndarray, m: _Map, name: str, agent) -> None:
                 cv2.line(img, (u - du, v - dv), (u + du, v + dv), palette.UAV_MARK, 2, cv2.LINE_AA)
             hu, hv = int(round(14 * math.cos(yaw))), int(round(-14 * math.sin(yaw)))
             cv2.line(img, (u, v), (u + hu, v + hv), palette.UAV_MARK, 2, cv2.LINE_AA)
-            text(img, f"{name.upper()} {z:.0f} m", (u + 10, v + 18), palette.UAV_MARK)
-            return
+            return (
+                f"{name.upper()} {z:.0f} m",
+                (u, v),
+                palette.UAV_MARK,
+                (u - 12, v - 12, u + 12, v + 12),
+            )
         x, y, yaw = pose[:3]
         car = Vehicle(x, y, yaw, *UGV_SIZE, 1.5, palette.UGV_MARK, "blue", "car", name)
     _vehicle_box(img, m, car, palette.UGV_MARK, (255, 255, 255))
@@ -173,7 +182,70 @@ def _draw_agent(img: np.ndarray, m: _Map, name: str, agent) -> None:
     hu = int(round(max(8.0, car.length * m.scale) * math.cos(car.yaw)))
     hv = int(round(-max(8.0, car.length * m.scale) * math.sin(car.yaw)))
     cv2.line(img, (u, v), (u + hu, v + hv), (255, 255, 255), 1, cv2.LINE_AA)
-    text(img, name.upper(), (u + 9, v - 9), palette.UGV_MARK)
+    reach = max(abs(hu), abs(hv), 4) + 2
+    return name.upper(), (u, v), palette.UGV_MARK, (u - reach, v - reach, u + reach, v + reach)
+
+
+_LABEL_SCALE = 0.45
+_LABEL_PAD = 2  # px of clear space around a label's text
+# Where a label may go around its anchor, in order of preference: right, left, above,
+# below, then the diagonals, at growing distances.
+_LABEL_DIRECTIONS = ((1, 0), (-1, 0), (0, -1), (0, 1), (1, -1), (-1, -1), (1, 1), (-1, 1))
+_LABEL_RADII = (14, 22, 32, 46, 64, 90, 128)
+
+
+def place_labels(
+    labels: Sequence[tuple[str, tuple[int, int]]],
+    size: tuple[int, int],
+    keep_clear: Sequence[tuple[int, int, int, int]] = (),
+) -> list[tuple[int, int, int, int]]:
+    """Boxes ``(x0, y0, x1, y1)`` (pixels, exclusive ends) for text labels beside their
+    anchors, none overlapping another label or a ``keep_clear`` box.
+
+    Labels are placed in order, each at the first free spot around its anchor (right,
+    left, above, below, the diagonals, at growing distances) inside an image of
+    ``size`` = (width, height), so agents that stand on one spot, like the drone above
+    the car at the start of an episode, get their labels side by side. Only when every
+    spot is taken does a label fall back to its first spot.
+    """
+    width, height = size
+    taken = [tuple(int(a) for a in b) for b in keep_clear]
+    boxes = []
+    for label, (u, v) in labels:
+        (tw, th), base = cv2.getTextSize(label, FONT, _LABEL_SCALE, 3)
+        bw, bh = tw + 2 * _LABEL_PAD, th + base + 2 * _LABEL_PAD
+        candidates = []
+        for r in _LABEL_RADII:
+            for dx, dy in _LABEL_DIRECTIONS:
+                x0 = u + dx * r - (bw if dx < 0 else bw // 2 if dx == 0 else 0)
+                y0 = v + dy * r - (bh if dy < 0 else bh // 2 if dy == 0 else 0)
+                x0, y0 = min(max(x0, 0), max(0, width - bw)), min(max(y0, 0), max(0, height - bh))
+                candidates.append((x0, y0, x0 + bw, y0 + bh))
+        free = (b for b in candidates if not any(_overlap(b, t) for t in taken))
+        box = next(free, candidates[0])
+        taken.append(box)
+        boxes.append(box)
+    return boxes
+
+
+def _overlap(a, b) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def draw_labels(img: np.ndarray, labels) -> None:
+    """Draw ``(text, anchor, colour, marker box)`` labels where :func:`place_labels` puts
+    them (clear of each other and of every marker box), with a thin leader line to the
+    anchor when a label had to move away from it."""
+    boxes = place_labels(
+        [(t, a) for t, a, _, _ in labels], img.shape[1::-1], [b for *_, b in labels]
+    )
+    for (label, (u, v), color, _), (x0, y0, x1, y1) in zip(labels, boxes):
+        near = (min(max(u, x0), x1 - 1), min(max(v, y0), y1 - 1))  # the box's closest point
+        if math.dist(near, (u, v)) > _LABEL_RADII[1] + 2:
+            cv2.line(img, (u, v), near, palette.TEXT_OUTLINE, 3, cv2.LINE_AA)
+            cv2.line(img, (u, v), near, color, 1, cv2.LINE_AA)
+        _, base = cv2.getTextSize(label, FONT, _LABEL_SCALE, 3)
+        text(img, label, (x0 + _LABEL_PAD, y1 - _LABEL_PAD - base), color, _LABEL_SCALE)
 
 
 def _scale_bar(img: np.ndarray, m: _Map) -> None:

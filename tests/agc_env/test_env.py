@@ -141,6 +141,23 @@ def test_render_rgb_array():
     assert frame.shape[0] >= 200 and frame.std() > 5
 
 
+def test_render_draws_the_car_as_a_car_and_the_drone_as_a_drone():
+    """The overview gets the car as a car (its box, in the UGV's colour) and the drone as
+    the drone's marker: at reset they stand on one spot, and two drone markers with
+    their labels on top of each other read "UAUGV"."""
+    from agc_env.sensors import palette
+
+    cameras_off = {"uav_camera.rate_hz": 0, "ugv_camera.rate_hz": 0}  # black panels
+    e = make(render_mode="rgb_array", config_overrides=cameras_off)
+    e.reset(seed=0)
+    frame = e.render()
+
+    def count(color):
+        return int((np.abs(frame.astype(int) - color).sum(-1) <= 24).sum())
+
+    assert count(palette.UGV_MARK) > 20 and count(palette.UAV_MARK) > 20
+
+
 def test_ugv_drives_and_collisions_are_reported():
     e = make()
     obs, infos = e.reset(seed=0)

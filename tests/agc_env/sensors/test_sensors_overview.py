@@ -64,3 +64,36 @@ def test_compose_frame_layout():
     assert (fr[: h1 - 1, 861:] == 200).all() and (fr[h1 + 1 :, 861:] == 100).all()
     blind = compose_frame(ov, None, ugv)
     assert blind.shape == fr.shape and (blind[100:200, 900:] == 0).all()
+
+
+def test_labels_never_overlap_when_agents_share_a_spot(town, raster):
+    """At the start of an episode the drone hovers right above the car: their labels go
+    side by side ("UAV 60 m", "UGV"), not on top of each other, and clear of the markers."""
+    target = Vehicle(-52.0, -1.75, 0.0, 5.4, 2.3, 3.2, (30, 30, 200), "blue", "truck", "T")
+    agents = {"uav": (-60.0, -1.75, 60.0, 0.0), "ugv": (-60.0, -1.75, 0.0)}
+    img = render_overview(raster, town, [], agents, {}, None, target, size=800)
+    s = 800 / (max(raster.shape) * 0.1)
+    u0, v0 = round((-60.0 - raster.origin[0]) * s), round((raster.origin[1] + 1.75) * s)
+    boxes = {}
+    for name, color in (("uav", palette.UAV_MARK), ("ugv", palette.UGV_MARK)):
+        exact = (np.abs(img.astype(int) - color).sum(-1) <= 24).astype(np.uint8)
+        exact[v0 - 13 : v0 + 14, u0 - 13 : u0 + 14] = 0  # the markers themselves
+        vs, us = np.nonzero(exact)
+        assert len(us) > 10, f"no {name} label drawn"
+        boxes[name] = (us.min(), vs.min(), us.max() + 1, vs.max() + 1)
+    a, b = boxes["uav"], boxes["ugv"]
+    assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), boxes
+
+
+def test_place_labels_keeps_every_label_apart_and_inside():
+    from agc_env.sensors.overview import place_labels
+
+    marker = (95, 95, 106, 106)
+    for anchor in [(100, 100), (2, 2), (398, 297)]:  # the middle, two corners
+        labels = [("UAV 60 m", anchor), ("UGV", anchor), ("target", anchor), ("X", anchor)]
+        boxes = place_labels(labels, (400, 300), keep_clear=[marker])
+        for i, (x0, y0, x1, y1) in enumerate(boxes):
+            assert 0 <= x0 < x1 <= 400 and 0 <= y0 < y1 <= 300
+            for other in [marker, *boxes[:i]]:
+                ox0, oy0, ox1, oy1 = other
+                assert not (x0 < ox1 and ox0 < x1 and y0 < oy1 and oy0 < y1), (anchor, boxes)
