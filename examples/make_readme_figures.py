@@ -3,7 +3,7 @@
 - ``overview.png``: the env's ``rgb_array`` frame (overview beside both camera views)
   at the start of an episode;
 - ``shared_map_levels.png``: the UAV's shared map at each annotation level, as the
-  UGV's VLM receives it.
+  UGV's VLM receives it, and a legend of the marks (drawn by the same code).
 
     python examples/make_readme_figures.py --episode 0
 """
@@ -29,6 +29,48 @@ def save(path: Path, rgb: np.ndarray) -> None:
     print("wrote", path)
 
 
+def legend_panel(width: int, height: int, uav_to_goal_m: float, car_to_goal_m: float):
+    """The shared map's marks and what they mean, each drawn alone by ``annotate`` on a
+    plain asphalt-grey image of the camera's size (so at the scale of the other panels)."""
+    blank = np.full((height, width, 3), (58, 60, 64), np.uint8)
+    c = (width // 2, height // 2)
+    rows = [  # (the mark drawn alone, what it means, the levels that draw it)
+        (
+            annotate(blank, "car_goal", c, None),
+            "CAR: the car's reported position",
+            "car_goal, car_goal_line, full",
+        ),
+        (
+            annotate(blank, "goal", None, c),
+            "GOAL: the episode's goal coordinate",
+            "every level but none",
+        ),
+        (
+            annotate(blank, "car_goal_line", (c[0] - 70, c[1] + 35), (c[0] + 40, c[1] - 35)),
+            "CAR-GOAL line: for reference, not a road",
+            "car_goal_line, full",
+        ),
+        (annotate(blank, "full"), "cross: the drone (the image centre)", "full"),
+        (
+            annotate(blank, "full", None, None, uav_to_goal_m, car_to_goal_m),
+            "text: both distances to the goal",
+            "full",
+        ),
+    ]
+    panel = blank.copy()
+    row_h, tile_w = height // len(rows), 280
+    for i, (mark, meaning, levels) in enumerate(rows):
+        last = i == len(rows) - 1  # the text sits at the top left, the other marks centred
+        y0, x0 = (0, 0) if last else (c[1] - row_h // 2, c[0] - tile_w // 2)
+        top = i * row_h
+        panel[top : top + row_h, 20 : 20 + tile_w] = mark[y0 : y0 + row_h, x0 : x0 + tile_w]
+        for j, line in enumerate((meaning, f"levels: {levels}")):
+            org = (40 + tile_w, top + row_h // 2 - 8 + 46 * j)
+            scale, color = (1.05, (255, 255, 255)) if j == 0 else (0.85, (200, 200, 200))
+            cv2.putText(panel, line, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 2, cv2.LINE_AA)
+    return panel
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episode", type=int, default=0)
@@ -48,13 +90,13 @@ def main(argv=None) -> int:
     car, goal = sim.down_cam.world_to_pixel(pose, np.array([sim.position("ugv"), sim.goal]))
     car_to_goal = math.dist(sim.position("ugv")[:2], sim.goal[:2])
     panels = []
-    for level in LEVELS:
-        panel = annotate(image, level, car, goal, sim.distance("uav"), car_to_goal)
+    maps = [annotate(image, lv, car, goal, sim.distance("uav"), car_to_goal) for lv in LEVELS]
+    legend = legend_panel(*image.shape[1::-1], sim.distance("uav"), car_to_goal)
+    for name, panel in [*zip(LEVELS, maps), ("legend", legend)]:
         panel = cv2.resize(panel, (640, 480), interpolation=cv2.INTER_AREA)
-        cv2.putText(panel, level, (12, 466), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (0, 0, 0), 5)
-        cv2.putText(panel, level, (12, 466), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (255, 255, 255), 2)
+        cv2.putText(panel, name, (12, 466), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (0, 0, 0), 5)
+        cv2.putText(panel, name, (12, 466), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (255, 255, 255), 2)
         panels.append(panel)
-    panels.append(np.full_like(panels[0], 255))
     grid = np.vstack([np.hstack(panels[:3]), np.hstack(panels[3:])])
     save(args.out / "shared_map_levels.png", grid)
     return 0

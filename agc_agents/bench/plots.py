@@ -2,9 +2,9 @@
 
 - :func:`plot_ablation`: success bars per agent with the joint success as a line, one
   group per ablation value (as the paper's Figure 3).
-- :func:`plot_trajectory`: one episode over its town: roads, buildings, trees, target
-  and distractor trucks, both agents' trajectories, the UGV's planned paths and the
-  UAV's localisations.
+- :func:`plot_trajectory`: one episode over the part of its town it happened in
+  (:func:`episode_extent`): roads, buildings, trees, target and distractor trucks, the
+  start, both agents' trajectories, the UGV's planned paths and the UAV's localisations.
 """
 
 from __future__ import annotations
@@ -108,8 +108,34 @@ def load_scene(record: EpisodeRecord):
         return None
 
 
+def episode_extent(
+    record: EpisodeRecord, scenario, bounds=None, margin: float = 15.0, min_size: float = 60.0
+) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)``, world metres: the box around the episode's start, goal, both
+    trajectories and the planned paths, ``margin`` metres wider on each side (and at
+    least ``min_size`` wide and tall, so a short episode keeps its streets in view),
+    within the town's ``bounds`` where it fits."""
+    pts = [np.asarray(scenario.ugv_start[:2], float), np.asarray(scenario.goal[:2], float)]
+    pts.append(np.asarray(scenario.uav_start[:2], float))
+    for a in record.agents.values():
+        if a.active and a.trajectory:
+            pts.extend(np.asarray(a.trajectory, dtype=float)[:, 1:3])
+    for p in record.planned_paths:
+        pts.extend(np.asarray(p.get("world_points") or [], dtype=float).reshape(-1, 2))
+    xy = np.vstack(pts)
+    lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
+    grow = np.maximum(0.0, min_size - (hi - lo)) / 2
+    lo, hi = lo - grow, hi + grow
+    if bounds is not None:  # slide the box inside the town (it never shrinks)
+        b_lo, b_hi = np.asarray(bounds[:2], float), np.asarray(bounds[2:], float)
+        shift = np.maximum(0.0, b_lo - lo) - np.maximum(0.0, hi - b_hi)
+        lo, hi = lo + shift, hi + shift
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
 def plot_trajectory(record: EpisodeRecord, path: str | os.PathLike, scene=None) -> bool:
-    """Draw one episode over its town; False if the town could not be loaded."""
+    """Draw one episode over the part of its town it happened in (see
+    :func:`episode_extent`); False if the town could not be loaded."""
     scene = scene or load_scene(record)
     if scene is None:
         return False
@@ -118,7 +144,9 @@ def plot_trajectory(record: EpisodeRecord, path: str | os.PathLike, scene=None) 
     from matplotlib.patches import Circle, Polygon
 
     x0, y0, x1, y1 = town.bounds
-    fig, ax = plt.subplots(figsize=(7, 7 * (y1 - y0) / max(x1 - x0, 1e-6)), dpi=120)
+    ex0, ey0, ex1, ey1 = episode_extent(record, scenario, town.bounds)
+    aspect = min(1.6, max(0.6, (ey1 - ey0) / max(ex1 - ex0, 1e-6)))
+    fig, ax = plt.subplots(figsize=(7, 7 * aspect), dpi=120)
     ax.set_facecolor("#e8e4da")
     road = town.surface_mask("driving")
     img = np.where(road[..., None], np.array([110, 110, 115]), np.array([232, 228, 218]))
@@ -194,13 +222,36 @@ def plot_trajectory(record: EpisodeRecord, path: str | os.PathLike, scene=None) 
         )
         ax.plot(tr[0, 1], tr[0, 2], "o", color=color, ms=5, zorder=z)
         ax.plot(tr[-1, 1], tr[-1, 2], "s", color=color, ms=4, zorder=z)
+    start = scenario.ugv_start[:2]
+    ax.annotate(
+        "start",
+        start,
+        xytext=(8, 8),
+        textcoords="offset points",
+        fontsize=8,
+        fontweight="bold",
+        zorder=7,
+        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8},
+    )
+    ax.plot(*start, "o", mfc="white", mec="k", ms=7, zorder=7)
+    ax.annotate(
+        "goal",
+        tuple(scenario.goal[:2]),
+        xytext=(8, -12),
+        textcoords="offset points",
+        fontsize=8,
+        fontweight="bold",
+        color="#b01010",
+        zorder=7,
+        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8},
+    )
     locs = [loc for loc in record.localisations if loc.get("world_xy") is not None]
     if locs:
         xy = np.array([loc["world_xy"][:2] for loc in locs], dtype=float)
         ax.plot(xy[:, 0], xy[:, 1], "x", color="#9b1fb0", ms=6, zorder=6, label="UAV localisations")
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
+    ax.set_xlim(ex0, ex1)
+    ax.set_ylim(ey0, ey1)
+    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m, east)")
     ax.set_ylabel("y (m, north)")
     stage = f", failure: {record.failure_stage}" if record.failure_stage else ""

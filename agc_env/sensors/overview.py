@@ -149,7 +149,7 @@ def render_overview(
         fp = np.asarray(footprint, dtype=float)[:, :2]
         cv2.polylines(img, [m.fx(fp)], True, palette.FOOTPRINT, 2, cv2.LINE_AA, SHIFT)
     labels = [_draw_agent(img, m, name, agent) for name, agent in agents.items()] + labels
-    draw_labels(img, labels)
+    draw_labels(img, labels, [_bbox(m.fx(v.corners()) // _SCALE) for v in vehicles])
     _scale_bar(img, m)
     return img
 
@@ -232,12 +232,19 @@ def _overlap(a, b) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
 
-def draw_labels(img: np.ndarray, labels) -> None:
+def _bbox(points: np.ndarray) -> tuple[int, int, int, int]:
+    (x0, y0), (x1, y1) = points.min(axis=0), points.max(axis=0)
+    return int(x0), int(y0), int(x1) + 1, int(y1) + 1
+
+
+def draw_labels(img: np.ndarray, labels, keep_clear=()) -> None:
     """Draw ``(text, anchor, colour, marker box)`` labels where :func:`place_labels` puts
-    them (clear of each other and of every marker box), with a thin leader line to the
-    anchor when a label had to move away from it."""
+    them (clear of each other, of every marker box and of the ``keep_clear`` boxes), with
+    a thin leader line to the anchor when a label had to move away from it."""
     boxes = place_labels(
-        [(t, a) for t, a, _, _ in labels], img.shape[1::-1], [b for *_, b in labels]
+        [(t, a) for t, a, _, _ in labels],
+        img.shape[1::-1],
+        [*(b for *_, b in labels), *keep_clear],
     )
     for (label, (u, v), color, _), (x0, y0, x1, y1) in zip(labels, boxes):
         near = (min(max(u, x0), x1 - 1), min(max(v, y0), y1 - 1))  # the box's closest point
