@@ -221,13 +221,13 @@ def dry_parse(argv: list[str]) -> tuple[int, str]:
     return -1, "the command ran without parsing its arguments"
 
 
-def known_options(subcommand: str) -> set[str]:
-    """The ``--options`` that ``agc-vln SUBCOMMAND --help`` lists."""
+def known_options(*subcommand: str) -> set[str]:
+    """The ``--options`` that ``agc-vln [SUBCOMMAND] --help`` lists."""
     from agc_agents.cli import main
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
-        main([subcommand, "--help"])
+        main([*subcommand, "--help"])
     return set(re.findall(r"--[a-z][\w-]*", out.getvalue()))
 
 
@@ -235,14 +235,18 @@ def unknown_names(argv: list[str]) -> str | None:
     """What ``argv`` names that the command line lacks (a subcommand, ``--options``)."""
     from agc_agents.cli import build_parser
 
-    if len(argv) < 2:
-        return None  # the program's name alone
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    if argv[1] not in sub.choices:
-        return f"no subcommand {argv[1]!r} (there are {sorted(sub.choices)})"
-    named = {m for w in argv[2:] for m in re.findall(r"(?<![\w-])--[a-z][\w-]*", w)}
-    unknown = named - known_options(argv[1])
-    return f"`agc-vln {argv[1]}` has no option {sorted(unknown)}" if unknown else None
+    words, scope = argv[1:], []  # no subcommand: the program's own options
+    if words and not words[0].startswith("-"):
+        first = words.pop(0)
+        if not PLACEHOLDER_RE.match(first):  # `agc-vln SUBCOMMAND --help` names none
+            if first not in sub.choices:
+                return f"no subcommand {first!r} (there are {sorted(sub.choices)})"
+            scope = [first]
+    named = {m for w in words for m in re.findall(r"(?<![\w-])--[a-z][\w-]*", w)}
+    unknown = named - known_options(*scope)
+    where = " ".join(["agc-vln", *scope])
+    return f"`{where}` has no option {sorted(unknown)}" if unknown else None
 
 
 COMMANDS = [(b.id, argv) for b in SHELL_BLOCKS if b.marker != "skip" for argv in shell_commands(b)]
