@@ -146,6 +146,7 @@ def test_python_block_runs(block, tmp_path, monkeypatch):
         pytest.skip(f"marked skip: {block.reason or 'no reason given'}")
     code = compiled(block)
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [block.page])  # not pytest's arguments
     environ = dict(os.environ)
     try:
         with time_limit(BLOCK_TIMEOUT_S):

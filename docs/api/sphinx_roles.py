@@ -17,6 +17,7 @@ from __future__ import annotations
 import builtins
 import html
 import importlib
+import importlib.machinery
 import logging
 import re
 from typing import Any
