@@ -23,6 +23,7 @@ nav:
       - Metrics and the benchmark: metrics.md
       - VLM backends: vlm.md
       - Learning: learning.md
+      - Rendering: rendering.md
       - Performance: performance.md
       - Reliability: reliability.md
       - Results: results.md
