@@ -23,6 +23,7 @@ text and error message it returns (:func:`~agc_agents.vlm.redact.scrub`).
 from __future__ import annotations
 
 import base64
+import contextlib
 import contextvars
 import copy
 import os
@@ -370,7 +371,11 @@ class LiteLLMClient:
         except ValueError as e:
             reply.error = BadRequest(f"cannot encode the images: {e}")
             return
-        deadline = t0 + self.deadline_s
+        # litellm's first import (once per process) takes seconds, tens on a loaded
+        # machine: it is not the model's time, so the budget starts after it
+        with contextlib.suppress(ImportError):  # reported by the attempt below
+            _import_litellm()
+        deadline = max(t0, time.monotonic()) + self.deadline_s
         attempts, resp = 0, None
         while True:
             attempts += 1
