@@ -295,6 +295,17 @@ def test_api_pages_name_importable_modules():
     assert not missing, missing
 
 
+def test_every_page_is_in_the_nav():
+    """A page missing from mkdocs.yml's nav fails the strict build; say so in seconds."""
+    config = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    nav = re.search(r"^nav:\n((?:[ \t].*\n|\n)*)", config, re.MULTILINE)
+    assert nav, "mkdocs.yml has no nav"
+    listed = set(re.findall(r"[\w./-]+\.md", nav.group(1)))
+    pages = {str(p.relative_to(ROOT / "docs")) for p in (ROOT / "docs").rglob("*.md")}
+    assert pages - listed == set(), f"add these pages to the nav in mkdocs.yml: {pages - listed}"
+    assert listed - pages == set(), f"the nav names pages that do not exist: {listed - pages}"
+
+
 @pytest.mark.slow
 def test_api_reference_builds_strict(tmp_path):
     """``mkdocs build --strict``: a docstring naming something that does not exist, a
