@@ -23,6 +23,7 @@ text and error message it returns (:func:`~agc_agents.vlm.redact.scrub`).
 from __future__ import annotations
 
 import base64
+import contextlib
 import contextvars
 import copy
 import os
@@ -186,7 +187,8 @@ class LiteLLMClient:
             ``"hosted_vllm/Qwen/Qwen2.5-VL-7B-Instruct"``, ``"ollama_chat/qwen2.5vl"``,
             ``"openai/agc-offline"`` (with the ``agc-vln serve`` api_base).
         api_base: the server URL, for self-hosted models.
-        temperature, max_tokens: sampling parameters.
+        temperature: sampling temperature.
+        max_tokens: the reply's token limit.
         timeout: seconds per attempt.
         retries: extra attempts after a transient failure (rate limit, timeout, 5xx,
             dropped or refused connection); 0 = one attempt only.
@@ -407,7 +409,11 @@ class LiteLLMClient:
         except ValueError as e:
             reply.error = BadRequest(f"cannot encode the images: {e}")
             return
-        deadline = t0 + self.deadline_s
+        # litellm's first import (once per process) takes seconds, tens on a loaded
+        # machine: it is not the model's time, so the budget starts after it
+        with contextlib.suppress(ImportError):  # reported by the attempt below
+            _import_litellm()
+        deadline = max(t0, time.monotonic()) + self.deadline_s
         attempts, resp = 0, None
         while True:
             attempts += 1
