@@ -32,6 +32,7 @@ nav:
           - Annotation levels: ablations/annotation/results.md
           - Annotation without pixels in the prompt: ablations/annotation-nocoords/results.md
           - Altitude: ablations/altitude/results.md
+          - Traffic density: ablations/traffic/results.md
   - API reference:
       - api/index.md
       - agc_env:

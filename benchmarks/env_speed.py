@@ -148,6 +148,37 @@ def steps_per_second(env, n: int, uav=UAV_ACTION) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def traffic_cost(steps: int, rounds: int = 3) -> list[tuple[str, str]]:
+    """Rows: env steps/s with both cameras at the decision rate (1/3 Hz) without traffic
+    and with 30 moving cars and 30 pedestrians (budget: at most +15 % per step), in
+    processor time, the two envs stepped in interleaved rounds (medians)."""
+    import agc_env
+
+    cams = {"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
+    envs = {
+        n: agc_env.parallel_env(
+            config_overrides={**cams, "traffic.cars": n, "traffic.pedestrians": n}
+        )
+        for n in (0, 30)
+    }
+    cpu: dict[int, list[float]] = {n: [] for n in envs}
+    for env in envs.values():
+        steps_per_second(env, 300)  # warm: raster tiles, scene, networks
+    for _ in range(rounds):
+        for n, env in envs.items():
+            c0 = time.process_time()
+            steps_per_second(env, steps)
+            cpu[n].append((time.process_time() - c0) / steps)
+    off, on = (float(np.median(cpu[n])) for n in (0, 30))
+    return [
+        ("env step, both cameras at 1/3 Hz, traffic 0 (processor time)", f"{off * 1e6:.0f} us"),
+        (
+            "  with 30 moving cars and 30 pedestrians (budget <= +15 %)",
+            f"{on * 1e6:.0f} us (**{(on / off - 1) * 100:+.0f} %**)",
+        ),
+    ]
+
+
 def gym_steps_per_second(env_id: str, size: int, n: int, frame_skip: int | None) -> float:
     import gymnasium
 
@@ -324,6 +355,9 @@ def main(argv=None) -> int:
     ap.add_argument("--pairs", type=int, default=25, help="frame/warp pairs per camera case")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument(
+        "--traffic", action="store_true", help="only the traffic case (its own section)"
+    )
     args = ap.parse_args(argv)
 
     import agc_env
@@ -331,6 +365,26 @@ def main(argv=None) -> int:
 
     if args.check:
         return check(agc_env.parallel_env().sim, args.pairs, args.update, args.baseline)
+    if args.traffic:
+        before = load()
+        rows = traffic_cost(min(args.steps, 6000))
+        body = "\n".join(
+            [
+                "## Traffic's cost per env step (`python benchmarks/env_speed.py --traffic`)",
+                "",
+                f"Machine: {machine()}; 1-minute load average {before} / {load()} (the "
+                "machine is shared: the percentage, measured in one run, moves much less "
+                "than the times). Town10HD episode 0, the UGV driving and the drone flying.",
+                "",
+                "| measure | value |",
+                "|---|---|",
+                *[f"| {k} | {v} |" for k, v in rows],
+            ]
+        )
+        print(body)
+        if not args.no_write:
+            write_section("traffic-budget", body)
+        return 0
 
     rows: list[tuple[str, str]] = []
     loads = [load()]

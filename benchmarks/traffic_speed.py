@@ -23,8 +23,17 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from env_speed import steps_per_second  # noqa: E402
-from env_speed import timed as median_time  # noqa: E402
 from perf_doc import machine, write_section  # noqa: E402
+
+
+def median_time(fn, n: int) -> float:
+    """Median wall time of ``n`` calls of ``fn``, seconds."""
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def make_env(cams: float, cars: int | None, pedestrians: int | None, density="moderate"):

@@ -331,3 +331,15 @@ def test_an_axis_is_one_registry_entry(monkeypatch, tmp_path, capsys):
     assert "step levels are fine, coarse" in capsys.readouterr().err
     with pytest.raises(ValueError, match="axis must be one of"):
         ablations.ablation_variants("weather")
+
+
+def test_traffic_is_set_from_the_command_line(tmp_path, capsys):
+    from agc_agents.cli import route_settings
+    from agc_env.config import EnvConfig
+
+    items = ["env.traffic.cars=12", "env.traffic.pedestrians=0", "env.traffic.density=heavy"]
+    cfg = EnvConfig.from_dict(route_settings(items)["env"])
+    assert (cfg.traffic.cars, cfg.traffic.pedestrians, cfg.traffic.density) == (12, 0, "heavy")
+    assert main(["bench", "--set", "env.traffic.cars=-3", "--out", str(tmp_path / "t")]) == 2
+    assert "traffic.cars" in capsys.readouterr().err
+    assert not (tmp_path / "t" / "episodes.jsonl").exists()
