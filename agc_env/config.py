@@ -107,6 +107,98 @@ class ForwardCameraConfig:
         _check(self.mount_up > 0, "mount_up", f"must be > 0, got {self.mount_up}")
 
 
+APPEARANCE_DISTRIBUTIONS = ("varied", "fixed")
+"""The named appearance distributions (``docs/env.md`` gives their probabilities)."""
+
+
+@dataclass(frozen=True)
+class AppearanceConfig:
+    """The look of an episode: light, weather and sensor effects, drawn at reset.
+
+    ``distribution`` names where unset factors come from: ``"varied"`` draws them from
+    the episode's seed (daytime, mostly clear, some overcast, fog and rain, the odd
+    dusk), ``"fixed"`` leaves them at the first release's look (bit-identical frames).
+    A factor given a value holds it under both (``fixed`` with ``fog=0.3``: today's
+    look in fog). ``None``: from the distribution.
+
+    Attributes:
+        sun_azimuth_deg: direction towards the sun, degrees counter-clockwise from east.
+        sun_elevation_deg: the sun's height above the horizon, degrees (0..90).
+        exposure: exposure error in stops (EV; +1 doubles the light), in [-3, 3].
+        color_temperature: colour of the light as the camera renders it, kelvin
+            (6500: neutral; lower is warmer), in [2000, 12000].
+        overcast: cloud cover in [0, 1]: softer, fainter sun shadows, a grey sky and,
+            when partly cloudy, cloud shadows drifting with the wind.
+        fog: fog density in [0, 1] (1: about 60 m visibility): haze by distance in the
+            hood view, by altitude in the downward view.
+        rain: in [0, 1]: darker wet ground, puddles that mirror the sky, drops on the
+            hood camera's lens.
+        dusk: in [0, 1]: a low, warm sun and a darker, warmer frame.
+        shot_noise: photon noise, grey levels of standard deviation at mid-grey.
+        motion_blur: exposure time in milliseconds (0: none); blur grows with speed.
+        vignetting: fraction of the light lost in the image corners, in [0, 0.8].
+        jpeg_quality: JPEG compression quality in [5, 100] (0: none).
+        paint: vary vehicle paint (shades within each colour word, dirt, sheen).
+    """
+
+    distribution: str = "varied"
+    sun_azimuth_deg: float | None = None
+    sun_elevation_deg: float | None = None
+    exposure: float | None = None
+    color_temperature: float | None = None
+    overcast: float | None = None
+    fog: float | None = None
+    rain: float | None = None
+    dusk: float | None = None
+    shot_noise: float | None = None
+    motion_blur: float | None = None
+    vignetting: float | None = None
+    jpeg_quality: int | None = None
+    paint: bool | None = None
+
+    def __post_init__(self):
+        check_finite(self)
+        _check(
+            self.distribution in APPEARANCE_DISTRIBUTIONS,
+            "distribution",
+            f"must be one of {APPEARANCE_DISTRIBUTIONS}, got {self.distribution!r}",
+        )
+        ranges = {
+            "sun_elevation_deg": (0.0, 90.0),
+            "exposure": (-3.0, 3.0),
+            "color_temperature": (2000.0, 12000.0),
+            "overcast": (0.0, 1.0),
+            "fog": (0.0, 1.0),
+            "rain": (0.0, 1.0),
+            "dusk": (0.0, 1.0),
+            "shot_noise": (0.0, 50.0),
+            "motion_blur": (0.0, 100.0),
+            "vignetting": (0.0, 0.8),
+        }
+        for name, (lo, hi) in ranges.items():
+            v = getattr(self, name)
+            _check(v is None or lo <= v <= hi, name, f"must be in [{lo:g}, {hi:g}], got {v}")
+        q = self.jpeg_quality
+        _check(
+            q is None or q == 0 or 5 <= q <= 100,
+            "jpeg_quality",
+            f"must be 0 or in [5, 100], got {q}",
+        )
+
+    @classmethod
+    def named(cls, distribution: str) -> AppearanceConfig:
+        """The distribution ``distribution`` with no factor set (``appearance="fixed"``)."""
+        return cls(distribution)
+
+    def overrides(self) -> dict[str, Any]:
+        """The factors given a value (not drawn), by name."""
+        return {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name != "distribution" and getattr(self, f.name) is not None
+        }
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Configuration of :class:`agc_env.env.AirGroundEnv`.
@@ -125,6 +217,8 @@ class EnvConfig:
         pose_frame: ``"world"``, or ``"carla_air"`` (UGV in CARLA's frame, UAV in NED
             relative to its spawn; actions in the same frames).
         raster_resolution: metres per pixel of the static town raster.
+        appearance: light, weather and sensor effects (:class:`AppearanceConfig`); a
+            string names its distribution (``"varied"``, the default, or ``"fixed"``).
         reward_progress, reward_arrival, reward_collision: reward weights (per metre of
             progress, once on first arrival, per collision).
     """
@@ -146,8 +240,18 @@ class EnvConfig:
     reward_collision: float = -1.0
     uav_camera: DownwardCameraConfig = field(default_factory=DownwardCameraConfig)
     ugv_camera: ForwardCameraConfig = field(default_factory=ForwardCameraConfig)
+    appearance: AppearanceConfig = field(default_factory=AppearanceConfig)
 
     def __post_init__(self):
+        if isinstance(self.appearance, (str, Mapping)):  # appearance="fixed", or a dict
+            object.__setattr__(
+                self, "appearance", coerce(self.appearance, AppearanceConfig, "appearance")
+            )
+        _check(
+            isinstance(self.appearance, AppearanceConfig),
+            "appearance",
+            f"must be an AppearanceConfig, a dict or one of {APPEARANCE_DISTRIBUTIONS}",
+        )
         check_finite(self)  # every numeric field, nested sections included
         _check(0.001 <= self.dt <= 0.5, "dt", f"must be in [0.001, 0.5] s, got {self.dt}")
         _check(
@@ -223,7 +327,7 @@ def apply_changes(obj, changes: dict[str, Any]):
     for key, value in flat.items():
         out[key] = coerce(value, hints[key], key)
     for key, sub in nested.items():
-        child = getattr(obj, key)
+        child = out.get(key, getattr(obj, key))  # a section named by a string, then its keys
         if not dataclasses.is_dataclass(child):
             raise ConfigError(f"{key}: is not a nested config")
         try:
@@ -243,6 +347,15 @@ def coerce(value: Any, hint: Any, name: str) -> Any:
         if optional:
             return None
         raise ConfigError(f"{name}: must not be None")
+    if dataclasses.is_dataclass(target) and isinstance(value, (str, Mapping)):
+        # a config section given by name (``appearance="fixed"``) or as a dict
+        named = getattr(target, "named", None)
+        if isinstance(value, str) and named is None:
+            raise ConfigError(f"{name}: is a section; set its fields ({name}.<field>=...)")
+        try:
+            return named(value) if isinstance(value, str) else apply_changes(target(), dict(value))
+        except ConfigError as e:
+            raise ConfigError(f"{name}.{e}") from None
     try:
         if target is bool:
             if isinstance(value, str):

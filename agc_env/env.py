@@ -57,7 +57,8 @@ Per agent and step: ``reward_progress`` per metre of distance to the goal gained
 The scenario's poses, at rest: the UGV on a driving lane (along or against it), the UAV
 hovering ``uav_altitude`` (60 m) above the UGV's start with yaw 0 (east). Which
 scenario runs is set by ``suite`` / ``episodes`` (see :mod:`agc_env.episodes`); the
-reset seed fixes everything random (the draw from ``episodes``, sensor noise).
+reset seed fixes everything random (the draw from ``episodes``, the appearance, sensor
+noise); ``appearance="fixed"`` gives the first release's look.
 
 ## Episode End
 
@@ -73,7 +74,9 @@ Every step, per agent: ``time``, ``distance``, ``arrived``, ``success``,
 ``arrival_time``, ``collisions``, ``collisions_by_kind``, ``path_length``, ``speed``.
 At reset also: ``instruction``, ``scenario`` (the scenario's facts: id, suite, town,
 target, goal, starts, time budget, success radius), ``camera`` (this agent's camera
-size and FOV), ``pose_frame`` and ``action_scale``.
+size and FOV), ``pose_frame``, ``action_scale`` and ``appearance`` (the conditions
+drawn for the episode: sun, exposure, white balance, cloud, fog, rain, dusk, sensor
+effects; :mod:`agc_env.sensors.appearance`).
 
 ## Rendering
 
@@ -381,6 +384,7 @@ class AirGroundEnv(ParallelEnv, EzPickle):
                 camera={"width": cam.width, "height": cam.height, "fov_deg": cam.fov_deg},
                 pose_frame=self.config.pose_frame,
                 action_scale=scales[agent],
+                appearance=self.sim.appearance.to_dict(),
             )
         if self.render_mode == "human":
             self.render()

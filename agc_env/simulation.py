@@ -15,7 +15,9 @@ import numpy as np
 from agc_env.config import EnvConfig
 from agc_env.physics import Car, CarParams, Drone, DroneParams, ObstacleHeights, PhysicsWorld
 from agc_env.scenario import Scenario
+from agc_env.seeding import stream
 from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
+from agc_env.sensors.appearance import NEUTRAL, Conditions, draw
 from agc_env.town import Town, Vehicle, load_town
 
 UGV_COLOR = (0, 168, 170)
@@ -75,6 +77,8 @@ class Simulation:
         self.success_radius = float(self.config.success_radius or self.scenario.success_radius)
         self.down_cam = DownwardCamera(self.config.uav_camera)
         self.fwd_cam = ForwardCamera(self.config.ugv_camera)
+        self._base_effects = {"uav": self.down_cam.effects, "ugv": self.fwd_cam.effects}
+        self.appearance: Conditions = NEUTRAL
         self._raster: TownRaster | None = None
         self.heights = ObstacleHeights(self.town, self.scenario.vehicles)
         self.static_vehicles: list[Vehicle] = [*self.town.parked, *self.scenario.vehicles]
@@ -95,6 +99,9 @@ class Simulation:
     def reset(self, seed: int | None) -> None:
         cfg = self.config
         self.rng = np.random.default_rng(seed)
+        self.appearance = draw(cfg.appearance, stream(seed, "appearance"))
+        self.appearance.apply(self.down_cam, self._base_effects["uav"])
+        self.appearance.apply(self.fwd_cam, self._base_effects["ugv"])
         self.world = PhysicsWorld(self.town, dt=cfg.dt, extra_vehicles=self.scenario.vehicles)
         x, y, yaw = self.scenario.ugv_start
         self.car: Car = self.world.add_car(x, y, yaw, self.car_params)
@@ -217,22 +224,24 @@ class Simulation:
 
     def render_camera(self, agent: str) -> np.ndarray:
         """A fresh frame of ``agent``'s camera at the current state."""
+        cam = self.down_cam if agent == "uav" else self.fwd_cam
+        noisy = self.appearance.random_effects or (
+            (self.config.uav_camera if agent == "uav" else self.config.ugv_camera).noise_std > 0
+        )
+        rng = self.rng if noisy else None
+        if cam.effects:
+            cam.time = self.time
+            cam.velocity = tuple(float(a) for a in self.pose(agent)[4:8])
         if agent == "uav":
             x, y, z = self.drone.position
-            return self.down_cam.render(
+            return cam.render(
                 self.raster,
                 self.town,
                 [*self.static_vehicles, self.ugv_vehicle()],
                 (x, y, z, self.drone.yaw),
-                rng=self.rng if self.config.uav_camera.noise_std > 0 else None,
+                rng=rng,
             )
-        return self.fwd_cam.render(
-            self.raster,
-            self.town,
-            self.static_vehicles,
-            self.car.pose,
-            rng=self.rng if self.config.ugv_camera.noise_std > 0 else None,
-        )
+        return cam.render(self.raster, self.town, self.static_vehicles, self.car.pose, rng=rng)
 
     def drone_footprint(self) -> np.ndarray:
         """The downward camera's ground footprint (4, 2), world frame."""

@@ -72,6 +72,8 @@ class Camera:
             change recasts the static shadows once per lighting, not per frame).
         effects: image-space effects applied in order to every returned frame; by
             default the config's gaussian ``noise_std``, if any.
+        time, velocity: the capture time and the camera's world velocity handed to the
+            effects (:class:`FrameContext`); set before a render by the simulation.
     """
 
     kind = "camera"
@@ -86,6 +88,8 @@ class Camera:
         self.effects: Sequence[Effect] = (
             (SensorNoise(float(config.noise_std)),) if config.noise_std > 0 else ()
         )
+        self.time: float = 0.0
+        self.velocity: tuple | None = None
         self._memo = FrameMemo()
         self._buffers: dict[tuple[int, int, int], np.ndarray] = {}
 
@@ -100,11 +104,16 @@ class Camera:
             buf = self._buffers[key] = np.empty(key, np.uint8)
         return buf
 
+    def forget(self) -> None:
+        """Drop the memo of the last clean frame (the scene's look has changed)."""
+        self._memo = FrameMemo()
+
     def _lit(self, raster: TownRaster) -> TownRaster:
         return raster.with_lighting(self.lighting)
 
     def _finish(self, img: np.ndarray, pose, rng: np.random.Generator | None) -> np.ndarray:
         if not self.effects:
             return img
-        ctx = FrameContext(self.kind, tuple(float(a) for a in pose), self.f, rng)
+        pose = tuple(float(a) for a in pose)
+        ctx = FrameContext(self.kind, pose, self.f, rng, self.time, self.velocity)
         return apply(self.effects, img, ctx)

@@ -29,12 +29,17 @@ class FrameContext:
         focal_px: the camera's focal length in pixels.
         rng: the generator for random effects (None: the effect must be deterministic;
             :class:`SensorNoise` then uses a generator seeded 0).
+        time: the capture time, simulated seconds (clouds drift with it).
+        velocity: the camera's world velocity at capture ``(vx, vy, vz, yaw rate)``
+            (m/s, rad/s; motion blur), or None when unknown (no blur).
     """
 
     camera: str
     pose: tuple
     focal_px: float
     rng: np.random.Generator | None = None
+    time: float = 0.0
+    velocity: tuple | None = None
 
 
 class Effect(Protocol):

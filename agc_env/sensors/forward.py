@@ -48,6 +48,16 @@ class ForwardCamera(Camera):
         self.mount_up = float(self.config.mount_up)
         self._sky_img: np.ndarray | None = None
         self._ground: tuple | None = None  # row bands and per-row haze, built on first use
+        self.haze = fog_factor
+        self.sky = (palette.SKY_TOP, palette.SKY_HORIZON)
+
+    def set_weather(self, haze=fog_factor, sky=(palette.SKY_TOP, palette.SKY_HORIZON)) -> None:
+        """The episode's haze (a function from horizontal distance in metres to a blend
+        factor towards ``palette.HAZE``, for objects and ground) and sky colours (zenith,
+        horizon)."""
+        self.haze, self.sky = haze, (tuple(sky[0]), tuple(sky[1]))
+        self._sky_img = self._ground = None
+        self.forget()
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -77,7 +87,7 @@ class ForwardCamera(Camera):
             height=self.height,
             near=NEAR,
             far=FOG_FULL,
-            fog=fog_factor,
+            fog=self.haze,
             details=False,
             trunks=True,
             min_decal_face_px=40.0,
@@ -184,8 +194,8 @@ class ForwardCamera(Camera):
             h, w = self.height, self.width
             rows = np.arange(h, dtype=np.float32) + 0.5
             t = np.clip(1.0 - rows / (h / 2), 0.0, 1.0)[:, None] ** 0.7
-            top = np.asarray(palette.SKY_TOP, np.float32)
-            hor = np.asarray(palette.SKY_HORIZON, np.float32)
+            top = np.asarray(self.sky[0], np.float32)
+            hor = np.asarray(self.sky[1], np.float32)
             col = hor + (top - hor) * t
             col[rows >= h / 2] = np.asarray(palette.HAZE, np.float32)
             self._sky_img = np.repeat(np.rint(col).astype(np.uint8)[:, None, :], w, axis=1)
@@ -215,7 +225,7 @@ class ForwardCamera(Camera):
     def _ground_setup(self) -> tuple:
         bands = self._bands()
         rows = np.arange(self.height) + 0.5
-        k = fog_factor(self.ground_distance(rows))
+        k = self.haze(self.ground_distance(rows))
         k[rows < self.height / 2] = 0.0
         keep = np.repeat(np.rint(255 * (1 - k)).astype(np.uint8)[:, None], self.width, axis=1)
         haze = np.rint(np.asarray(palette.HAZE, float)[None] * k[:, None]).astype(np.uint8)

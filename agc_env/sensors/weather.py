@@ -1,0 +1,222 @@
+"""Weather in the frame: haze by distance, drifting cloud shadows, wet ground with
+puddles that mirror the sky, and rain drops on the hood camera's lens.
+
+Haze by distance (:class:`Haze`) is handed to the hood camera, whose painter and ground
+blend by depth (``ForwardCamera.set_weather``); the rest are image-space effects
+(``effect(image, ctx) -> image``, :mod:`agc_env.sensors.effects`). Ground-attached
+patterns (clouds, puddles) are periodic world-space textures sampled through the
+camera's ground mapping, so they stay put on the ground (clouds drift with the wind)
+as the camera moves; each costs one single-channel warp of the output size.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from agc_env.sensors import palette
+from agc_env.sensors.effects import FrameContext
+from agc_env.sensors.forward import fog_factor
+from agc_env.sensors.grading import FOG_EXTINCTION
+
+TEXTURE_PX = 256  # side of the periodic world textures
+
+
+@dataclass(frozen=True)
+class Haze:
+    """The hood camera's haze for fog density ``fog``: the clear-air haze
+    (:func:`~agc_env.sensors.forward.fog_factor`) and Beer-Lambert extinction by
+    distance, combined."""
+
+    fog: float
+
+    def __call__(self, d):
+        clear = fog_factor(d)
+        if self.fog <= 0:
+            return clear
+        t = np.exp(-FOG_EXTINCTION * self.fog * np.maximum(np.asarray(d, float), 0.0))
+        return np.clip(1.0 - (1.0 - clear) * t, 0.0, 0.97)
+
+
+@functools.lru_cache(maxsize=16)
+def _field(seed: int, sigma: float) -> np.ndarray:
+    """A periodic smooth noise field (TEXTURE_PX square, float32, mean 0, std 1)."""
+    g = np.random.default_rng(seed).standard_normal((TEXTURE_PX, TEXTURE_PX))
+    f = np.fft.fftfreq(TEXTURE_PX)
+    k2 = f[:, None] ** 2 + f[None, :] ** 2
+    out = np.real(np.fft.ifft2(np.fft.fft2(g) * np.exp(-2 * (np.pi * sigma) ** 2 * k2)))
+    return ((out - out.mean()) / out.std()).astype(np.float32)
+
+
+def _coverage_mask(seed: int, sigma: float, cover: float, soft: float) -> np.ndarray:
+    """uint8 (TEXTURE_PX square): 255 where the field is in its top ``cover`` fraction,
+    with soft edges ``soft`` std wide."""
+    fld = _field(seed, sigma)
+    thr = float(np.quantile(fld, 1.0 - cover)) if 0 < cover < 1 else (-9 if cover >= 1 else 9)
+    m = np.clip((fld - thr) / soft + 0.5, 0.0, 1.0)
+    return np.rint(m * 255).astype(np.uint8)
+
+
+def _ground_to_texture(ctx: FrameContext, size: tuple[int, int], metres_per_px: float, shift):
+    """The 2x3 map from output pixel indices of a downward frame to texture pixels
+    (world ``(x - shift_x, y - shift_y) / metres_per_px``, wrapped by the warp)."""
+    x, y, z, yaw = (float(a) for a in ctx.pose[:4])
+    h, w = size
+    k = max(z, 0.2) / ctx.focal_px  # ground metres per image pixel
+    c, s = math.cos(yaw), math.sin(yaw)
+    # world = C + fwd * (-(v - h/2) k) + right * ((u - w/2) k); right = (s, -c), fwd = (c, s)
+    a = np.array([[k * s, -k * c], [-k * c, -k * s]]) / metres_per_px
+    centre = np.array([0.5 - w / 2, 0.5 - h / 2])
+    base = (np.array([x, y]) - np.asarray(shift, float)) / metres_per_px
+    return np.column_stack([a, base + a @ centre])
+
+
+def _warp(texture: np.ndarray, m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    return cv2.warpAffine(
+        texture, m, (size[1], size[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP
+    )
+
+
+def _multiply_rows(image: np.ndarray, r0: int, keep: np.ndarray) -> None:
+    """``image[r0:] *= keep / 255`` with ``keep`` one value per row or per pixel."""
+    part = image[r0:]
+    if keep.ndim == 1:
+        keep = np.repeat(keep[:, None], part.shape[1], axis=1)
+    cv2.multiply(part, cv2.merge([keep, keep, keep]), part, scale=1 / 255.0)
+
+
+@dataclass(frozen=True)
+class CloudShadows:
+    """Shadows of broken cloud drifting with the wind: ``cover`` of the ground
+    (0..1) darkened by ``darken`` (the sunlight a cloud removes), cloud cells of about
+    ``scale`` metres, moving at ``wind`` (m/s, world x and y).
+
+    The downward camera sees the pattern on the ground; the hood camera is lit (ground
+    and all below the horizon) by the cloud over it."""
+
+    cover: float
+    darken: float
+    seed: int
+    wind: tuple[float, float] = (4.0, 1.5)
+    scale: float = 160.0
+
+    @property
+    def _metres_per_px(self) -> float:
+        return self.scale / 24.0  # the field's cells are ~24 texture pixels across
+
+    @functools.cached_property
+    def texture(self) -> np.ndarray:
+        shade = _coverage_mask(self.seed, 6.0, self.cover, 0.35)
+        return (255 - np.rint(shade * self.darken)).astype(np.uint8)
+
+    def _shift(self, t: float) -> tuple[float, float]:
+        return self.wind[0] * t, self.wind[1] * t
+
+    def keep_at(self, x: float, y: float, t: float) -> int:
+        """The light kept (0..255) at world point ``(x, y)`` at time ``t``."""
+        sx, sy = self._shift(t)
+        m = self._metres_per_px
+        j, i = int((x - sx) / m) % TEXTURE_PX, int((y - sy) / m) % TEXTURE_PX
+        return int(self.texture[i, j])
+
+    def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
+        if self.cover <= 0 or self.darken <= 0:
+            return image
+        h, w = image.shape[:2]
+        if ctx.camera == "downward":
+            m = _ground_to_texture(ctx, (h, w), self._metres_per_px, self._shift(ctx.time))
+            _multiply_rows(image, 0, _warp(self.texture, m, (h, w)))
+        else:
+            keep = self.keep_at(float(ctx.pose[0]), float(ctx.pose[1]), ctx.time)
+            if keep < 255:
+                part = image[h // 2 :]
+                cv2.multiply(part, (keep / 255.0,) * 3, part)
+        return image
+
+
+@dataclass(frozen=True)
+class WetGround:
+    """Rain on the ground, ``rain`` in 0..1 (the overall darkening is in the colour
+    grade). Downward: puddles on dark, flat ground (asphalt, roofs) mirror the sky,
+    in patches of a few metres. Hood: the road ahead gets a sheen of the sky that grows
+    towards the horizon (wet asphalt reflects more at grazing angles)."""
+
+    rain: float
+    seed: int
+    sky: tuple = palette.SKY_HORIZON
+
+    @functools.cached_property
+    def texture(self) -> np.ndarray:
+        return _coverage_mask(self.seed + 1, 3.0, 0.1 + 0.25 * self.rain, 0.5)
+
+    @functools.lru_cache(maxsize=4)  # noqa: B019 (a handful of frame sizes per camera)
+    def _sheen(self, h: int, w: int, f: float) -> tuple[np.ndarray, np.ndarray]:
+        rows = np.arange(h // 2, h) + 0.5
+        dv = np.maximum(rows - h / 2, 1e-3)
+        grazing = np.clip(1.0 - dv / (0.35 * h), 0.0, 1.0) ** 2  # 1 at the horizon
+        a = 0.45 * self.rain * grazing
+        keep = np.rint(255 * (1 - a)).astype(np.uint8)
+        add = np.rint(np.asarray(self.sky, float)[None] * a[:, None]).astype(np.uint8)
+        return keep, np.repeat(add[:, None, :], w, axis=1)
+
+    def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
+        if self.rain <= 0:
+            return image
+        h, w = image.shape[:2]
+        if ctx.camera == "forward":
+            keep, add = self._sheen(h, w, ctx.focal_px)
+            _multiply_rows(image, h // 2, keep)
+            part = image[h // 2 :]
+            cv2.add(part, add, part)
+            return image
+        m = _ground_to_texture(ctx, (h, w), 0.5, (0.0, 0.0))
+        puddle = _warp(self.texture, m, (h, w))
+        grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        dark = cv2.threshold(grey, 120, 255, cv2.THRESH_BINARY_INV)[1]
+        alpha = cv2.min(puddle, dark)
+        cv2.multiply(alpha, 0.6 * min(1.0, 0.4 + self.rain), alpha)
+        a3 = cv2.merge([alpha, alpha, alpha])
+        sky = np.empty_like(image)
+        sky[:] = np.asarray(self.sky, np.uint8)
+        # image + alpha (sky - image), in uint8: image (255 - alpha) + sky alpha
+        cv2.multiply(image, 255 - a3, image, scale=1 / 255.0)
+        cv2.add(image, cv2.multiply(sky, a3, scale=1 / 255.0), image)
+        return image
+
+
+@dataclass(frozen=True)
+class RainDrops:
+    """Drops of rain on the hood camera's lens: ``count`` blurred, slightly bright discs
+    (positions and sizes from ``seed``; the downward camera looks down under the
+    drone's body and gets none)."""
+
+    count: int
+    seed: int
+    _masks: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def mask(self, h: int, w: int) -> np.ndarray:
+        key = (h, w)
+        if key not in self._masks:
+            rng = np.random.default_rng(self.seed)
+            m = np.zeros((h, w), np.uint8)
+            for _ in range(self.count):
+                r = max(1.0, w * rng.uniform(0.008, 0.03))
+                u, v = rng.uniform(0, w), rng.uniform(0, h)
+                axes = (max(1, int(r)), max(1, int(r * rng.uniform(0.75, 1.1))))
+                cv2.ellipse(m, (int(u), int(v)), axes, rng.uniform(0, 180), 0, 360, 255, -1)
+            self._masks[key] = m
+        return self._masks[key]
+
+    def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
+        if self.count <= 0 or ctx.camera != "forward":
+            return image
+        h, w = image.shape[:2]
+        small = cv2.resize(image, (max(1, w // 12), max(1, h // 12)), interpolation=cv2.INTER_AREA)
+        blurred = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+        cv2.add(blurred, (14, 14, 14, 0), blurred)  # a drop gathers light from around it
+        cv2.copyTo(blurred, self.mask(h, w), image)
+        return image
