@@ -14,10 +14,11 @@ import numpy as np
 
 from agc_env.config import EnvConfig
 from agc_env.physics import Car, CarParams, Drone, DroneParams, ObstacleHeights, PhysicsWorld
-from agc_env.scenario import Scenario
+from agc_env.scenario import CAR_COLORS, Scenario
 from agc_env.seeding import stream
 from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
 from agc_env.sensors.appearance import NEUTRAL, Conditions, draw
+from agc_env.sensors.paint import repaint
 from agc_env.town import Town, Vehicle, load_town
 
 UGV_COLOR = (0, 168, 170)
@@ -102,6 +103,11 @@ class Simulation:
         self.appearance = draw(cfg.appearance, stream(seed, "appearance"))
         self.appearance.apply(self.down_cam, self._base_effects["uav"])
         self.appearance.apply(self.fwd_cam, self._base_effects["ugv"])
+        vehicles = list(self.scenario.vehicles)
+        if self.appearance.paint:  # the scenario's trucks and cars: shades of their word
+            rng = np.random.default_rng([self.appearance.seed, 1])
+            vehicles = repaint(vehicles, CAR_COLORS, rng)
+        self.static_vehicles = [*self.town.parked, *vehicles]
         self.world = PhysicsWorld(self.town, dt=cfg.dt, extra_vehicles=self.scenario.vehicles)
         x, y, yaw = self.scenario.ugv_start
         self.car: Car = self.world.add_car(x, y, yaw, self.car_params)

@@ -395,6 +395,7 @@ def _loop(
     config = spec.config()
     config["env"] = jsonable(sim.config.to_dict())  # as run, cameras switched off included
     config["env_applied"] = jsonable(env_options)
+    config["appearance"] = jsonable(sim.appearance.to_dict())  # the conditions drawn
     record = spec.base_record(
         episode_id=sim.scenario.id,
         config=config,

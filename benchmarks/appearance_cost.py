@@ -1,0 +1,130 @@
+"""The cost of the appearance (light, weather, sensor effects), for ``env_speed.py``.
+
+Each effect is timed on a copy of a clean Town10HD frame against one cv2.warpAffine of
+the same output size (the ratio of ``env_speed.py``, processor time, cv2 on one
+thread); a new lighting by the first frames drawn in it against frames in a lighting
+already composited; the env by steps per second with both cameras every step, the
+``fixed`` look against weather on.
+
+    python benchmarks/appearance_cost.py      # prints the rows (env_speed.py writes them)
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import agc_env
+from agc_env.config import AppearanceConfig
+from agc_env.seeding import stream
+from agc_env.sensors.appearance import FACTOR_GROUPS, STRENGTH, draw
+from agc_env.sensors.effects import FrameContext
+from agc_env.sensors.lighting import Lighting
+
+EVERY_STEP = {"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
+
+
+def _effect_cases(sim) -> dict[str, tuple]:
+    """name -> (camera, effects, clean frame, context)."""
+    out = {}
+    for cam, agent in ((sim.down_cam, "uav"), (sim.fwd_cam, "ugv")):
+        clean = sim.render_camera(agent)
+        pose = (*sim.drone.position, 0.0) if agent == "uav" else tuple(sim.car.pose)
+        ctx = FrameContext(cam.kind, pose, cam.f, np.random.default_rng(0), 10.0, (5, 2, 0, 0.3))
+        size = f"{cam.width}x{cam.height}"
+        for factor, fields in FACTOR_GROUPS.items():
+            if factor in ("sun", "paint"):  # light and paint: no image-space pass
+                continue
+            cond = draw(
+                AppearanceConfig("fixed", **{k: STRENGTH[k] for k in fields}), stream(0, "a")
+            )
+            effects = cond.effects(cam.kind)
+            if effects:
+                out[f"{cam.kind} {size}: {factor}"] = (cam, effects, clean, ctx)
+        every = AppearanceConfig("fixed", **{k: STRENGTH[k] for k in STRENGTH if k != "paint"})
+        out[f"{cam.kind} {size}: every factor at once"] = (
+            cam,
+            draw(every, stream(0, "a")).effects(cam.kind),
+            clean,
+            ctx,
+        )
+    return out
+
+
+def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
+    """Rows (measure, value) of the appearance's costs."""
+    from env_speed import ratio, reference_warp, steps_per_second
+
+    env = agc_env.parallel_env(appearance="fixed")
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    rows = []
+    for name, (cam, effects, clean, ctx) in _effect_cases(sim).items():
+        buf = np.empty_like(clean)
+
+        def frame(effects=effects, clean=clean, ctx=ctx, buf=buf):
+            np.copyto(buf, clean)
+            img = buf
+            for e in effects:
+                img = e(img, ctx)
+
+        r, f_ms, w_ms = ratio(frame, reference_warp(sim.raster, cam.width, cam.height, 1.0), pairs)
+        rows.append((f"effect {name} / warpAffine", f"**{r:.2f}** ({f_ms:.1f} / {w_ms:.1f} ms)"))
+
+    # a new lighting: the first frames in it recast the static shadows under the views
+    x, y, z = sim.drone.position
+    vehicles = [*sim.static_vehicles, sim.ugv_vehicle()]
+    down, fwd = sim.down_cam, sim.fwd_cam
+    warp = reference_warp(sim.raster, down.width, down.height, 1.0)
+    w = min(_cpu(warp) for _ in range(10))
+    new, old = [], []
+    for k in range(4):
+        light = Lighting.from_sun(20.0 + 77.0 * k, 25.0 + 9.0 * k, 0.52, 0.45)
+        for cam in (down, fwd):
+            cam.lighting = light
+        new.append(
+            _cpu(lambda k=k: down.render(sim.raster, sim.town, vehicles, (x + k, y, z, 0.0)))
+            + _cpu(lambda k=k: fwd.render(sim.raster, sim.town, [], (*sim.car.pose[:2], k)))
+        )
+        old.append(
+            _cpu(lambda k=k: down.render(sim.raster, sim.town, vehicles, (x + k + 1, y, z, 0.0)))
+            + _cpu(lambda k=k: fwd.render(sim.raster, sim.town, [], (*sim.car.pose[:2], k + 0.5)))
+        )
+    extra = (np.median(new) - np.median(old)) / w
+    rows.append(
+        (
+            "a new lighting (new episode): its first downward + forward frame, beyond two"
+            " frames in a lighting already composited, in warpAffines of 1280x960",
+            f"**{extra:.0f}** ({1e3 * (np.median(new) - np.median(old)):.0f} ms)",
+        )
+    )
+
+    fixed = agc_env.parallel_env(appearance="fixed", config_overrides=EVERY_STEP)
+    rows.append(
+        ("env steps/s, both cameras every step, `fixed`", f"{steps_per_second(fixed, 400):,.0f}")
+    )
+    for label, cfg in (
+        ("`varied` (the draw of seed 0)", AppearanceConfig()),
+        ("every factor on", AppearanceConfig("fixed", **STRENGTH)),
+    ):
+        env = agc_env.parallel_env(config_overrides={**EVERY_STEP, "appearance": cfg})
+        rows.append(
+            (f"env steps/s, both cameras every step, {label}", f"{steps_per_second(env, 400):,.0f}")
+        )
+    return rows
+
+
+def _cpu(fn) -> float:
+    t = time.process_time()
+    fn()
+    return time.process_time() - t
+
+
+if __name__ == "__main__":
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    for k, v in effect_rows():
+        print(f"| {k} | {v} |")
