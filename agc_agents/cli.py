@@ -508,12 +508,14 @@ def add_bench(sub: Any) -> None:
 def add_ablate(sub: Any) -> None:
     from agc_agents.bench.batch import ABLATIONS
 
-    p = sub.add_parser("ablate", help="the paper's sweeps: altitude, annotation, backbone")
+    p = sub.add_parser(
+        "ablate", help="the paper's sweeps (altitude, annotation, backbone) and appearance"
+    )
     p.add_argument("axis", choices=ABLATIONS)
     p.add_argument(
         "--values",
         default=None,
-        help="override the sweep's values (altitude: metres; annotation: levels)",
+        help="override the sweep's values (altitude: metres; annotation, appearance: levels)",
     )
     p.add_argument(
         "--models", default=None, help="backbone: comma-separated model strings (offline allowed)"

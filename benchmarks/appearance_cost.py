@@ -6,7 +6,9 @@ thread); a new lighting by the first frames drawn in it against frames in a ligh
 already composited; the env by steps per second with both cameras every step, the
 ``fixed`` look against weather on.
 
-    python benchmarks/appearance_cost.py      # prints the rows (env_speed.py writes them)
+    python benchmarks/appearance_cost.py   # writes the "appearance" section of docs/performance.md
+
+``python benchmarks/env_speed.py`` runs it too.
 """
 
 from __future__ import annotations
@@ -121,10 +123,45 @@ def _cpu(fn) -> float:
     return time.process_time() - t
 
 
+def write(pairs: int = 15, write_doc: bool = True) -> str:
+    """Measure, print and (``write_doc``) write the section; returns its body."""
+    from env_speed import load
+    from perf_doc import machine, write_section
+
+    loads = [load()]
+    rows = effect_rows(pairs)
+    loads.append(load())
+    body = "\n".join(
+        [
+            "## Appearance: light, weather and sensor effects"
+            " (`python benchmarks/appearance_cost.py`)",
+            "",
+            f"Machine: {machine()}; 1-minute load average {' / '.join(loads)} over the run."
+            " Each effect on a copy of a clean Town10HD frame against one cv2.warpAffine of"
+            " the same output size (processor time, one thread, fastest of the runs); each"
+            " factor at the strength `agc-vln ablate appearance` uses. A new lighting is"
+            " composited lazily, tile by tile, where the cameras look (see"
+            " `docs/rendering.md`).",
+            "",
+            "| measure | value |",
+            "|---|---|",
+            *[f"| {k} | {v} |" for k, v in rows],
+        ]
+    )
+    print(body)
+    if write_doc:
+        write_section("appearance", body)
+    return body
+
+
 if __name__ == "__main__":
+    import argparse
     import sys
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    for k, v in effect_rows():
-        print(f"| {k} | {v} |")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=15)
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    args = ap.parse_args()
+    write(args.pairs, not args.no_write)

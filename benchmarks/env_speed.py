@@ -317,7 +317,8 @@ def main(argv=None) -> int:
     from agc_env.sensors import TownRaster
 
     if args.check:
-        return check(agc_env.parallel_env().sim, args.pairs, args.update, args.baseline)
+        sim = agc_env.parallel_env(appearance="fixed").sim  # the renderer, no effects
+        return check(sim, args.pairs, args.update, args.baseline)
 
     rows: list[tuple[str, str]] = []
     loads = [load()]
@@ -335,7 +336,8 @@ def main(argv=None) -> int:
 
     base_rss = rss_mb()
     decision = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
+        appearance="fixed",
+        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3},
     )
     decision.reset(seed=0)
     rss_one = rss_mb() - base_rss
@@ -352,7 +354,7 @@ def main(argv=None) -> int:
         )
 
     every = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
+        appearance="fixed", config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
     )
     for label, uav in (("turning drone", UAV_ACTION), ("drone at yaw 0", UAV_STRAIGHT)):
         sps = steps_per_second(every, 600, uav)
@@ -386,6 +388,10 @@ def main(argv=None) -> int:
             )
         )
     loads.append(load())
+
+    from appearance_cost import write as write_appearance
+
+    write_appearance(args.pairs, not args.no_write)  # its own section: effects, lighting
 
     begin = [in_subprocess(WORKER)["begin_s"] for _ in range(3)]
     rows.append(

@@ -29,7 +29,7 @@ from agc_agents.vlm.breaker import CircuitBreaker
 DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
 ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")
 ALTITUDES = (30.0, 60.0, 90.0, 120.0)
-ABLATIONS = ("altitude", "annotation", "backbone")
+ABLATIONS = ("altitude", "annotation", "backbone", "appearance")
 DEFAULT_WALL_LIMIT_S = 1800.0
 """Default wall-time limit of one episode: far above a healthy one (seconds offline, a few
 minutes against a remote model), low enough that a stuck one cannot hold a batch."""
@@ -62,11 +62,33 @@ def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Va
         if bad:
             raise ValueError(f"annotation levels are {ANNOTATION_LEVELS}, got {bad}")
         return [Variant("annotation", v, team_options={"annotation": v}) for v in vals]
+    if axis == "appearance":
+        return appearance_variants(values)
     if axis == "backbone":
         if not values:
             raise ValueError("the backbone sweep needs model strings (--models a,b,...)")
         return [Variant("backbone", v, model=str(v)) for v in values]
     raise ValueError(f"ablation axis must be one of {ABLATIONS}, got {axis!r}")
+
+
+def appearance_variants(values: Sequence[Any] | None = None) -> list[Variant]:
+    """``fixed`` (every factor off), each factor of the appearance alone at its typical
+    strength (``agc_env.sensors.appearance.STRENGTH``) on the fixed look, and the
+    ``varied`` mix."""
+    from agc_env.sensors.appearance import FACTOR_GROUPS, STRENGTH
+
+    levels = ["fixed", *FACTOR_GROUPS, "varied"]
+    vals = list(values or levels)
+    bad = [v for v in vals if v not in levels]
+    if bad:
+        raise ValueError(f"appearance levels are {levels}, got {bad}")
+    out = []
+    for v in vals:
+        opts: dict[str, Any] = {"appearance.distribution": "varied" if v == "varied" else "fixed"}
+        for name in FACTOR_GROUPS.get(v, ()):
+            opts[f"appearance.{name}"] = STRENGTH[name]
+        out.append(Variant("appearance", v, env_options=opts))
+    return out
 
 
 def _num(v: float) -> int | float:

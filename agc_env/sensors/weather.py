@@ -151,7 +151,7 @@ class WetGround:
 
     @functools.cached_property
     def texture(self) -> np.ndarray:
-        return _coverage_mask(self.seed + 1, 3.0, 0.1 + 0.25 * self.rain, 0.5)
+        return _coverage_mask(self.seed + 1, 5.0, 0.04 + 0.12 * self.rain, 0.6)
 
     @functools.lru_cache(maxsize=4)  # noqa: B019 (a handful of frame sizes per camera)
     def _sheen(self, h: int, w: int, f: float) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +178,7 @@ class WetGround:
         grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         dark = cv2.threshold(grey, 120, 255, cv2.THRESH_BINARY_INV)[1]
         alpha = cv2.min(puddle, dark)
-        cv2.multiply(alpha, 0.6 * min(1.0, 0.4 + self.rain), alpha)
+        cv2.multiply(alpha, 0.45 * min(1.0, 0.4 + self.rain), alpha)
         a3 = cv2.merge([alpha, alpha, alpha])
         sky = np.empty_like(image)
         sky[:] = np.asarray(self.sky, np.uint8)
