@@ -19,14 +19,16 @@ MIN_BLUR_PX = 1.0  # blur shorter than this is not drawn
 
 
 def _line_kernel(length: float, angle: float) -> np.ndarray:
-    """A normalised line kernel ``length`` px long along image direction ``angle``."""
-    n = int(math.ceil(length)) | 1
-    k = np.zeros((n, n), np.float32)
+    """A normalised line kernel ``length`` px long (fractional ends) along image
+    direction ``angle`` (radians, from +u towards +v)."""
+    n = (int(math.ceil(length)) + 2) | 1
     c = (n - 1) / 2
-    d = (length - 1) / 2
-    p0 = (int(round(c - d * math.cos(angle))), int(round(c - d * math.sin(angle))))
-    p1 = (int(round(c + d * math.cos(angle))), int(round(c + d * math.sin(angle))))
-    cv2.line(k, p0, p1, 1.0, 1, cv2.LINE_AA)
+    x = np.arange(n, dtype=np.float32) - c
+    row = np.clip(length / 2 + 0.5 - np.abs(x), 0.0, 1.0)
+    k = np.zeros((n, n), np.float32)
+    k[int(c)] = row
+    rot = cv2.getRotationMatrix2D((c, c), -math.degrees(angle), 1.0)
+    k = cv2.warpAffine(k, rot, (n, n), flags=cv2.INTER_LINEAR)
     return k / k.sum()
 
 

@@ -77,7 +77,11 @@ def _ground_to_texture(ctx: FrameContext, size: tuple[int, int], metres_per_px: 
 
 def _warp(texture: np.ndarray, m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.warpAffine(
-        texture, m, (size[1], size[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP
+        texture,
+        m,
+        (size[1], size[0]),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_WRAP,
     )
 
 
@@ -102,7 +106,7 @@ class CloudShadows:
     darken: float
     seed: int
     wind: tuple[float, float] = (4.0, 1.5)
-    scale: float = 160.0
+    scale: float = 90.0
 
     @property
     def _metres_per_px(self) -> float:
@@ -151,7 +155,7 @@ class WetGround:
 
     @functools.cached_property
     def texture(self) -> np.ndarray:
-        return _coverage_mask(self.seed + 1, 5.0, 0.04 + 0.12 * self.rain, 0.6)
+        return _coverage_mask(self.seed + 1, 3.0, 0.04 + 0.12 * self.rain, 0.6)
 
     @functools.lru_cache(maxsize=4)  # noqa: B019 (a handful of frame sizes per camera)
     def _sheen(self, h: int, w: int, f: float) -> tuple[np.ndarray, np.ndarray]:
@@ -175,9 +179,11 @@ class WetGround:
             return image
         m = _ground_to_texture(ctx, (h, w), 0.5, (0.0, 0.0))
         puddle = _warp(self.texture, m, (h, w))
-        grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-        dark = cv2.threshold(grey, 120, 255, cv2.THRESH_BINARY_INV)[1]
-        alpha = cv2.min(puddle, dark)
+        # puddles lie on dark, grey ground (asphalt, flat roofs), not on grass or trees
+        r, g, b = cv2.split(image)
+        hi, lo = cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b)
+        flat = cv2.compare(cv2.subtract(hi, lo), 24, cv2.CMP_LT)
+        alpha = cv2.min(puddle, cv2.min(flat, cv2.compare(hi, 125, cv2.CMP_LT)))
         cv2.multiply(alpha, 0.45 * min(1.0, 0.4 + self.rain), alpha)
         a3 = cv2.merge([alpha, alpha, alpha])
         sky = np.empty_like(image)
