@@ -101,6 +101,7 @@ class Simulation:
         cfg = self.config
         self.rng = np.random.default_rng(seed)
         self.appearance = draw(cfg.appearance, stream(seed, "appearance"))
+        self._frame_seed = int(stream(seed, "frames").integers(2**62))
         self.appearance.apply(self.down_cam, self._base_effects["uav"])
         self.appearance.apply(self.fwd_cam, self._base_effects["ugv"])
         vehicles = list(self.scenario.vehicles)
@@ -231,10 +232,15 @@ class Simulation:
     def render_camera(self, agent: str) -> np.ndarray:
         """A fresh frame of ``agent``'s camera at the current state."""
         cam = self.down_cam if agent == "uav" else self.fwd_cam
-        noisy = self.appearance.random_effects or (
-            (self.config.uav_camera if agent == "uav" else self.config.ugv_camera).noise_std > 0
-        )
-        rng = self.rng if noisy else None
+        rng = None
+        if self.appearance.random_effects:
+            # a generator per frame: a frame is a function of the state (render() shows
+            # what the agent saw, and drawing it takes nothing from the next frame)
+            rng = np.random.default_rng(
+                [self._frame_seed, self.AGENTS.index(agent), self.step_count]
+            )
+        elif (self.config.uav_camera if agent == "uav" else self.config.ugv_camera).noise_std > 0:
+            rng = self.rng  # the first release's noise stream
         if cam.effects:
             cam.time = self.time
             cam.velocity = tuple(float(a) for a in self.pose(agent)[4:8])
