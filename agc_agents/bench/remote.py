@@ -116,14 +116,16 @@ class LimitedClient(_Wrapper):
             self.rate_limited += 1
             self._next_slot = max(self._next_slot, time.monotonic() + wait)
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
         self._pace()
         with self._sem:
             with self._lock:
                 self.in_flight += 1
                 self.peak_in_flight = max(self.peak_in_flight, self.in_flight)
             try:
-                reply = self.inner.query(task, prompt, images)
+                reply = self.inner.query(task, prompt, images, seed=seed)
             finally:
                 with self._lock:
                     self.in_flight -= 1
@@ -144,8 +146,10 @@ class FailureTally(_Wrapper):
         self.last_error = ""
         self._lock = threading.Lock()
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
-        reply = self.inner.query(task, prompt, images)
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
+        reply = self.inner.query(task, prompt, images, seed=seed)
         kind = transport_failure(reply)
         with self._lock:
             self.calls += 1
