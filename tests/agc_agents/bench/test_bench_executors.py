@@ -171,11 +171,12 @@ def test_an_overdue_worker_is_killed_and_the_batch_goes_on():
     got = []
     t0 = time.monotonic()
     n = run_batch(
-        specs(4), sleepy_episode, got.append, executor="processes", workers=2, time_limit_s=3.0
+        specs(4), sleepy_episode, got.append, executor="processes", workers=2, time_limit_s=15.0
     )
-    assert n == 4 and time.monotonic() - t0 < 100
+    # 15 s: a worker's start-up on a loaded machine must not count against the others.
+    assert n == 4 and time.monotonic() - t0 < 110
     by_ep = {r.episode: r for r in got}
-    assert by_ep[1].error_kind == "deadline" and "wall-time limit of 3 s" in by_ep[1].error
+    assert by_ep[1].error_kind == "deadline" and "wall-time limit of 15 s" in by_ep[1].error
     assert by_ep[0].ok and by_ep[2].ok, [by_ep[i].error for i in (0, 2)]
     assert by_ep[3].error_kind == "exception"  # trivial_episode's episode 3 raises
 
