@@ -14,8 +14,11 @@ import numpy as np
 
 from agc_env.config import EnvConfig
 from agc_env.physics import Car, CarParams, Drone, DroneParams, ObstacleHeights, PhysicsWorld
-from agc_env.scenario import Scenario
+from agc_env.scenario import CAR_COLORS, Scenario
+from agc_env.seeding import stream
 from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
+from agc_env.sensors.appearance import NEUTRAL, Conditions, draw
+from agc_env.sensors.paint import repaint
 from agc_env.town import Town, Vehicle, load_town
 from agc_env.traffic import Traffic, TrafficObstacles, traffic_counts, without_parked
 from agc_env.traffic.traffic import ugv_box
@@ -83,6 +86,8 @@ class Simulation:
         self.success_radius = float(self.config.success_radius or self.scenario.success_radius)
         self.down_cam = DownwardCamera(self.config.uav_camera)
         self.fwd_cam = ForwardCamera(self.config.ugv_camera)
+        self._base_effects = {"uav": self.down_cam.effects, "ugv": self.fwd_cam.effects}
+        self.appearance: Conditions = NEUTRAL
         self._raster: TownRaster | None = None
         tc = self.config.traffic
         self.traffic_counts = traffic_counts(tc, self.town)
@@ -110,6 +115,15 @@ class Simulation:
     def reset(self, seed: int | None) -> None:
         cfg = self.config
         self.rng = np.random.default_rng(seed)
+        self.appearance = draw(cfg.appearance, stream(seed, "appearance"))
+        self._frame_seed = int(stream(seed, "frames").integers(2**62))
+        self.appearance.apply(self.down_cam, self._base_effects["uav"])
+        self.appearance.apply(self.fwd_cam, self._base_effects["ugv"])
+        vehicles = list(self.scenario.vehicles)
+        if self.appearance.paint:  # the scenario's trucks and cars: shades of their word
+            rng = np.random.default_rng([self.appearance.seed, 1])
+            vehicles = repaint(vehicles, CAR_COLORS, rng)
+        self.static_vehicles = [*self.scene_town.parked, *vehicles]
         self.world = PhysicsWorld(self.scene_town, dt=cfg.dt, extra_vehicles=self.scenario.vehicles)
         x, y, yaw = self.scenario.ugv_start
         self.car: Car = self.world.add_car(x, y, yaw, self.car_params)
@@ -261,24 +275,33 @@ class Simulation:
 
     def render_camera(self, agent: str) -> np.ndarray:
         """A fresh frame of ``agent``'s camera at the current state."""
+        cam = self.down_cam if agent == "uav" else self.fwd_cam
+        rng = None
+        if self.appearance.random_effects:
+            # a generator per frame: a frame is a function of the state (render() shows
+            # what the agent saw, and drawing it takes nothing from the next frame)
+            rng = np.random.default_rng(
+                [self._frame_seed, self.AGENTS.index(agent), self.step_count]
+            )
+        elif (self.config.uav_camera if agent == "uav" else self.config.ugv_camera).noise_std > 0:
+            rng = self.rng  # the first release's noise stream
+        if cam.effects:
+            cam.time = self.time
+            cam.velocity = tuple(float(a) for a in self.pose(agent)[4:8])
         if agent == "uav":
             x, y, z = self.drone.position
             pose = (x, y, z, self.drone.yaw)
-            seen = self.traffic_vehicles(_in_box(self.down_cam.footprint(pose), 4.0))
-            return self.down_cam.render(
+            seen = self.traffic_vehicles(_in_box(cam.footprint(pose), 4.0))
+            return cam.render(
                 self.raster,
                 self.scene_town,
                 [*self.static_vehicles, self.ugv_vehicle(), *seen],
                 pose,
-                rng=self.rng if self.config.uav_camera.noise_std > 0 else None,
+                rng=rng,
             )
-        seen = self.traffic_vehicles(_ahead(self.car.pose, self.fwd_cam.fov))
-        return self.fwd_cam.render(
-            self.raster,
-            self.scene_town,
-            [*self.static_vehicles, *seen],
-            self.car.pose,
-            rng=self.rng if self.config.ugv_camera.noise_std > 0 else None,
+        seen = self.traffic_vehicles(_ahead(self.car.pose, cam.fov))
+        return cam.render(
+            self.raster, self.scene_town, [*self.static_vehicles, *seen], self.car.pose, rng=rng
         )
 
     def drone_footprint(self) -> np.ndarray:

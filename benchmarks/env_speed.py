@@ -157,7 +157,8 @@ def traffic_cost(steps: int, rounds: int = 3) -> list[tuple[str, str]]:
     cams = {"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
     envs = {
         n: agc_env.parallel_env(
-            config_overrides={**cams, "traffic.cars": n, "traffic.pedestrians": n}
+            appearance="fixed",  # the renderer alone, as the other cases
+            config_overrides={**cams, "traffic.cars": n, "traffic.pedestrians": n},
         )
         for n in (0, 30)
     }
@@ -364,7 +365,8 @@ def main(argv=None) -> int:
     from agc_env.sensors import TownRaster
 
     if args.check:
-        return check(agc_env.parallel_env().sim, args.pairs, args.update, args.baseline)
+        sim = agc_env.parallel_env(appearance="fixed").sim  # the renderer, no effects
+        return check(sim, args.pairs, args.update, args.baseline)
     if args.traffic:
         before = load()
         rows = traffic_cost(min(args.steps, 6000))
@@ -401,7 +403,8 @@ def main(argv=None) -> int:
     rows.append(("Town10HD raster at 0.1 m/px, every tile built, no disk cache", f"{whole:.2f} s"))
 
     decision = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
+        appearance="fixed",
+        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3},
     )
     decision.reset(seed=0)
     sim = decision.sim
@@ -417,7 +420,7 @@ def main(argv=None) -> int:
         )
 
     every = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
+        appearance="fixed", config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
     )
     for label, uav in (("turning drone", UAV_ACTION), ("drone at yaw 0", UAV_STRAIGHT)):
         sps = steps_per_second(every, 600, uav)
@@ -451,6 +454,10 @@ def main(argv=None) -> int:
             )
         )
     loads.append(load())
+
+    from appearance_cost import write as write_appearance
+
+    write_appearance(args.pairs, not args.no_write)  # its own section: effects, lighting
 
     begin = [in_subprocess(WORKER)["begin_s"] for _ in range(3)]
     rows.append(

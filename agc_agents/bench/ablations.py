@@ -155,6 +155,32 @@ register(
         values_help="model strings, given with --models a,b,...",
     )
 )
+
+
+def _appearance_levels() -> tuple[Level, ...]:
+    """``fixed`` (every factor off), each factor group of the appearance alone at its
+    typical strength (``agc_env.sensors.appearance.STRENGTH``) on the fixed look, and the
+    ``varied`` mix."""
+    from agc_env.sensors.appearance import FACTOR_GROUPS, STRENGTH
+
+    fixed = {"appearance.distribution": "fixed"}
+    return (
+        Level("fixed", fixed),
+        *(
+            Level(g, {**fixed, **{f"appearance.{n}": STRENGTH[n] for n in names}})
+            for g, names in FACTOR_GROUPS.items()
+        ),
+        Level("varied", {"appearance.distribution": "varied"}),
+    )
+
+
+register(
+    Axis(
+        "appearance",
+        "the look: fixed, each factor alone at its typical strength, the varied mix",
+        _appearance_levels(),
+    )
+)
 register(
     Axis(
         "traffic",

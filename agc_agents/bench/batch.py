@@ -47,6 +47,13 @@ class Variant:
         return f"@{self.axis}={self.value}"
 
 
+def appearance_variants(values: Sequence[Any] | None = None) -> list[Variant]:
+    """The ``appearance`` axis's variants (:mod:`agc_agents.bench.ablations`)."""
+    from agc_agents.bench.ablations import ablation_variants
+
+    return ablation_variants("appearance", values)
+
+
 @dataclass
 class BenchConfig:
     """What to run. ``episodes=None``: the whole suite. ``workers=None``: all cores

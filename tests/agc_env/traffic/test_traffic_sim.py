@@ -36,8 +36,9 @@ def test_traffic_is_configured_with_dotted_keys_and_checked():
 
 def test_traffic_off_is_the_static_world(scenario):
     """No traffic object, no moving obstacles, the cameras draw the town and the scenario
-    as before, and the car drives exactly as in a bare physics world."""
-    config = EnvConfig().replace(**OFF)
+    as before (in the fixed look: today's world), and the car drives exactly as in a bare
+    physics world."""
+    config = EnvConfig(appearance="fixed").replace(**OFF)
     sim = Simulation(scenario, config)
     sim.reset(1)
     assert sim.traffic is None and sim.scene_town is sim.town and not sim.world._movers
