@@ -25,6 +25,7 @@ from agc_env.sensors.effects import FrameContext
 from agc_env.sensors.lighting import Lighting
 
 EVERY_STEP = {"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
+STEPS = 200  # env steps per steps/s figure
 
 
 def _effect_cases(sim) -> dict[str, tuple]:
@@ -73,6 +74,7 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
 
         r, f_ms, w_ms = ratio(frame, reference_warp(sim.raster, cam.width, cam.height, 1.0), pairs)
         rows.append((f"effect {name} / warpAffine", f"**{r:.2f}** ({f_ms:.1f} / {w_ms:.1f} ms)"))
+        print(*rows[-1], sep=": ", flush=True)
 
     # a new lighting: the first frames in it recast the static shadows under the views
     x, y, z = sim.drone.position
@@ -104,7 +106,7 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
 
     fixed = agc_env.parallel_env(appearance="fixed", config_overrides=EVERY_STEP)
     rows.append(
-        ("env steps/s, both cameras every step, `fixed`", f"{steps_per_second(fixed, 400):,.0f}")
+        ("env steps/s, both cameras every step, `fixed`", f"{steps_per_second(fixed, STEPS):,.0f}")
     )
     for label, cfg in (
         ("`varied` (the draw of seed 0)", AppearanceConfig()),
@@ -112,7 +114,10 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
     ):
         env = agc_env.parallel_env(config_overrides={**EVERY_STEP, "appearance": cfg})
         rows.append(
-            (f"env steps/s, both cameras every step, {label}", f"{steps_per_second(env, 400):,.0f}")
+            (
+                f"env steps/s, both cameras every step, {label}",
+                f"{steps_per_second(env, STEPS):,.0f}",
+            )
         )
     return rows
 

@@ -75,13 +75,24 @@ def _ground_to_texture(ctx: FrameContext, size: tuple[int, int], metres_per_px: 
     return np.column_stack([a, base + a @ centre])
 
 
-def _warp(texture: np.ndarray, m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+TILES = 3  # a texture is warped from this many copies a side: a view within them never wraps
+
+
+def _warp(tiled: np.ndarray, m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A periodic texture sampled at the texture coordinates ``m`` maps the output pixels
+    to, read from ``tiled`` (:data:`TILES` copies a side). The map's offset is taken
+    modulo the period, so that a view stays inside the copies: cv2 warps with a wrapping
+    border many times slower."""
+    m = m.copy()
+    h, w = size
+    corners = np.array([[0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], float) @ m.T
+    shift = np.floor(corners.min(axis=0) / TEXTURE_PX) * TEXTURE_PX
+    m[:, 2] -= shift
+    corners -= shift
+    inside = corners.min() >= 0 and corners.max() < TILES * TEXTURE_PX - 1
+    border = cv2.BORDER_REPLICATE if inside else cv2.BORDER_WRAP
     return cv2.warpAffine(
-        texture,
-        m,
-        (size[1], size[0]),
-        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-        borderMode=cv2.BORDER_WRAP,
+        tiled, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=border
     )
 
 
@@ -117,6 +128,10 @@ class CloudShadows:
         shade = _coverage_mask(self.seed, 6.0, self.cover, 0.35)
         return (255 - np.rint(shade * self.darken)).astype(np.uint8)
 
+    @functools.cached_property
+    def tiled(self) -> np.ndarray:
+        return cv2.repeat(self.texture, TILES, TILES)
+
     def _shift(self, t: float) -> tuple[float, float]:
         return self.wind[0] * t, self.wind[1] * t
 
@@ -133,7 +148,7 @@ class CloudShadows:
         h, w = image.shape[:2]
         if ctx.camera == "downward":
             m = _ground_to_texture(ctx, (h, w), self._metres_per_px, self._shift(ctx.time))
-            _multiply_rows(image, 0, _warp(self.texture, m, (h, w)))
+            _multiply_rows(image, 0, _warp(self.tiled, m, (h, w)))
         else:
             keep = self.keep_at(float(ctx.pose[0]), float(ctx.pose[1]), ctx.time)
             if keep < 255:
@@ -157,6 +172,16 @@ class WetGround:
     def texture(self) -> np.ndarray:
         return _coverage_mask(self.seed + 1, 3.0, 0.04 + 0.12 * self.rain, 0.6)
 
+    @functools.cached_property
+    def tiled(self) -> np.ndarray:
+        return cv2.repeat(self.texture, TILES, TILES)
+
+    @functools.lru_cache(maxsize=4)  # noqa: B019 (a handful of frame sizes per camera)
+    def _sky_image(self, shape: tuple[int, ...]) -> np.ndarray:
+        out = np.empty(shape, np.uint8)
+        out[:] = np.asarray(self.sky, np.uint8)
+        return out
+
     @functools.lru_cache(maxsize=4)  # noqa: B019 (a handful of frame sizes per camera)
     def _sheen(self, h: int, w: int, f: float) -> tuple[np.ndarray, np.ndarray]:
         rows = np.arange(h // 2, h) + 0.5
@@ -178,19 +203,22 @@ class WetGround:
             cv2.add(part, add, part)
             return image
         m = _ground_to_texture(ctx, (h, w), 0.5, (0.0, 0.0))
-        puddle = _warp(self.texture, m, (h, w))
-        # puddles lie on dark, grey ground (asphalt, flat roofs), not on grass or trees
-        r, g, b = cv2.split(image)
+        puddle = _warp(self.tiled, m, (h, w))
+        # puddles lie on dark, grey ground (asphalt, flat roofs), not on grass or trees:
+        # that mask at a quarter of the resolution (it is as soft as the puddles)
+        small = cv2.resize(image, (max(1, w // 4), max(1, h // 4)), interpolation=cv2.INTER_AREA)
+        r, g, b = cv2.split(small)
         hi, lo = cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b)
-        flat = cv2.compare(cv2.subtract(hi, lo), 24, cv2.CMP_LT)
-        alpha = cv2.min(puddle, cv2.min(flat, cv2.compare(hi, 125, cv2.CMP_LT)))
-        cv2.multiply(alpha, 0.45 * min(1.0, 0.4 + self.rain), alpha)
+        ground = cv2.min(
+            cv2.compare(cv2.subtract(hi, lo), 24, cv2.CMP_LT), cv2.compare(hi, 125, cv2.CMP_LT)
+        )
+        ground = cv2.resize(ground, (w, h), interpolation=cv2.INTER_LINEAR)
+        alpha = cv2.min(puddle, ground)
         a3 = cv2.merge([alpha, alpha, alpha])
-        sky = np.empty_like(image)
-        sky[:] = np.asarray(self.sky, np.uint8)
-        # image + alpha (sky - image), in uint8: image (255 - alpha) + sky alpha
-        cv2.multiply(image, 255 - a3, image, scale=1 / 255.0)
-        cv2.add(image, cv2.multiply(sky, a3, scale=1 / 255.0), image)
+        k = 0.45 * min(1.0, 0.4 + self.rain) / 255.0
+        # image + a (sky - image), a = k alpha
+        cv2.subtract(image, cv2.multiply(image, a3, scale=k), image)
+        cv2.add(image, cv2.multiply(a3, self._sky_image(image.shape), scale=k), image)
         return image
 
 
