@@ -103,6 +103,9 @@ render_mode=None, config=None, config_overrides=None, max_cycles=None,
 
 ## Version History
 
+- v0 (next release): the reset seed draws the episode's appearance (``appearance``,
+  default ``"varied"``; ``"fixed"`` keeps the earlier frames), recorded in the reset
+  infos.
 - v0 (agc-vln 0.2): ``episodes`` replaces ``episode`` (the old name works, with a
   DeprecationWarning, until 0.3); the reset info key ``episode`` is now ``scenario``
   (Gymnasium's ``RecordEpisodeStatistics`` owns ``info["episode"]``); ``"human"``
