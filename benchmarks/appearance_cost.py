@@ -25,7 +25,7 @@ from agc_env.sensors.effects import FrameContext
 from agc_env.sensors.lighting import Lighting
 
 EVERY_STEP = {"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
-STEPS = 200  # env steps per steps/s figure
+STEPS = 60  # env steps per figure
 
 
 def _effect_cases(sim) -> dict[str, tuple]:
@@ -57,7 +57,7 @@ def _effect_cases(sim) -> dict[str, tuple]:
 
 def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
     """Rows (measure, value) of the appearance's costs."""
-    from env_speed import ratio, reference_warp, steps_per_second
+    from env_speed import ratio, reference_warp
 
     env = agc_env.parallel_env(appearance="fixed")
     env.reset(seed=0)
@@ -104,22 +104,42 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
         )
     )
 
-    fixed = agc_env.parallel_env(appearance="fixed", config_overrides=EVERY_STEP)
-    rows.append(
-        ("env steps/s, both cameras every step, `fixed`", f"{steps_per_second(fixed, STEPS):,.0f}")
-    )
+    # the env: processor time per step with both cameras every step, against `fixed`
+    # (wall-clock steps/s mean little on a shared machine; a ratio in one run does)
+    base = None
     for label, cfg in (
+        ("`fixed`", AppearanceConfig("fixed")),
         ("`varied` (the draw of seed 0)", AppearanceConfig()),
+        ("weather only (overcast 0.5, fog 0.35, rain 0.8)", _weather_only()),
         ("every factor on", AppearanceConfig("fixed", **STRENGTH)),
     ):
         env = agc_env.parallel_env(config_overrides={**EVERY_STEP, "appearance": cfg})
+        cost = step_cpu(env, STEPS)
+        base = base or cost
         rows.append(
             (
-                f"env steps/s, both cameras every step, {label}",
-                f"{steps_per_second(env, STEPS):,.0f}",
+                f"env step, both cameras every step, {label}: processor time / `fixed`'s",
+                f"**{cost / base:.2f}** ({1e3 * cost:.0f} ms a step)",
             )
         )
     return rows
+
+
+def _weather_only() -> AppearanceConfig:
+    return AppearanceConfig("fixed", overcast=0.5, fog=0.35, rain=0.8)
+
+
+def step_cpu(env, n: int) -> float:
+    """Processor seconds per env step (both agents moving), after a reset."""
+    env.reset(seed=0)
+    actions = {"uav": np.array([0.3, 0.2, 0.0, 0.1], np.float32), "ugv": np.array([0.5, 0.1, 0])}
+    env.step(actions)
+    t = time.process_time()
+    for _ in range(n):
+        if not env.agents:
+            env.reset(seed=0)
+        env.step(actions)
+    return (time.process_time() - t) / n
 
 
 def _cpu(fn) -> float:
