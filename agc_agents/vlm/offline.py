@@ -41,7 +41,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from agc_agents.vlm.asphalt import AsphaltModel, asphalt_mask, estimate_asphalt, local_light
 from agc_agents.vlm.parsing import parse_reply
+from agc_agents.vlm.patch_planner import PatchConfig, patch_route
+from agc_agents.vlm.photometric import Photometric, PhotometricConfig, estimate
+from agc_agents.vlm.polyline import simplify
 from agc_agents.vlm.prompts import PromptInfo, parse_prompt
 from agc_agents.vlm.sampling import request_rng, sample_index
 from agc_agents.vlm.stats import estimate_prompt_tokens, estimate_text_tokens
@@ -50,6 +54,9 @@ from agc_agents.vlm.types import TASKS, VLMError, VLMReply
 # Marker colours of the shared map (contracts), RGB.
 _CAR_RGB = (30, 144, 255)
 _GOAL_RGB = (255, 40, 40)
+
+
+PLANNERS = ("exact", "patch")
 
 
 @dataclass(frozen=True)
@@ -64,6 +71,14 @@ class OfflineConfig:
         offroad_cost: cost per cell off the road mask (keeps a route possible when the
             mask is broken, but only as a last resort).
         diagonal: 8-connected routes (diagonal steps); False: 4-connected, faster.
+        planner: how ``plan_path`` finds its route: ``exact`` (the minimum-cost route over
+            the road mask, which no VLM computes) or ``patch`` (a VLM's limits: the map
+            seen as patches, a route decoded patch by patch; :mod:`agc_agents.vlm.patch_planner`).
+        patch: the ``patch`` planner's settings.
+        normalize: undo the camera's condition (noise, haze, white balance, exposure)
+            estimated from the image before reading colours
+            (:mod:`agc_agents.vlm.photometric`); False reads the pixels as they come.
+        photometric: the estimator's tolerances.
     """
 
     locate_width: int = 640
@@ -72,17 +87,44 @@ class OfflineConfig:
     clearance_gain: float = 4.0
     offroad_cost: float = 60.0
     diagonal: bool = False
+    planner: str = "exact"
+    patch: PatchConfig = dataclasses.field(default_factory=PatchConfig)
+    normalize: bool = True
+    photometric: PhotometricConfig = dataclasses.field(default_factory=PhotometricConfig)
+
+    def __post_init__(self):
+        if self.planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
+
+    def camera(self, image: np.ndarray) -> Photometric:
+        """The correction this responder applies to ``image`` (identity if off)."""
+        return estimate(image, self.photometric) if self.normalize else Photometric()
 
 
 # -- colour words -> HSV masks ------------------------------------------------------------
 # OpenCV HSV: H in [0, 180), S and V in [0, 255].
-def color_mask(hsv: np.ndarray, color: str, rgb: np.ndarray | None = None) -> np.ndarray:
+def color_mask(
+    hsv: np.ndarray,
+    color: str,
+    rgb: np.ndarray | None = None,
+    light: np.ndarray | float | None = None,
+) -> np.ndarray:
     """Pixels whose colour a person would call ``color`` (canonical colour word).
 
-    Silver is told from pale paving by its cool cast (blue >= red), which needs ``rgb``.
+    Silver is told from pale paving by its cool cast (blue above red), which needs
+    ``rgb``. ``light`` (0-1, a map or one value: how lit the place is, see
+    :func:`~agc_agents.vlm.asphalt.local_light`) makes the rules shadow-invariant:
+    brightness is judged relative to it, and shade's bluer cast is tolerated. Black is
+    judged on the brightness seen (it reflects almost nothing, lit or not; and a black
+    vehicle darkens the road light is read from).
     """
     h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-    cool = True if rgb is None else rgb[..., 2].astype(np.int16) >= rgb[..., 0] + 3
+    v_seen = v
+    if light is not None:
+        lit = np.clip(np.asarray(light, np.float32), 0.3, 1.0)
+        v = np.minimum(v.astype(np.float32) / lit, 255.0)
+        s = s.astype(np.float32) - 40.0 * (1.0 - lit)  # sky-lit shade is bluer
+    cool = True if rgb is None else rgb[..., 2].astype(np.int16) >= rgb[..., 0] + 8
     chroma = {
         "red": ((h <= 7) | (h >= 170)) & (s >= 150) & (v >= 80),
         "orange": (h >= 8) & (h <= 19) & (s >= 150) & (v >= 150),
@@ -97,7 +139,7 @@ def color_mask(hsv: np.ndarray, color: str, rgb: np.ndarray | None = None) -> np
         "white": (s <= 30) & (v >= 205),
         "silver": (s <= 40) & (v >= 140) & (v < 210) & cool,
         "grey": (s <= 30) & (v >= 80) & (v < 140),
-        "black": v < 37,
+        "black": v_seen < 37,  # black is black in sun and shade
     }
     if color not in chroma:
         raise ValueError(f"unknown colour {color!r}")
@@ -130,11 +172,17 @@ def _resize(img: np.ndarray, width: int) -> tuple[np.ndarray, float]:
 
 
 def _blobs(
-    hsv: np.ndarray, rgb: np.ndarray, road: np.ndarray, color: str, scale: float, w_img: int
+    hsv: np.ndarray,
+    rgb: np.ndarray,
+    road: np.ndarray,
+    color: str,
+    scale: float,
+    w_img: int,
+    light: np.ndarray | None = None,
 ) -> list[Candidate]:
     """Vehicle-shaped blobs of one colour standing on asphalt (working-scale image)."""
     hs, ws = hsv.shape[:2]
-    mask = color_mask(hsv, color, rgb).astype(np.uint8)
+    mask = color_mask(hsv, color, rgb, light).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     n, labels, stats, cent = cv2.connectedComponentsWithStats(mask, connectivity=8)
@@ -191,19 +239,29 @@ def find_vehicles(
     altitude), so size is relative: larger vehicle-shaped blobs score higher, as trucks
     are the largest vehicles.
     """
+    photo = cfg.camera(image)
     small, scale = _resize(image, cfg.locate_width)
+    small = photo.apply(small, scale)
     hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
-    road = road_mask(small, hsv)
+    asphalt = estimate_asphalt(_resize(small, 320)[0])
+    road = road_mask(small, model=asphalt)
+    light = local_light(small, road, asphalt.value if asphalt.found else 0.0)
+    if light.min() >= 1.0:
+        light = None  # nowhere in shade: the plain rules
     w_img = image.shape[1]
     wanted = colors or _ANY_VEHICLE_COLORS
-    by_color = {c: _blobs(hsv, small, road, c, scale, w_img) for c in wanted}
+    by_color = {c: _blobs(hsv, small, road, c, scale, w_img, light) for c in wanted}
     cands = [c for blobs in by_color.values() for c in blobs]
     if not cands:
         return []
     if scale > 1.0:
         for c in cands:
             if c.length / scale < 24:  # small at the working scale: measure at full size
-                _refine(image, c)
+                lit = None
+                if light is not None:
+                    row = min(int(c.v / scale), light.shape[0] - 1)
+                    lit = float(light[row, min(int(c.u / scale), light.shape[1] - 1)])
+                _refine(image, c, photo, lit)
     # Trucks are the largest vehicles: weigh by area relative to the largest clearly
     # vehicle-shaped blob (not a roof that slipped in), softly (a car is ~0.6 of a truck).
     shaped = [c.length * c.width for c in cands if c.shape >= 0.5] or [
@@ -216,14 +274,22 @@ def find_vehicles(
     return cands
 
 
-def _refine(image: np.ndarray, c: Candidate) -> None:
+def _refine(
+    image: np.ndarray,
+    c: Candidate,
+    photo: Photometric | None = None,
+    light: float | None = None,
+) -> None:
     """Re-measure a small candidate's centre and size on the full-resolution image."""
     h, w = image.shape[:2]
     r = int(c.length) + 4
     x0, y0 = max(0, int(c.u) - r), max(0, int(c.v) - r)
     x1, y1 = min(w, int(c.u) + r + 1), min(h, int(c.v) + r + 1)
     crop = image[y0:y1, x0:x1]
-    mask = color_mask(cv2.cvtColor(crop, cv2.COLOR_RGB2HSV), c.color, crop).astype(np.uint8)
+    if photo is not None:
+        crop = photo.apply(crop)
+    hsv = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)
+    mask = color_mask(hsv, c.color, crop, light).astype(np.uint8)
     n, labels, stats, cent = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n < 2:
         return
@@ -249,19 +315,26 @@ def height_command(cands: list[Candidate], image_width: int, cfg: OfflineConfig)
 
 
 # -- road mask and route ------------------------------------------------------------------
-def road_mask(rgb: np.ndarray, hsv: np.ndarray | None = None) -> np.ndarray:
-    """Asphalt: dark, unsaturated, neutral-to-cool pixels (shadowed asphalt included), as
-    uint8 0/1. Paving in shadow is as dark but warm (red above blue): excluded."""
-    if hsv is None:
-        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    s, v = hsv[..., 1], hsv[..., 2]
-    cool = rgb[..., 2].astype(np.int16) + 3 >= rgb[..., 0]
-    return ((s <= 45) & (v >= 22) & (v <= 118) & cool).astype(np.uint8)
+def road_mask(
+    rgb: np.ndarray, hsv: np.ndarray | None = None, model: AsphaltModel | None = None
+) -> np.ndarray:
+    """Asphalt, as uint8 0/1: the pixels of the asphalt model estimated from this image
+    (``model``, else :func:`~agc_agents.vlm.asphalt.estimate_asphalt` of it: its
+    chromaticity, from shadowed to bright). ``hsv`` is accepted and not needed."""
+    if model is None:
+        model = estimate_asphalt(_resize(rgb, 320)[0])
+    return asphalt_mask(rgb, model)
 
 
-def flat_mask(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """Untextured pixels (local grey-level std < 0.6 at half resolution), at ``size``."""
-    half, _ = _resize(image, max(2, image.shape[1] // 2))
+def flat_mask(
+    image: np.ndarray, size: tuple[int, int], photo: Photometric | None = None
+) -> np.ndarray:
+    """Untextured pixels (local grey-level std < 0.6 at half resolution), at ``size``;
+    ``photo`` corrects the image first (its denoising keeps noise from passing for
+    texture)."""
+    half, k = _resize(image, max(2, image.shape[1] // 2))
+    if photo is not None:
+        half = photo.apply(half, k)
     g = cv2.cvtColor(half, cv2.COLOR_RGB2GRAY).astype(np.float32)
     m = cv2.blur(g, (5, 5))
     var = cv2.blur(g * g, (5, 5)) - m * m
@@ -422,76 +495,19 @@ def descend(
     return path
 
 
-def _douglas_peucker(pts: np.ndarray, eps: float) -> list[int]:
-    """Indices of the points Douglas-Peucker keeps at tolerance ``eps`` (ends included)."""
-    keep = [0, len(pts) - 1]
-    stack = [(0, len(pts) - 1)]
-    while stack:
-        a, b = stack.pop()
-        if b - a < 2:
-            continue
-        seg = pts[b] - pts[a]
-        rel = pts[a + 1 : b] - pts[a]
-        norm = float(np.hypot(*seg))
-        if norm < 1e-9:
-            dist = np.hypot(rel[:, 0], rel[:, 1])
-        else:
-            dist = np.abs(seg[0] * rel[:, 1] - seg[1] * rel[:, 0]) / norm
-        k = int(np.argmax(dist))
-        if dist[k] > eps:
-            m = a + 1 + k
-            keep.append(m)
-            stack += [(a, m), (m, b)]
-    return sorted(keep)
-
-
-def simplify(points: np.ndarray, n: int) -> np.ndarray:
-    """Exactly ``n`` points of a dense polyline: its corners (Douglas-Peucker with the
-    smallest tolerance that leaves <= n) plus arc-length midpoints of the longest spans."""
-    pts = np.asarray(points, float)
-    if len(pts) < 2:
-        pts = np.vstack([pts, pts])[:2] if len(pts) else np.zeros((2, 2))
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
-    lo, hi = 0.5, max(1.0, float(arc[-1]))
-    keep = _douglas_peucker(pts, lo)
-    if len(keep) > n:
-        keep = _douglas_peucker(pts, hi)
-        for _ in range(25):
-            mid = 0.5 * (lo + hi)
-            k = _douglas_peucker(pts, mid)
-            if len(k) > n:
-                lo = mid
-            else:
-                hi, keep = mid, k
-    while len(keep) < n:
-        spans = [arc[b] - arc[a] for a, b in zip(keep[:-1], keep[1:])]
-        k = int(np.argmax(spans))
-        a, b = keep[k], keep[k + 1]
-        if b - a < 2:
-            break
-        target = 0.5 * (arc[a] + arc[b])
-        keep.insert(k + 1, a + 1 + int(np.argmin(np.abs(arc[a + 1 : b] - target))))
-    if len(keep) < n:  # too few dense points: interpolate along arc length
-        t = np.linspace(0.0, arc[-1], n)
-        return np.column_stack([np.interp(t, arc, pts[:, 0]), np.interp(t, arc, pts[:, 1])])
-    return pts[keep]
-
-
-def plan_route(
-    image: np.ndarray,
-    car_px: tuple[float, float],
-    goal_px: tuple[float, float],
-    n: int,
-    cfg: OfflineConfig,
-    marks: np.ndarray | None = None,
-) -> np.ndarray:
-    """``n`` waypoints (full-resolution pixels) from ``car_px`` to ``goal_px`` on roads."""
+def map_road(
+    image: np.ndarray, cfg: OfflineConfig, marks: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
+    """The road mask of a shared map at ``cfg.plan_width`` (uint8 0/1) and its scale
+    (full-resolution pixels per cell): asphalt of the image's own model, untextured
+    paint removed, drawn ``marks`` filled in from the road around them."""
+    photo = cfg.camera(image)
     small, scale = _resize(image, cfg.plan_width)
+    small = photo.apply(small, scale)
     h, w = small.shape[:2]
     road = road_mask(small)
     # Roofs can be asphalt-grey, but they are flat paint; asphalt is textured.
-    road[flat_mask(image, (w, h))] = 0
+    road[flat_mask(image, (w, h), photo)] = 0
     if marks is not None:
         mk = cv2.resize(marks, (w, h), interpolation=cv2.INTER_AREA) > 0
         mk = cv2.dilate(mk.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
@@ -502,6 +518,21 @@ def plan_route(
     # Lane markings and crosswalk stripes are thin: close them into the road.
     road = cv2.morphologyEx(road, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     road = cv2.morphologyEx(road, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    return road, scale
+
+
+def plan_route(
+    image: np.ndarray,
+    car_px: tuple[float, float],
+    goal_px: tuple[float, float],
+    n: int,
+    cfg: OfflineConfig,
+    marks: np.ndarray | None = None,
+) -> np.ndarray:
+    """``n`` waypoints (full-resolution pixels) from ``car_px`` to ``goal_px`` on roads:
+    the exact minimum-cost route over the road mask (``offline.planner=exact``)."""
+    road, scale = map_road(image, cfg, marks)
+    h, w = road.shape[:2]
 
     def cell(p: tuple[float, float]) -> tuple[int, int]:
         return (
@@ -592,7 +623,8 @@ class OfflineVLM:
     :meth:`respond` returns the reply text a model would send; :meth:`query` parses it
     like any other backend's reply. ``temperature`` (the protocol's 0.1) makes it sample
     among its scored candidate answers from the request's seed
-    (:mod:`agc_agents.vlm.sampling`); 0 is greedy.
+    (:mod:`agc_agents.vlm.sampling`); 0 is greedy. ``planner`` and ``patch_px``
+    override the config's (``--set vlm.planner=patch --set vlm.patch_px=14``).
     """
 
     def __init__(
@@ -600,10 +632,18 @@ class OfflineVLM:
         config: OfflineConfig | None = None,
         model: str = "agc-offline",
         temperature: float = 0.1,
+        planner: str | None = None,
+        patch_px: int | None = None,
     ):
         if not 0.0 <= float(temperature) <= 2.0:
             raise ValueError(f"temperature must be in [0, 2], got {temperature}")
-        self.config = config or OfflineConfig()
+        config = config or OfflineConfig()
+        if planner is not None:
+            config = dataclasses.replace(config, planner=str(planner))
+        if patch_px is not None:
+            patch = dataclasses.replace(config.patch, patch_px=int(patch_px))
+            config = dataclasses.replace(config, patch=patch)
+        self.config = config
         self.model = model
         self.temperature = float(temperature)
 
@@ -675,7 +715,11 @@ class OfflineVLM:
         if car is None or goal is None:
             missing = "CAR" if car is None else "GOAL"
             return {"waypoints": [], "note": f"cannot see the {missing} marker"}
-        pts = plan_route(img, car, goal, n, self.config, marks)
+        if self.config.planner == "patch":
+            road, _ = map_road(img, self.config, marks)
+            pts = patch_route(road, (w, h), car, goal, n, self.config.patch, temperature, rng)
+        else:
+            pts = plan_route(img, car, goal, n, self.config, marks)
         return {"waypoints": [[round(float(u), 1), round(float(v), 1)] for u, v in pts]}
 
     def query(

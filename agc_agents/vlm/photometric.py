@@ -1,0 +1,250 @@
+"""Photometric normalisation: the offline responder's colour constancy, from the image alone.
+
+A camera in a town delivers the scene through haze, an exposure and a white balance,
+and adds sensor noise and compression. The responder's colour rules are defined for a
+neutral, normally exposed, haze-free and clean view, so before reading colours it
+estimates each of these from the frame itself and undoes it (:func:`estimate`, then
+:meth:`Photometric.apply`, which works on the whole frame or on any crop of it):
+
+- noise: the standard deviation of the Laplacian residual (Immerkaer's operator, with
+  the median absolute deviation so that edges and texture do not count); above a
+  floor, an edge-preserving bilateral filter of matching strength;
+- white balance: two estimates must agree. The *grey pixels* (Huo et al. 2006):
+  pixels that are nearly neutral after the current correction are assumed grey in the
+  scene (asphalt, concrete, road marks); the gains making their mean neutral are
+  re-estimated with a shrinking tolerance, so paint and vegetation never vote. The
+  *white patch*: the brightest near-neutral pixels are white. A cast both see (in the
+  same direction) is corrected by the smaller of the two; one only one sees is scene
+  content (a town of warm roofs is not a warm camera) and left alone;
+- haze / contrast loss: ``I = J (1 - a) + A a`` with airlight ``A``; the dark channel
+  (He et al. 2009: haze-free views have pixels that are nearly black in some channel)
+  gives ``a`` from the darkest 0.5 % of the frame beyond the black level a clear view
+  reaches (:attr:`PhotometricConfig.black_level`), ``A`` from the brightest ones;
+- exposure: a single gain bringing the brightest surfaces (the 98th percentile of
+  luminance) to :attr:`PhotometricConfig.key` (white-patch exposure) and the road
+  (the asphalt model's brightness) to :attr:`PhotometricConfig.asphalt_key`, applied
+  only when both agree (a town of white roofs is not an over-exposed camera).
+
+Each estimate has a tolerance under which nothing is changed, so a frame already in
+the reference condition passes through untouched. Shadows are scene content, not a
+camera effect: the colour rules deal with them (chromaticity over brightness).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from agc_agents.vlm.asphalt import estimate_asphalt
+
+_LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+_GREY_WEIGHTS = np.sqrt(0.299**2 + 0.587**2 + 0.114**2)  # noise std of grey / of a channel
+
+
+@dataclass(frozen=True)
+class PhotometricConfig:
+    """Tolerances of :func:`estimate`.
+
+    Attributes:
+        noise_floor: per-channel noise std (grey levels) below which nothing is filtered.
+        white_balance: correct the white balance where the grey pixels and the white
+            patch agree on a cast (:func:`consensus_gains`). Either alone follows scene
+            content on this project's renders (from 120 m the grey pixels read warm
+            roofs and paving as a 20-25 % cast that is not there).
+        reference_grey, reference_white: what the two white-balance estimators read on
+            the look the colour rules are written for (the renderer's ``fixed``
+            appearance, whose sunlight is warm: white paint renders (235, 235, 230); the
+            medians over the 50 published start frames). A cast is a departure from
+            these, so the reference look passes through and any other white point is
+            brought to it.
+        wb_tolerance: channel gains within this of 1 are left alone (fraction).
+        wb_max: the largest white-balance correction per channel (fraction).
+        key: target luminance of the brightest 2 % of the frame (grey levels: white
+            and light surfaces; a high percentile, so that a shadow over much of the
+            frame does not read as under-exposure).
+        asphalt_key: target brightness (max channel, grey levels) of sunlit asphalt
+            (:func:`~agc_agents.vlm.asphalt.estimate_asphalt`). Exposure is corrected
+            only where both references call for it, by the smaller correction.
+        exposure_tolerance: exposure gains within this of 1 are left alone (fraction).
+        exposure_range: the smallest and largest exposure gain applied.
+        black_level: the dark channel a clear view reaches (grey levels); haze is
+            what lifts it above.
+        haze_tolerance: contrast losses below this are left alone (fraction).
+        haze_max: the largest contrast loss undone.
+    """
+
+    noise_floor: float = 3.0
+    white_balance: bool = True
+    reference_grey: tuple[float, float, float] = (0.99, 1.0, 1.02)
+    reference_white: tuple[float, float, float] = (0.96, 1.0, 1.07)
+    wb_tolerance: float = 0.02
+    wb_max: float = 0.3
+    key: float = 186.0
+    asphalt_key: float = 72.0
+    exposure_tolerance: float = 0.08
+    exposure_range: tuple[float, float] = (0.5, 2.0)
+    black_level: float = 32.0
+    haze_tolerance: float = 0.05
+    haze_max: float = 0.6
+
+
+@dataclass(frozen=True)
+class Photometric:
+    """An estimated camera condition and its inverse.
+
+    ``gains`` multiply R, G, B after dehazing (white balance times exposure); ``haze``
+    is the contrast-loss fraction ``a`` towards ``airlight``; ``noise_sigma`` the
+    per-channel noise std at full resolution.
+    """
+
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    haze: float = 0.0
+    airlight: tuple[float, float, float] = (255.0, 255.0, 255.0)
+    noise_sigma: float = 0.0
+    denoise: bool = False
+
+    @property
+    def identity(self) -> bool:
+        return not self.denoise and self.haze == 0.0 and self.gains == (1.0, 1.0, 1.0)
+
+    def apply(self, image: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """The corrected image (uint8 RGB). ``scale``: how many full-resolution pixels
+        one pixel of ``image`` averages (a downscaled copy has less noise)."""
+        img = np.ascontiguousarray(image)
+        if self.denoise:
+            sigma = self.noise_sigma / max(1.0, scale)
+            if sigma > 1.0:
+                img = cv2.bilateralFilter(img, 5, 2.5 * sigma, 2.0)
+        if self.haze == 0.0 and self.gains == (1.0, 1.0, 1.0):
+            return img
+        return cv2.LUT(img, self._lut())
+
+    def _lut(self) -> np.ndarray:
+        """Dehazing and the gains are per channel and affine: one 256-entry table each."""
+        x = np.arange(256, dtype=np.float32)[:, None].repeat(3, axis=1)
+        if self.haze > 0.0:
+            x = (x - np.asarray(self.airlight, np.float32) * self.haze) / (1.0 - self.haze)
+        x *= np.asarray(self.gains, np.float32)
+        return np.clip(x + 0.5, 0, 255).astype(np.uint8).reshape(256, 1, 3)
+
+
+def noise_sigma(image: np.ndarray) -> float:
+    """Per-channel noise std estimated from the Laplacian residual's median absolute
+    value (edges and texture are a minority of pixels and do not move the median)."""
+    g = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY).astype(np.float32)
+    if min(g.shape) < 3:
+        return 0.0
+    r = cv2.filter2D(g, -1, _LAPLACE)[1:-1:3, 1:-1:3]  # every 9th response: plenty
+    return float(np.median(np.abs(r)) / 0.6745 / 6.0 / _GREY_WEIGHTS)
+
+
+def grey_pixel_gains(small: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float]:
+    """White-balance gains (G = 1) from the frame's grey pixels, and the share of
+    pixels that voted in the last round."""
+    px = small.reshape(-1, 3).astype(np.float32)
+    hi = px.max(axis=1)
+    usable = (hi > 25.0) & (hi < 245.0)
+    gains = np.ones(3, np.float32)
+    share = 0.0
+    for tol in (0.3, 0.2, 0.14, 0.1)[:iters]:
+        c = px * gains
+        cmax = c.max(axis=1)
+        sat = (cmax - c.min(axis=1)) / np.maximum(cmax, 1.0)
+        sel = usable & (sat < tol)
+        if sel.sum() < max(50, 0.02 * len(px)):
+            break
+        mean = px[sel].mean(axis=0)
+        gains = (mean[1] / np.maximum(mean, 1e-3)).astype(np.float32)
+        share = float(sel.mean())
+    return gains, share
+
+
+def white_patch_gains(small: np.ndarray) -> np.ndarray:
+    """White-balance gains (G = 1) from the brightest near-neutral pixels (road marks,
+    white paint, light concrete: the top 1 % by brightness of those with saturation
+    under 0.25)."""
+    px = small.reshape(-1, 3).astype(np.float32)
+    hi = px.max(axis=1)
+    cand = (hi - px.min(axis=1)) / np.maximum(hi, 1.0) < 0.25
+    if cand.sum() < 100:
+        return np.ones(3, np.float32)
+    sel = cand & (hi >= np.percentile(hi[cand], 99))
+    mean = px[sel].mean(axis=0)
+    return (mean[1] / np.maximum(mean, 1e-3)).astype(np.float32)
+
+
+def consensus_gains(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per channel, the smaller of two corrections when they agree in direction, else
+    none: a cast both estimators see is the camera's; one only one sees is content."""
+    out = np.ones(3, np.float32)
+    for k in range(3):
+        da, db = float(a[k]) - 1.0, float(b[k]) - 1.0
+        if da * db > 0:
+            out[k] = 1.0 + (da if abs(da) < abs(db) else db)
+    return out
+
+
+def estimate(image: np.ndarray, config: PhotometricConfig | None = None) -> Photometric:
+    """The camera condition of ``image`` (uint8 RGB), from the image alone."""
+    c = config or PhotometricConfig()
+    img = np.ascontiguousarray(image)
+    sigma = noise_sigma(img)
+    denoise = sigma > c.noise_floor
+    h, w = img.shape[:2]
+    k = max(1, int(round(w / 160)))
+    small = cv2.resize(img, (max(1, w // k), max(1, h // k)), interpolation=cv2.INTER_AREA)
+    if denoise:
+        small = Photometric(noise_sigma=sigma, denoise=True).apply(small, scale=k)
+    f = small.astype(np.float32)
+    # Haze first (it adds a near-neutral offset the white balance would otherwise see).
+    dark = f.min(axis=2)
+    d = float(np.percentile(dark, 0.5))
+    top = dark >= np.percentile(dark, 99.5)
+    air = f[top].mean(axis=0) if top.any() else np.full(3, 255.0, np.float32)
+    a_lum = float(air.mean())
+    haze = 0.0
+    if a_lum > c.black_level + 20.0:
+        haze = max(0.0, (d - c.black_level) / (a_lum - c.black_level))
+        haze = min(haze, c.haze_max) if haze >= c.haze_tolerance else 0.0
+    if haze > 0.0:
+        f = (f - air * haze) / (1.0 - haze)
+    wb = np.ones(3, np.float32)
+    if c.white_balance:
+        balanced = np.clip(f, 0, 255)
+        grey = grey_pixel_gains(balanced)[0] / np.asarray(c.reference_grey, np.float32)
+        white = white_patch_gains(balanced) / np.asarray(c.reference_white, np.float32)
+        wb = consensus_gains(grey, white)
+        wb = np.clip(wb, 1.0 - c.wb_max, 1.0 + c.wb_max)
+    if np.all(np.abs(wb - 1.0) <= c.wb_tolerance):
+        wb = np.ones(3, np.float32)
+    balanced = np.clip(f * wb, 0, 255)
+    white = float(np.percentile(balanced @ np.array([0.299, 0.587, 0.114], np.float32), 98))
+    road = estimate_asphalt(balanced.astype(np.uint8))
+    # Two references must agree: the light surfaces and the road. A frame of bright roofs
+    # (or of a pale road) moves only one of them; the camera's exposure moves both.
+    gain = 1.0
+    if road.found:
+        by_white, by_road = c.key / max(white, 1.0), c.asphalt_key / max(road.value, 1.0)
+        if min(by_white, by_road) > 1.0 + c.exposure_tolerance:
+            gain = min(by_white, by_road)
+        elif max(by_white, by_road) < 1.0 - c.exposure_tolerance:
+            gain = max(by_white, by_road)
+    gain = float(np.clip(gain, *c.exposure_range))
+    gains = tuple(float(round(g, 4)) for g in wb * gain)
+    return Photometric(
+        gains=gains,  # type: ignore[arg-type]
+        haze=round(haze, 4),
+        airlight=tuple(float(a) for a in air),  # type: ignore[arg-type]
+        noise_sigma=sigma,
+        denoise=denoise,
+    )
+
+
+def normalize(
+    image: np.ndarray, config: PhotometricConfig | None = None
+) -> tuple[np.ndarray, Photometric]:
+    """``image`` with its estimated camera condition undone, and the estimate."""
+    p = estimate(image, config)
+    return (image if p.identity else p.apply(image)), p

@@ -1,0 +1,86 @@
+"""The offline responder's own robustness: camera condition estimated from the image,
+the asphalt model, shadow- and cast-tolerant colour words."""
+
+import numpy as np
+import vlm_synth
+
+from agc_agents.vlm import OfflineVLM, prompts
+from agc_agents.vlm.asphalt import asphalt_mask, estimate_asphalt
+from agc_agents.vlm.offline import OfflineConfig
+from agc_agents.vlm.photometric import estimate, noise_sigma, normalize
+
+
+def _scene():
+    return vlm_synth.town(seed=3, px_per_m=7.75, target_color="red", other_trucks=2, noise=2.0)
+
+
+def _cast(img, gains):
+    return np.clip(img.astype(np.float32) * np.asarray(gains, np.float32), 0, 255).astype(np.uint8)
+
+
+def _chroma(img):
+    f = img.astype(np.float32) + 1.0
+    return f / f.sum(axis=-1, keepdims=True)
+
+
+def test_a_colour_cast_is_undone_and_a_clean_frame_left_alone():
+    scene = _scene()
+    warm = _cast(scene.image, (1.08, 1.0, 0.92))
+    clean, p = estimate(scene.image), estimate(warm)
+
+    # relative to the frame's own look: red down, blue up
+    def balance(e):  # the white balance apart from exposure
+        return e.gains[0] / e.gains[1], e.gains[2] / e.gains[1]
+
+    assert balance(p)[0] < balance(clean)[0] - 0.03 and balance(p)[1] > balance(clean)[1] + 0.03
+    fixed, _ = normalize(warm)
+    assert np.abs(_chroma(fixed) - _chroma(warm)).mean() > 0.005
+    dark = _cast(scene.image, (0.7, 0.7, 0.7))
+    assert estimate(dark).gains[1] > 1.2  # under-exposure seen by the light surfaces and road
+
+
+def test_noise_is_measured_and_filtered():
+    scene = _scene()
+    rng = np.random.default_rng(0)
+    noisy = np.clip(scene.image + rng.normal(0, 20, scene.image.shape), 0, 255).astype(np.uint8)
+    assert noise_sigma(scene.image) < 4.0
+    assert 14.0 < noise_sigma(noisy) < 26.0
+    p = estimate(noisy)
+    assert p.denoise and noise_sigma(p.apply(noisy)) < 0.7 * noise_sigma(noisy)
+
+
+def test_asphalt_model_follows_the_image():
+    scene = _scene()
+    clean = estimate_asphalt(scene.image)
+    assert clean.found and abs(clean.value - max(vlm_synth.ASPHALT)) < 12
+    for gains in ((1.08, 1.0, 0.92), (0.92, 1.0, 1.08), (0.7, 0.7, 0.7)):
+        img = _cast(scene.image, gains)
+        m = estimate_asphalt(img)
+        a, b = asphalt_mask(scene.image, clean) > 0, asphalt_mask(img, m) > 0
+        assert m.found and (a & b).sum() / (a | b).sum() > 0.8, gains
+
+
+def test_locate_survives_casts_noise_and_a_shadow():
+    scene = _scene()
+    rng = np.random.default_rng(1)
+    h, w = scene.image.shape[:2]
+    shadow = scene.image.astype(np.float32)
+    half = slice(w // 2, w) if scene.target[0] < w / 2 else slice(0, w // 2)
+    shadow[:, half] *= np.array([0.46, 0.48, 0.53], np.float32)  # sky-lit shade elsewhere
+    frames = {
+        "warm": _cast(scene.image, (1.08, 1.0, 0.92)),
+        "cool": _cast(scene.image, (0.92, 1.0, 1.08)),
+        "dark": _cast(scene.image, (0.7, 0.7, 0.7)),
+        "noise": np.clip(scene.image + rng.normal(0, 20, scene.image.shape), 0, 255).astype(
+            np.uint8
+        ),
+        "shadow": np.clip(shadow, 0, 255).astype(np.uint8),
+    }
+    vlm = OfflineVLM(temperature=0.0)
+    p = prompts.locate_planar("the red truck", (w, h))
+    for name, img in frames.items():
+        r = vlm.query("locate_planar", p, [img])
+        assert r.ok, (name, r.error)
+        assert np.hypot(*np.subtract(r.parsed["point"], scene.target)) < 25, name
+    raw = OfflineVLM(OfflineConfig(normalize=False), temperature=0.0)
+    assert raw.config.camera(frames["warm"]).identity
