@@ -1,0 +1,468 @@
+"""Accuracy of the offline VLM under image variation, on the 50 published episodes.
+
+    python benchmarks/vlm_robustness.py                  # the "robustness" section, docs/vlm.md
+    python benchmarks/vlm_robustness.py --no-write --factors clean,warm,noise
+    python benchmarks/vlm_robustness.py --json out.json  # the per-episode answers too
+    # before / after: the same frames through an older checkout's responder
+    python benchmarks/vlm_robustness.py --checkout ../old --planners exact --no-write \\
+        --frames /tmp/starts.npz --json before.json --label 76e1e67
+    python benchmarks/vlm_robustness.py --frames /tmp/starts.npz --baseline before.json
+    python benchmarks/vlm_robustness.py --env fog:appearance.fog=0.3   # a factor of the env
+
+Each episode's start: the drone's first downward frame at 60 m over the UGV (the env's
+own render, reset seed 0). A *factor* changes what the camera delivers: an image
+function (brightness, white balance, noise, blur, JPEG, haze, a cast shadow; seeded per
+episode) and/or env options (``--env NAME:KEY=VALUE;KEY=VALUE``, e.g. an appearance
+setting of the env: the frame is rendered again with them). Per factor:
+
+- ``locate``: the default protocol's 3D-SPF prompt (target named by its colour, no
+  instruction), greedy (temperature 0); a hit is the answered pixel cast to the ground
+  with the camera's exact geometry within 5 m of the target (the success radius);
+- ``plan_path``: AGC-VLN's first map (full annotation drawn on the frame, CAR/GOAL
+  pixels in the prompt, GOAL at the episode's goal), the waypoints inverted as the UGV
+  does; valid when the attribution's check passes (no building, tree or border crossed,
+  at most 25 % of the length off the driving lanes), for each planner
+  (``offline.planner=exact`` and ``patch``).
+
+Ground truth (target position, town surfaces) is read only here, to score; the
+responder sees the image and the prompt. Clean accuracy is the reference: the target is
+at least 85 % of it under every factor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def _checkout() -> str:
+    """The checkout whose agc_agents / agc_env are measured (``--checkout``, else this one)."""
+    if "--checkout" in sys.argv[:-1]:
+        return str(Path(sys.argv[sys.argv.index("--checkout") + 1]).resolve())
+    return str(Path(__file__).resolve().parents[1])
+
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, _checkout())
+from perf_doc import machine, write_section  # noqa: E402
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "vlm.md"
+ImageFn = Callable[[np.ndarray, np.random.Generator], np.ndarray]
+
+
+# -- factors ------------------------------------------------------------------------------
+def _u8(x: np.ndarray) -> np.ndarray:
+    return np.clip(np.round(x), 0, 255).astype(np.uint8)
+
+
+def brightness(gain: float) -> ImageFn:
+    """Exposure: every channel times ``gain``."""
+    return lambda img, rng: _u8(img.astype(np.float32) * gain)
+
+
+def white_balance(r: float, b: float) -> ImageFn:
+    """Colour temperature: red times ``r``, blue times ``b`` (warm: r > 1 > b)."""
+    gains = np.array([r, 1.0, b], np.float32)
+    return lambda img, rng: _u8(img.astype(np.float32) * gains)
+
+
+def gaussian_noise(sigma: float) -> ImageFn:
+    """Sensor noise: i.i.d. Gaussian per pixel and channel."""
+    return lambda img, rng: _u8(img.astype(np.float32) + rng.normal(0.0, sigma, img.shape))
+
+
+def blur(sigma_px: float) -> ImageFn:
+    """Defocus / vibration: a Gaussian blur of ``sigma_px`` pixels."""
+    return lambda img, rng: cv2.GaussianBlur(img, (0, 0), sigma_px)
+
+
+def jpeg(quality: int) -> ImageFn:
+    """Compression: a JPEG round trip at ``quality``."""
+
+    def fn(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        ok, buf = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+        return cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1].copy()
+
+    return fn
+
+
+def haze(amount: float, airlight=(205, 210, 215)) -> ImageFn:
+    """Contrast loss: ``(1 - amount) * image + amount * airlight`` (haze, glare)."""
+    air = np.asarray(airlight, np.float32)
+    return lambda img, rng: _u8(img.astype(np.float32) * (1.0 - amount) + air * amount)
+
+
+def cast_shadow(darken: float = 0.5, tint=(0.92, 0.97, 1.06)) -> ImageFn:
+    """A shadow (building or cloud) over a random half-plane covering 25-60 % of the
+    frame: lit by the sky only, darker and bluer, with a soft edge."""
+    tint_a = np.asarray(tint, np.float32) * darken
+
+    def fn(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        h, w = img.shape[:2]
+        angle = rng.uniform(0, 2 * math.pi)
+        n = np.array([math.cos(angle), math.sin(angle)])
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        proj = (xx - w / 2) * n[0] + (yy - h / 2) * n[1]
+        cut = np.quantile(proj, 1.0 - rng.uniform(0.25, 0.6))
+        edge = 0.01 * w
+        m = np.clip((proj - cut) / edge + 0.5, 0.0, 1.0)[..., None]
+        f = img.astype(np.float32)
+        return _u8(f * (1.0 - m) + f * tint_a * m)
+
+    return fn
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One condition: an image function (seeded per episode) and/or env options."""
+
+    name: str
+    description: str
+    image: ImageFn | None = None
+    env_options: dict = field(default_factory=dict)
+
+
+FACTORS: dict[str, Factor] = {
+    f.name: f
+    for f in (
+        Factor("clean", "the env's frame as rendered"),
+        Factor("dark", "brightness x0.7", brightness(0.7)),
+        Factor("bright", "brightness x1.3", brightness(1.3)),
+        Factor("warm", "white balance R x1.08, B x0.92", white_balance(1.08, 0.92)),
+        Factor("cool", "white balance R x0.92, B x1.08", white_balance(0.92, 1.08)),
+        Factor("noise", "Gaussian noise sigma 20", gaussian_noise(20.0)),
+        Factor("blur", "Gaussian blur sigma 1.5 px", blur(1.5)),
+        Factor("jpeg", "JPEG quality 30", jpeg(30)),
+        Factor("haze", "contrast loss 35 % toward a light grey", haze(0.35)),
+        Factor("shadow", "a cast shadow (x0.5, bluer) over 25-60 % of the frame", cast_shadow()),
+    )
+}
+"""The image-space factors at their default strengths (the issue's for brightness,
+white balance and noise)."""
+
+MIX = ("dark", "bright", "warm", "cool", "noise", "blur", "jpeg", "haze", "shadow")
+
+
+def mix_factor(p: float = 0.3) -> Factor:
+    """Each image factor of :data:`MIX` applied with probability ``p`` (exposure and
+    white balance at most one each), in camera order, drawn per episode."""
+
+    def fn(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        chosen = [n for n in MIX if rng.random() < p]
+        for a, b in (("dark", "bright"), ("warm", "cool")):
+            if a in chosen and b in chosen:
+                chosen.remove(b if rng.random() < 0.5 else a)
+        order = ("shadow", "haze", "dark", "bright", "warm", "cool", "blur", "noise", "jpeg")
+        for n in order:
+            if n in chosen:
+                img = FACTORS[n].image(img, rng)
+        return img
+
+    return Factor("mix", f"each of the above with probability {p}", fn)
+
+
+FACTORS["mix"] = mix_factor()
+
+
+def env_factor(spec: str) -> Factor:
+    """``NAME:KEY=VALUE;KEY=VALUE`` -> a factor that renders with those env options."""
+    name, _, rest = spec.partition(":")
+    opts = {}
+    for item in filter(None, rest.split(";")):
+        k, _, v = item.partition("=")
+        try:
+            opts[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            opts[k.strip()] = v
+    if not name or not opts:
+        raise ValueError(f"--env wants NAME:KEY=VALUE[;KEY=VALUE], got {spec!r}")
+    return Factor(name, "env " + ", ".join(f"{k}={v}" for k, v in opts.items()), None, opts)
+
+
+# -- episodes -----------------------------------------------------------------------------
+@dataclass
+class Start:
+    """One episode's start: frame, camera pose, and the ground truth that scores it."""
+
+    index: int
+    image: np.ndarray
+    pose: tuple[float, float, float, float]
+    target_xy: tuple[float, float]
+    target_name: str | None
+    car_xy: tuple[float, float]
+    goal_xy: tuple[float, float]
+    fov_deg: float
+    sim: object
+
+
+def starts(
+    n: int, env_options: dict | None = None, suite: str = "town10hd", frames: str | None = None
+) -> list[Start]:
+    """The first UAV frame of episodes ``0..n-1`` (reset seed 0). ``frames``: an ``.npz``
+    holding them from an earlier run with the same options (written if missing; the
+    frames are the env's, so a cache may serve runs of two checkouts of the responder)."""
+    import agc_env
+
+    env = agc_env.parallel_env(
+        suite=suite, episodes=0, seed=0, config_overrides=dict(env_options or {})
+    )
+    cache = Path(frames) if frames else None
+    stored = None
+    if cache is not None and cache.exists():
+        z = np.load(cache, allow_pickle=False)
+        meta = json.loads(str(z["meta"]))
+        if meta == {"suite": suite, "env": env_options or {}} and len(z["images"]) >= n:
+            stored = z
+    out = []
+    for i in range(n):
+        if stored is not None:
+            if i == 0:
+                env.reset(seed=0, options={"episode": 0})
+            sim = env.unwrapped.sim  # town and camera: the same for every episode
+            g = stored["truth"][i]
+            out.append(
+                Start(
+                    i,
+                    stored["images"][i],
+                    tuple(float(a) for a in stored["poses"][i]),
+                    (float(g[0]), float(g[1])),
+                    str(stored["names"][i]) or None,
+                    (float(g[2]), float(g[3])),
+                    (float(g[4]), float(g[5])),
+                    float(g[6]),
+                    sim,
+                )
+            )
+            continue
+        obs, infos = env.reset(seed=0, options={"episode": i})
+        sim = env.unwrapped.sim
+        p = sim.position("uav")
+        t = sim.scenario.target
+        out.append(
+            Start(
+                i,
+                obs["uav"]["image"].copy(),
+                (float(p[0]), float(p[1]), float(p[2]), float(sim.drone.yaw)),
+                (float(t.x), float(t.y)),
+                infos["uav"]["scenario"].get("target"),
+                tuple(float(a) for a in sim.position("ugv")[:2]),
+                tuple(float(a) for a in sim.goal[:2]),
+                float(infos["uav"]["camera"]["fov_deg"]),
+                sim,
+            )
+        )
+    if cache is not None and stored is None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            cache,
+            meta=json.dumps({"suite": suite, "env": env_options or {}}),
+            images=np.stack([s.image for s in out]),
+            poses=np.array([s.pose for s in out]),
+            names=np.array([s.target_name or "" for s in out]),
+            truth=np.array([[*s.target_xy, *s.car_xy, *s.goal_xy, s.fov_deg] for s in out]),
+        )
+    if stored is None:
+        env.close()
+    return out
+
+
+def score(start: Start, image: np.ndarray, vlms: dict) -> dict:
+    """Locate and plan on one (changed) frame; the scores and the answers."""
+    from agc_agents.bench.attribution import check_path
+    from agc_agents.geometry import pixel_to_ground
+    from agc_agents.shared_map import MapBoard, MapPublisher
+    from agc_agents.vlm import prompts
+
+    size = (image.shape[1], image.shape[0])
+    locate = vlms["exact"].query(
+        "locate", prompts.locate(None, size, target=start.target_name), [image]
+    )
+    ground = start.sim.down_cam.pixel_to_world(start.pose, np.asarray([locate.parsed["point"]]))
+    err = float(math.dist(ground[0][:2], start.target_xy))
+    shared = MapPublisher(MapBoard(), "full", "episode").publish(
+        image, start.pose, start.fov_deg, 0.0, 0.0, start.car_xy, start.goal_xy, None
+    )
+    prompt = prompts.plan_path(size, "full", shared.car_px, shared.goal_px)
+    out = {"episode": start.index, "locate_error_m": err, "locate_hit": err <= 5.0}
+    for name, vlm in vlms.items():
+        reply = vlm.query("plan_path", prompt, [shared.image])
+        valid = False
+        if reply.ok:
+            pts = np.asarray(reply.parsed["waypoints"], float)
+            world = pixel_to_ground(pts, start.pose, size, start.fov_deg, "original")
+            valid = bool(check_path(world, start.sim.town)["valid"])
+        out[f"plan_{name}"] = valid
+    return out
+
+
+def evaluate(
+    factors: list[Factor],
+    n: int = 50,
+    planners=("exact", "patch"),
+    seed: int = 0,
+    frames: str | None = None,
+) -> dict[str, list[dict]]:
+    """Per factor, per episode: the scores of :func:`score`."""
+    from agc_agents.vlm import OfflineVLM
+    from agc_agents.vlm.offline import OfflineConfig
+
+    vlms = {}
+    for p in planners:
+        try:
+            vlms[p] = OfflineVLM(OfflineConfig(planner=p), temperature=0.0)
+        except TypeError:  # a responder without planner modes
+            vlms[p] = OfflineVLM(temperature=0.0)
+    if "exact" not in vlms:
+        vlms = {"exact": OfflineVLM(temperature=0.0), **vlms}
+    cached: dict[str, list[Start]] = {}
+    out: dict[str, list[dict]] = {}
+    for f in factors:
+        key = json.dumps(f.env_options, sort_keys=True)
+        if key not in cached:
+            path = frames if (frames and not f.env_options) else None
+            cached[key] = starts(n, f.env_options, frames=path)
+        t0 = time.perf_counter()
+        rows = []
+        for s in cached[key]:
+            img = s.image
+            if f.image is not None:
+                rng = np.random.default_rng([seed, s.index, _crc(f.name)])
+                img = f.image(img, rng)
+            rows.append(score(s, img, vlms))
+        out[f.name] = rows
+        counts = ", ".join(
+            f"{k} {sum(r[k] for r in rows)}"
+            for k in rows[0]
+            if k != "episode" and isinstance(rows[0][k], bool)
+        )
+        print(f"{f.name}: {counts} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    return out
+
+
+def _crc(name: str) -> int:
+    import zlib
+
+    return zlib.crc32(name.encode())
+
+
+METRICS = (
+    ("locate_hit", "locate"),
+    ("plan_exact", "plan_path exact"),
+    ("plan_patch", "plan_path patch"),
+)
+TARGET = 0.85
+
+
+def _count(rows: list[dict], key: str) -> int:
+    return sum(bool(r[key]) for r in rows)
+
+
+def table(
+    results: dict[str, list[dict]],
+    factors: dict[str, Factor],
+    baseline: dict[str, list[dict]] | None = None,
+) -> list[str]:
+    """Markdown rows: per factor, the count of each metric and its share of the clean
+    count (in bold when under :data:`TARGET`); ``baseline`` (the same factors measured
+    with another checkout) adds a "before" cell to each metric it has."""
+    first = next(iter(results.values()))[0]
+    metrics = [(k, label) for k, label in METRICS if k in first]
+    head, rule = ["factor", "change"], ["---", "---"]
+    for k, label in metrics:
+        if baseline and k in next(iter(baseline.values()))[0]:
+            head.append(f"{label} before")
+            rule.append("---")
+        head += [label, "of clean"]
+        rule += ["---", "---"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(rule) + "|"]
+
+    def share(res: dict[str, list[dict]], name: str, k: str) -> str:
+        clean = res.get("clean")
+        c = _count(clean, k) if clean else 0
+        if not c or name not in res:
+            return "—"
+        r = _count(res[name], k) / c
+        return f"**{100 * r:.0f} %**" if r < TARGET else f"{100 * r:.0f} %"
+
+    for name, rows in results.items():
+        cells = [name, factors[name].description if name in factors else ""]
+        for k, _ in metrics:
+            if baseline and k in next(iter(baseline.values()))[0]:
+                b = baseline.get(name)
+                cells.append(f"{_count(b, k)}/{len(b)} ({share(baseline, name, k)})" if b else "—")
+            cells += [f"{_count(rows, k)}/{len(rows)}", share(results, name, k)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--factors", default=",".join(FACTORS), help="comma-separated names")
+    ap.add_argument("--env", action="append", default=[], metavar="NAME:KEY=VALUE;...")
+    ap.add_argument("--n", type=int, default=50, help="episodes (default: all 50)")
+    ap.add_argument("--planners", default="exact,patch")
+    ap.add_argument("--json", default=None, help="write the per-episode rows here")
+    ap.add_argument("--frames", default=None, help="an .npz cache of the clean start frames")
+    ap.add_argument(
+        "--checkout", default=None, help="measure the responder of another checkout (a path)"
+    )
+    ap.add_argument(
+        "--baseline", default=None, help="a --json file of another checkout: 'before' columns"
+    )
+    ap.add_argument("--label", default=None, help="what --json's results are of (a commit)")
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    chosen = [FACTORS[n.strip()] for n in args.factors.split(",") if n.strip()]
+    chosen += [env_factor(s) for s in args.env]
+    known = {**FACTORS, **{f.name: f for f in chosen}}
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    planners = tuple(p for p in args.planners.split(",") if p)
+    results = evaluate(chosen, args.n, planners, frames=args.frames)
+    wall = time.perf_counter() - t0
+    if args.json:
+        label = args.label or _checkout()
+        Path(args.json).write_text(json.dumps({"label": label, "results": results}, indent=1))
+    baseline, before = None, ""
+    if args.baseline:
+        data = json.loads(Path(args.baseline).read_text())
+        baseline = data.get("results", data)
+        before = (
+            f" *before*: the same run with the responder as it was before its photometric "
+            f"normalisation and asphalt model (`--checkout` of {data.get('label', 'a baseline')},"
+            f" `--baseline`)."
+        )
+    lines = [
+        "## Robustness of the offline responder (image variation)",
+        "",
+        f"`python benchmarks/vlm_robustness.py`: the {args.n} published Town10HD episodes, "
+        "the drone's first frame at 60 m; each factor changes the frame as the camera "
+        "would deliver it (seeded per episode). *locate*: the default 3D-SPF prompt, "
+        "greedy; a hit is within 5 m of the target (pixel cast with the exact camera "
+        "geometry). *plan_path*: AGC-VLN's first map, the path valid under the failure "
+        "attribution's check, per planner (`offline.planner`). *of clean*: the share of "
+        f"the clean count (target: at least {100 * TARGET:.0f} %; in bold where missed)." + before,
+        "",
+        *table(results, known, baseline),
+        "",
+        f"({wall:.0f} s on {machine()}, load average {load:.1f} at the start)",
+    ]
+    body = "\n".join(lines)
+    print(body)
+    if not args.no_write:
+        write_section("robustness", body, DOC)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
