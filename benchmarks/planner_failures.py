@@ -1,7 +1,7 @@
 """Where AGC-VLN fails with each offline planner, beside the paper's breakdown.
 
     python benchmarks/planner_failures.py                 # runs both, writes docs/vlm.md
-    python benchmarks/planner_failures.py --runs-from DIR_EXACT DIR_PATCH  # existing runs
+    python benchmarks/planner_failures.py --runs-from patch=DIR [exact=DIR]  # existing runs
 
 It runs ``agc-vln bench --methods agc-vln --runs 1`` twice (``vlm.planner=exact``, the
 default, and ``vlm.planner=patch``) on the published suite and reads each run's failure
@@ -91,13 +91,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", default=None, help='indices, e.g. "0-9" (default: all)')
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--runs-from", nargs=2, metavar=("EXACT_DIR", "PATCH_DIR"), default=None)
+    ap.add_argument(
+        "--runs-from", nargs="+", metavar="PLANNER=DIR", default=None, help="existing runs"
+    )
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
     if args.runs_from:
-        dirs = dict(zip(("exact", "patch"), map(Path, args.runs_from)))
+        dirs = {k: Path(v) for k, _, v in (item.partition("=") for item in args.runs_from)}
     else:
         tmp = Path(tempfile.mkdtemp(prefix="planner-failures-"))
         dirs = {p: tmp / p for p in ("exact", "patch")}

@@ -420,6 +420,9 @@ def main(argv: list[str] | None = None) -> int:
         "--baseline", default=None, help="a --json file of another checkout: 'before' columns"
     )
     ap.add_argument("--label", default=None, help="what --json's results are of (a commit)")
+    ap.add_argument(
+        "--from-json", default=None, help="render the table of an earlier --json run (no run)"
+    )
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     chosen = [FACTORS[n.strip()] for n in args.factors.split(",") if n.strip()]
@@ -428,11 +431,17 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
     planners = tuple(p for p in args.planners.split(",") if p)
-    results = evaluate(chosen, args.n, planners, frames=args.frames)
-    wall = time.perf_counter() - t0
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        results, wall, load = saved["results"], saved.get("wall_s", 0.0), saved.get("load", 0.0)
+        args.n = len(next(iter(results.values())))
+    else:
+        results = evaluate(chosen, args.n, planners, frames=args.frames)
+        wall = time.perf_counter() - t0
     if args.json:
         label = args.label or _checkout()
-        Path(args.json).write_text(json.dumps({"label": label, "results": results}, indent=1))
+        saved = {"label": label, "results": results, "wall_s": wall, "load": load}
+        Path(args.json).write_text(json.dumps(saved, indent=1))
     baseline, before = None, ""
     if args.baseline:
         data = json.loads(Path(args.baseline).read_text())
