@@ -92,9 +92,11 @@ class CircuitBreaker:
         fn = getattr(self.inner, "cache_params", None)
         return dict(fn()) if callable(fn) else {}
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
         """The inner client's reply, counted; :class:`CircuitOpen` once open."""
         self.check()
-        reply = self.inner.query(task, prompt, images)
+        reply = self.inner.query(task, prompt, images, seed=seed)
         self.record(reply)
         return reply
