@@ -32,6 +32,7 @@ nav:
           - Annotation levels: ablations/annotation/results.md
           - Annotation without pixels in the prompt: ablations/annotation-nocoords/results.md
           - Altitude: ablations/altitude/results.md
+          - Appearance: ablations/appearance/results.md
   - API reference:
       - api/index.md
       - agc_env:
