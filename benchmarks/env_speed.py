@@ -48,6 +48,15 @@ def load() -> str:
     return f"{os.getloadavg()[0]:.1f}"
 
 
+def rss_mb() -> float:
+    """This process's resident memory (MB)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
 # -- cameras as ratios ------------------------------------------------------------------------
 
 
@@ -138,14 +147,17 @@ def measure_cameras(sim, pairs: int) -> dict[str, dict[str, float]]:
 
 
 def steps_per_second(env, n: int, uav=UAV_ACTION) -> float:
+    """Steps per second of processor time (what one process gets from one core: wall
+    time on a shared machine measures the other jobs)."""
     env.reset(seed=0)
     actions = {"uav": uav, "ugv": UGV_ACTION}
-    t0 = time.perf_counter()
+    env.step(actions)
+    t0 = time.process_time()
     for _ in range(n):
         if not env.agents:
             env.reset(seed=0)
         env.step(actions)
-    return n / (time.perf_counter() - t0)
+    return n / (time.process_time() - t0)
 
 
 def gym_steps_per_second(env_id: str, size: int, n: int, frame_skip: int | None) -> float:
@@ -160,36 +172,40 @@ def gym_steps_per_second(env_id: str, size: int, n: int, frame_skip: int | None)
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(64)]
-    t0 = time.perf_counter()
+    env.step(actions[0])
+    t0 = time.process_time()
     for i in range(n):
         _, _, term, trunc, _ = env.step(actions[i % 64])
         if term or trunc:
             env.reset()
-    sps = n / (time.perf_counter() - t0)
+    sps = n / (time.process_time() - t0)
     env.close()
     return sps
 
 
 def ppo_rollout_steps_per_second(size: int, n_steps: int) -> tuple[float, float] | None:
-    """SB3 PPO's rollout collection on UGVNav-v0 (image obs): steps/s of the rollout,
-    and of the env alone over the same steps."""
+    """SB3 PPO's rollout collection on UGVNav-v0 (image obs, torch on one thread): steps
+    per second of processor time of the rollout, and of the env alone over as many steps."""
     try:
         import gymnasium
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
     except ImportError:
         return None
+    import torch
+
     import agc_env.gym  # noqa: F401
 
+    torch.set_num_threads(1)
     env = gymnasium.make("UGVNav-v0", obs_mode="image", image_size=size, frame_skip=1)
     times: list[float] = []
 
     class Clock(BaseCallback):
         def _on_rollout_start(self):
-            times.append(time.perf_counter())
+            times.append(time.process_time())
 
         def _on_rollout_end(self):
-            times.append(time.perf_counter())
+            times.append(time.process_time())
 
         def _on_step(self):
             return True
@@ -199,6 +215,55 @@ def ppo_rollout_steps_per_second(size: int, n_steps: int) -> tuple[float, float]
     rollout = n_steps / (times[1] - times[0])
     env.close()
     return rollout, gym_steps_per_second("UGVNav-v0", size, n_steps, 1)
+
+
+PHASES = {  # (function name, file) -> label: where a step's processor time goes
+    ("render_camera", "simulation.py"): "cameras (all of a frame)",
+    ("_plan_batch", "painter.py"): "  planning the objects (projection, culling, sort keys)",
+    ("_plan_trees", "painter.py"): "  planning the trees",
+    ("run", "painter.py"): "  the cv2 fill calls, in painter's order",
+    ("_draw_ground", "forward.py"): "  ground (forward: warpPerspective bands + haze)",
+    ("_aligned_ground", "downward.py"): "  ground (downward at yaw 0: crop + resize)",
+    ("_warped_ground", "downward.py"): "  ground (downward turned: warpAffine)",
+    ("_darken_shadows", "downward.py"): "  vehicles' cast shadows",
+}
+
+
+def rl_profile(env_id: str, size: int, n: int) -> tuple[list[tuple[str, float]], list]:
+    """cProfile (processor time) of ``n`` image steps of a Gymnasium view: the share of
+    the step loop in each of :data:`PHASES`, and the top functions by own time. (The
+    profiler's own overhead inflates many small calls; shares, not times.)"""
+    import cProfile
+    import pstats
+
+    import gymnasium
+
+    import agc_env.gym  # noqa: F401
+
+    env = gymnasium.make(env_id, obs_mode="image", image_size=size, frame_skip=1)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(64)]
+    for i in range(20):
+        env.step(actions[i])
+    prof = cProfile.Profile(time.process_time)
+    prof.enable()
+    for i in range(n):
+        _, _, term, trunc, _ = env.step(actions[i % 64])
+        if term or trunc:
+            env.reset()
+    prof.disable()
+    env.close()
+    stats = pstats.Stats(prof).stats  # (file, line, name) -> (cc, nc, tt, ct, callers)
+    total = sum(tt for _, _, tt, _, _ in stats.values())
+    phases = []
+    for (name, file), label in PHASES.items():
+        ct = sum(v[3] for k, v in stats.items() if k[2] == name and k[0].endswith(file))
+        if ct:
+            phases.append((label, ct / total))
+    top = sorted(stats.items(), key=lambda kv: -kv[1][2])[:8]
+    own = [(f"{Path(k[0]).name}:{k[1]}({k[2]})", v[2] / total, v[1] / n) for k, v in top]
+    return phases, own
 
 
 # -- start-up and large towns ------------------------------------------------------------------
@@ -218,17 +283,45 @@ def in_subprocess(code: str, env: dict | None = None) -> dict:
 
 
 WORKER = """
-    import time
-    t0 = time.perf_counter()
-    import json, agc_env
-    from agc_agents import make_team
-    team = make_team("agc-vln")
-    env = agc_env.parallel_env(suite="town10hd", episode=0)
-    obs, infos = env.reset(seed=0)
+    # A bench worker's start, as run_episode does it: the interpreter, the imports, the
+    # team, the env with the cameras the team reads, the first reset (its first frames).
+    import os, time
+    import json
+    cpu = {}
+    c0 = time.process_time()
+    import agc_env
+    from agc_agents.bench.runner import EpisodeSpec, camera_options
+    from agc_agents.team import make_team
+    c1 = time.process_time()
+    spec = EpisodeSpec(method="agc-vln", team="agc-vln", suite="town10hd", episode=0, run=0, seed=0)
+    team = make_team(spec.team, vlm=spec.vlm.build())
+    c2 = time.process_time()
+    env = agc_env.parallel_env(
+        suite=spec.suite, episodes=spec.episode, seed=spec.seed,
+        config_overrides=camera_options(spec.team, team, spec.env_options),
+    )
+    c3 = time.process_time()
+    obs, infos = env.reset(seed=spec.seed)
     team.reset(infos)
-    t1 = time.perf_counter()
-    print(json.dumps({"begin_s": t1 - t0}))
+    c4 = time.process_time()
+    print(json.dumps({
+        "wall_s": time.time() - float(os.environ["AGC_SPAWNED"]), "cpu_s": c4,
+        "interpreter_s": c0, "imports_s": c1 - c0, "team_s": c2 - c1, "env_s": c3 - c2,
+        "reset_s": c4 - c3,
+    }))
 """
+
+
+def worker_start(runs: int = 3) -> tuple[dict, list[dict]]:
+    """:data:`WORKER` in fresh interpreters sharing a new disk cache: the first run
+    (cold: it fills the cache), then ``runs`` warm ones."""
+    with tempfile.TemporaryDirectory() as cache_dir:
+        out = []
+        for _ in range(runs + 1):
+            env = {"AGC_VLN_CACHE": cache_dir, "AGC_SPAWNED": repr(time.time())}
+            out.append(in_subprocess(WORKER, env))
+    return out[0], out[1:]
+
 
 FIRST_ENV = """
     import json
@@ -388,21 +481,51 @@ def main(argv=None) -> int:
     for env_id in ("UGVNav-v0", "UAVSearch-v0"):
         sps = gym_steps_per_second(env_id, 84, 1000, None)
         rows.append((f"{env_id} image 84x84, default frame_skip", f"{sps:,.0f} steps/s"))
-    ppo = ppo_rollout_steps_per_second(84, 1024)
-    if ppo is not None:
-        rows.append(
-            (
-                "SB3 PPO CnnPolicy rollout collection, UGVNav-v0 image 84x84, frame_skip 1",
-                f"{ppo[0]:,.0f} steps/s (env alone {ppo[1]:,.0f})",
+    for size in (64, 84):
+        ppo = ppo_rollout_steps_per_second(size, 512)
+        if ppo is not None:
+            rows.append(
+                (
+                    f"SB3 PPO CnnPolicy rollout collection, UGVNav-v0 image {size}x{size},"
+                    " frame_skip 1 (target >= 3,000)",
+                    f"{ppo[0]:,.0f} steps/s (env alone {ppo[1]:,.0f})",
+                )
             )
-        )
+    loads.append(load())
+    profile_lines = []
+    for env_id in ("UGVNav-v0", "UAVSearch-v0"):
+        phases, own = rl_profile(env_id, 64, 300)
+        profile_lines += [
+            "",
+            f"Where a {env_id} 64x64 image step's processor time goes (cProfile, 300 steps):",
+            "",
+            "| part | share of the step |",
+            "|---|---|",
+            *[f"| {label} | {share:.0%} |" for label, share in phases],
+            "",
+            "| top functions by own time | share | calls per step |",
+            "|---|---|---|",
+            *[f"| `{name}` | {share:.0%} | {calls:.0f} |" for name, share, calls in own],
+        ]
     loads.append(load())
 
-    begin = [in_subprocess(WORKER)["begin_s"] for _ in range(3)]
+    cold, warm = worker_start()
+    best = min(warm, key=lambda r: r["cpu_s"])
+    parts = ", ".join(
+        f"{k[:-2]} {best[k]:.2f}"
+        for k in ("interpreter_s", "imports_s", "team_s", "env_s", "reset_s")
+    )
     rows.append(
         (
-            "bench worker start to its first episode's reset, warm disk cache (target <= 1 s)",
-            f"{min(begin):.2f} s (of 3: {', '.join(f'{b:.2f}' for b in begin)})",
+            "bench worker start to its first episode's reset (agc-vln), warm disk cache,"
+            " processor time (target <= 1 s)",
+            f"{best['cpu_s']:.2f} s ({parts}); cold cache {cold['cpu_s']:.2f} s",
+        )
+    )
+    rows.append(
+        (
+            "  the same in wall time at this load (of 3 runs)",
+            ", ".join(f"{r['wall_s']:.2f} s" for r in warm),
         )
     )
     with tempfile.TemporaryDirectory() as cache_dir:
@@ -445,6 +568,7 @@ def main(argv=None) -> int:
             "| measure | value |",
             "|---|---|",
             *[f"| {k} | {v} |" for k, v in rows],
+            *profile_lines,
         ]
     )
     print(body)

@@ -121,23 +121,33 @@ class ForwardCamera(Camera):
     def ground_homography(self, raster: TownRaster, car_pose, level_res: float) -> np.ndarray:
         """3x3 map from output pixel indices (below the horizon) to pixel indices of the
         raster level with resolution ``level_res`` (for WARP_INVERSE_MAP)."""
+        return self._to_level(raster, self._ground_rays(car_pose), level_res)
+
+    def _ground_rays(self, car_pose) -> np.ndarray:
+        """3x3 map from continuous output pixels (below the horizon) to the world's
+        ground (homogeneous x, y)."""
         C = self.position(car_pose)
         yaw = float(car_pose[2])
         c, s = math.cos(yaw), math.sin(yaw)
         f, h = self.f, self.mount_up
         cx, cy = self.width / 2, self.height / 2
-        x0, y1 = raster.origin
         # ray through continuous pixel (u, v): ground distance Z = f*h/(v-cy), right
         # X = (u-cx)*h/(v-cy); world = C + Z*F + X*R, F = (c, s), R = (s, -c).
         # In homogeneous form with w = (v - cy)/(f*h) ... all linear in (u, v, 1):
         #   world_x * w' = C_x * (v-cy) + f*h*c + h*s*(u-cx)  with w' = (v - cy)
-        a = np.array(
+        return np.array(
             [
                 [h * s, C[0], f * h * c - h * s * cx - C[0] * cy],
                 [-h * c, C[1], f * h * s + h * c * cx - C[1] * cy],
                 [0.0, 1.0, -cy],
             ]
         )
+
+    @staticmethod
+    def _to_level(raster: TownRaster, a: np.ndarray, level_res: float) -> np.ndarray:
+        """:meth:`_ground_rays` ``a`` as a map from output pixel indices to pixel indices
+        of the raster level with resolution ``level_res``."""
+        x0, y1 = raster.origin
         # world -> raster continuous -> raster index; output index -> continuous (+0.5)
         to_raster = np.array(
             [
@@ -229,14 +239,16 @@ class ForwardCamera(Camera):
             self._ground = self._ground_setup()
         bands, keep, add = self._ground
         r_far = bands[0][0]
-        buf = np.empty((self.height - r_far, self.width, 4), np.uint8)
+        buf = self._scratch((self.height - r_far, self.width), 4)
+        rays = self._ground_rays(car_pose)
         for r0, r1, gsd in bands:
             index = raster.pick(gsd)
-            res = raster.level_res(index)
-            hm = self.ground_homography(raster, car_pose, res)
+            hm = self._to_level(raster, rays, raster.level_res(index))
             shift = np.array([[1, 0, 0], [0, 1, r0], [0, 0, 1]], float)
-            corners = np.array([[0, 0, 1], [self.width, 0, 1], [0, r1 - r0, 1]], float)
-            corners = np.vstack([corners, [self.width, r1 - r0, 1]]) @ (hm @ shift).T
+            corners = np.array(
+                [[0, 0, 1], [self.width, 0, 1], [0, r1 - r0, 1], [self.width, r1 - r0, 1]], float
+            )
+            corners = corners @ (hm @ shift).T
             src = corners[:, :2] / corners[:, 2:]
             (c0, s0), (c1, s1) = np.floor(src.min(axis=0)), np.ceil(src.max(axis=0))
             _, level = raster.region(index, int(s0) - 1, int(s1) + 2, int(c0) - 1, int(c1) + 2)

@@ -106,6 +106,18 @@ def _fog_color(color, k: np.ndarray | None, n: int) -> np.ndarray:
     return _fog_colors(np.broadcast_to(c, (n, 3)), k)
 
 
+def _fog_palette(colors, k: np.ndarray | None, n: int) -> np.ndarray:
+    """Each of a few ``colors`` for ``n`` objects blended towards the haze by factors
+    ``k`` (n,): ``(len(colors), n, 3)`` uint8, as :func:`_fog_color` of each, at once."""
+    c = np.asarray(colors, np.uint8)
+    if k is None:
+        return np.broadcast_to(c[:, None], (len(c), n, 3))
+    haze = np.asarray(palette.HAZE, np.float32)
+    cf = c.astype(np.float32)[:, None]
+    kf = np.clip(k, 0, 1)[None, :, None].astype(np.float32)
+    return np.rint(cf + (haze - cf) * kf).astype(np.uint8)
+
+
 def _fog_colors(colors: np.ndarray, k: np.ndarray | None) -> np.ndarray:
     """Colours (N, 3) blended towards the haze by factors ``k`` (N,), as uint8."""
     if k is None:
@@ -170,8 +182,11 @@ class _Ops:
 
 def _keys(item, solid, face, sub) -> np.ndarray:
     """Sort keys (n, 4) of n operations; scalars apply to all."""
-    sizes = [len(a) for a in (item, solid, face, sub) if isinstance(a, list) or np.ndim(a)]
-    n = sizes[0] if sizes else 1
+    n = 1
+    for a in (item, solid, face, sub):  # (a loop, not np.ndim: this runs ~20 times a frame)
+        if isinstance(a, (list, np.ndarray)) and (isinstance(a, list) or a.ndim):
+            n = len(a)
+            break
     out = np.empty((n, 4), np.int64)
     out[:, 0], out[:, 1], out[:, 2], out[:, 3] = item, solid, face, sub
     return out
@@ -497,14 +512,15 @@ def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
     du /= norm
     dw /= norm
     k = v.fog(dist[idx]) if v.fog is not None else None
+    fogged = _fog_palette([*(ring[0] for ring in _RINGS), palette.TRUNK], k, n)
     items = item0 + np.arange(n)
-    for ring, ((col, fr, off), min_r) in enumerate(zip(_RINGS, _RING_MIN)):
+    for ring, ((_, fr, off), min_r) in enumerate(zip(_RINGS, _RING_MIN)):
         o = off * rad
         cu = np.rint((np.clip(u + du * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
         cv = np.rint((np.clip(w + dw * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
         rr = np.rint(rad * fr * _SCALE).astype(np.int64)
         big = np.flatnonzero(rr >= min_r)
-        cols = _fog_color(col, k, n)[big]
+        cols = fogged[ring][big]
         line = cv2.LINE_AA if ring == 0 else cv2.LINE_8
         keys = _keys(items[big], 0, 0, ring + 1)
         _add_discs(ops, cu[big], cv[big], rr[big], cols, line, keys)
@@ -523,7 +539,7 @@ def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
             (pc[..., 2] >= v.near).all(axis=1) & (v.C[2] < trees.height[idx]) & wide
         )
         tq = _fx(np.clip(v.project(pc[tok]), -_LIMIT, _LIMIT))
-        tcols = _fog_color(palette.TRUNK, k, n)[tok].tolist()
+        tcols = fogged[len(_RINGS)][tok].tolist()
         ops.add(_FCP, list(tq), tcols, cv2.LINE_AA, _keys(items[tok], 0, 0, 0))
     out = dist[idx] - r
     return np.concatenate([[np.inf], out]) if tiny.any() else out
