@@ -17,6 +17,7 @@ A camera's frame is made in three stages (see ``docs/rendering.md``):
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,6 +25,8 @@ import numpy as np
 from agc_env.sensors.effects import Effect, FrameContext, SensorNoise, apply
 from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.raster import TownRaster
+
+FRAME_POOL = 4  # earlier frames a camera keeps to reuse their memory once released
 
 
 class FrameMemo:
@@ -87,18 +90,35 @@ class Camera:
             (SensorNoise(float(config.noise_std)),) if config.noise_std > 0 else ()
         )
         self._memo = FrameMemo()
-        self._buffers: dict[tuple[int, int, int], np.ndarray] = {}
+        self._buffers: dict[int, np.ndarray] = {}
+        self._frames: list[np.ndarray] = []
 
     def _scratch(self, size: tuple[int, int], channels: int = 3) -> np.ndarray:
-        """A reusable work array (never returned to the caller): fresh large arrays
-        cost page faults on every frame."""
-        key = (int(size[0]), int(size[1]), channels)
-        buf = self._buffers.get(key)
-        if buf is None:
-            if len(self._buffers) > 4:
-                self._buffers.clear()
-            buf = self._buffers[key] = np.empty(key, np.uint8)
-        return buf
+        """A reusable work array ``size`` (rows, columns) (never returned to the
+        caller): a view of one buffer per channel count, grown to the largest size asked
+        (the resize of an axis-aligned view changes size with the pose). A fresh array
+        of a few MB costs about a thousand page faults, half as much as the resize that
+        fills it."""
+        h, w = int(size[0]), int(size[1])
+        buf = self._buffers.get(channels)
+        if buf is None or buf.shape[0] < h or buf.shape[1] < w:
+            shape = (h, w) if buf is None else (max(h, buf.shape[0]), max(w, buf.shape[1]))
+            buf = self._buffers[channels] = np.empty((*shape, channels), np.uint8)
+        return buf[:h, :w]
+
+    def _new_frame(self) -> np.ndarray:
+        """An (H, W, 3) uint8 array for a frame this camera returns: the memory of one
+        of its earlier frames that nothing refers to any more (nobody can see the
+        reuse), else a new array (see :meth:`_scratch` for why)."""
+        shape = (self.height, self.width, 3)
+        for img in self._frames:
+            # references: the list, the loop variable and getrefcount's argument; any
+            # holder of the frame or of a view of it adds one
+            if sys.getrefcount(img) <= 3:
+                return img
+        img = np.empty(shape, np.uint8)
+        self._frames = [*self._frames[-(FRAME_POOL - 1) :], img]
+        return img
 
     def _lit(self, raster: TownRaster) -> TownRaster:
         return raster.with_lighting(self.lighting)

@@ -170,7 +170,7 @@ class DownwardCamera(Camera):
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=(*palette.GROUND, 255),
         )
-        return cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB)
+        return cv2.cvtColor(ground, cv2.COLOR_RGBA2RGB, self._new_frame())
 
     def _aligned_ground(self, raster: TownRaster, index: int, pose) -> np.ndarray | None:
         """The ground of a view whose yaw is a multiple of 90 degrees (the protocol flies
@@ -227,7 +227,7 @@ class DownwardCamera(Camera):
         out = cv2.resize(
             crop, None, self._scratch(size), 1.0 / k, 1.0 / k, interpolation=cv2.INTER_LINEAR
         )
-        img = np.empty((self.height, self.width, 3), np.uint8)
+        img = self._new_frame()
         img[:] = out[dv : dv + self.height, du : du + self.width]
         return img
 

@@ -180,7 +180,7 @@ class ForwardCamera(Camera):
         img = self._memo.get(raster, town, others, car_pose)
         if img is None:
             sky = self._sky()
-            img = np.empty_like(sky)
+            img = self._new_frame()
             r_far = self._draw_ground(img, raster, car_pose)  # fills the rows from r_far
             img[:r_far] = sky[:r_far]
             scene = Scene.for_town(town, self.lighting)
