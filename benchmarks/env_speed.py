@@ -10,7 +10,9 @@ is measured as a *ratio*: its frame's processor time divided by that of one
 ``cv2.warpAffine`` producing an image of the same size from the same raster, the two
 timed alternately with cv2 on one thread (the fastest run of each). ``--check``
 compares each ratio with the committed figure in ``env_speed_baseline.json`` and fails
-when one is more than 25 % worse.
+when one is more than 25 % worse (after re-measuring it: a busy moment is not a
+regression), or when there are no committed figures. Steps per second are per second of
+the process's processor time: on a shared machine wall time measures the other jobs.
 Targets (issue "Performance"): each camera within 1.5x of its warpAffine; both cameras
 every step >= 150 steps/s; the Gymnasium views at 64x64 and 84x84 >= 3,000 steps/s; a
 bench worker's first episode begins within 1 s; a 100,000 m2 town loads in <= 3 s and
@@ -378,24 +380,31 @@ LARGE = """
 # -- the report -------------------------------------------------------------------------------
 
 
-def check(sim, pairs: int, update: bool, baseline: Path = BASELINE) -> int:
-    """Measure the camera ratios and compare them with the committed ones (a case that
-    looks worse is measured once more before it counts: one busy moment is not a
-    regression); ``update`` writes the measured ratios instead."""
+def check(sim, pairs: int, update: bool, baseline: Path = BASELINE, retries: int = 3) -> int:
+    """Measure the camera ratios and compare them with the committed ones; ``update``
+    writes the measured ratios instead. A case that looks worse is measured again, up
+    to ``retries`` more times, and counts with its best ratio: a busy moment on a shared
+    machine is not a regression. No committed figures is a failure (a guard that writes
+    its own baseline could never fail)."""
     results = measure_cameras(sim, pairs)
     ratios = {k: round(v["ratio"], 3) for k, v in results.items()}
-    if update or not baseline.is_file():
+    if update:
         baseline.write_text(json.dumps(ratios, indent=2) + "\n")
         print(f"wrote {baseline}: {ratios} (load average {load()})")
         return 0
+    if not baseline.is_file():
+        print(f"no committed figures in {baseline}: run --check --update and commit them")
+        return 2
     base = json.loads(baseline.read_text())
     cases = camera_cases(sim)
     bad = []
     for name, committed in base.items():
         got = ratios.get(name)
-        if got is not None and got > committed * TOLERANCE and name in cases:
+        for _ in range(retries if name in cases else 0):
+            if got is None or got <= committed * TOLERANCE:
+                break
             frame, w, h, scale = cases[name]
-            again = ratio(frame, reference_warp(sim.raster, w, h, scale), pairs)[0]
+            again = ratio(frame, reference_warp(sim.raster, w, h, scale), 2 * pairs)[0]
             got = round(min(got, again), 3)
         if got is None:
             bad.append(f"{name}: not measured")
@@ -459,7 +468,7 @@ def main(argv=None) -> int:
         config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
     )
     for label, uav in (("turning drone", UAV_ACTION), ("drone at yaw 0", UAV_STRAIGHT)):
-        sps = steps_per_second(every, 600, uav)
+        sps = steps_per_second(every, 300, uav)
         name = f"env steps/s, both cameras every step, {label} (target >= 150)"
         rows.append((name, f"{sps:,.0f}"))
     rows.append(
@@ -471,7 +480,7 @@ def main(argv=None) -> int:
 
     for env_id in ("UGVNav-v0", "UAVSearch-v0"):
         for size in (64, 84):
-            sps = gym_steps_per_second(env_id, size, 3000, 1)
+            sps = gym_steps_per_second(env_id, size, 1000, 1)
             rows.append(
                 (
                     f"{env_id} image {size}x{size}, an image every step (target >= 3,000)",
