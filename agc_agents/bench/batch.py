@@ -26,7 +26,7 @@ from agc_agents.bench.runner import EpisodeSpec, VLMSpec, derive_seed, run_episo
 from agc_agents.vlm.breaker import DEFAULT_THRESHOLD as DEFAULT_BREAKER_THRESHOLD
 from agc_agents.vlm.breaker import CircuitBreaker
 
-DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
+DEFAULT_METHODS = ("agc-vln", "agc-vln-perceived", "uav-3dspf", "uav-spf", "ugv-fpv")
 ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")
 ALTITUDES = (30.0, 60.0, 90.0, 120.0)
 ABLATIONS = ("altitude", "annotation", "backbone")
@@ -202,7 +202,7 @@ def make_specs(config: BenchConfig) -> list[EpisodeSpec]:
                             suite=config.suite,
                             episode=ep,
                             run=run,
-                            seed=derive_seed(config.seed, method, ep, run),
+                            seed=derive_seed(config.seed, ep, run),
                             env_options={**config.env_options, **(v.env_options if v else {})},
                             team_options={**config.team_options, **(v.team_options if v else {})},
                             vlm=vlm,
