@@ -432,7 +432,8 @@ def main(argv=None) -> int:
     from agc_env.sensors import TownRaster
 
     if args.check:
-        return check(agc_env.parallel_env().sim, args.pairs, args.update, args.baseline)
+        sim = agc_env.parallel_env(appearance="fixed").sim  # the renderer, no effects
+        return check(sim, args.pairs, args.update, args.baseline)
 
     rows: list[tuple[str, str]] = []
     loads = [load()]
@@ -449,7 +450,8 @@ def main(argv=None) -> int:
     rows.append(("Town10HD raster at 0.1 m/px, every tile built, no disk cache", f"{whole:.2f} s"))
 
     decision = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
+        appearance="fixed",
+        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3},
     )
     decision.reset(seed=0)
     sim = decision.sim
@@ -465,7 +467,7 @@ def main(argv=None) -> int:
         )
 
     every = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
+        appearance="fixed", config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
     )
     for label, uav in (("turning drone", UAV_ACTION), ("drone at yaw 0", UAV_STRAIGHT)):
         sps = steps_per_second(every, 300, uav)
@@ -517,6 +519,10 @@ def main(argv=None) -> int:
             *[f"| `{name}` | {share:.0%} | {calls:.0f} |" for name, share, calls in own],
         ]
     loads.append(load())
+
+    from appearance_cost import write as write_appearance
+
+    write_appearance(args.pairs, not args.no_write)  # its own section: effects, lighting
 
     cold, warm = worker_start()
     best = min(warm, key=lambda r: r["cpu_s"])
