@@ -33,6 +33,7 @@ nav:
           - Annotation without pixels in the prompt: ablations/annotation-nocoords/results.md
           - Altitude: ablations/altitude/results.md
           - Traffic density: ablations/traffic/results.md
+          - Appearance: ablations/appearance/results.md
   - API reference:
       - api/index.md
       - agc_env:
