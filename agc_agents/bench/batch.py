@@ -23,6 +23,7 @@ from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
 from agc_agents.bench.remote import LimitedClient, preflight
 from agc_agents.bench.report import Report, build_report
 from agc_agents.bench.runner import EpisodeSpec, VLMSpec, derive_seed, run_episode
+from agc_agents.bench.warm import AUTO, start_method, warm_up
 from agc_agents.vlm.breaker import DEFAULT_THRESHOLD as DEFAULT_BREAKER_THRESHOLD
 from agc_agents.vlm.breaker import CircuitBreaker
 
@@ -85,7 +86,9 @@ class BenchConfig:
     ``breaker_threshold`` consecutive failed remote VLM calls stop the batch;
     ``preflight`` sends one test query to a remote model before the first episode;
     ``progress_every`` episodes per progress line when stderr is not a terminal (None:
-    about 20 lines per run)."""
+    about 20 lines per run). ``start_method`` of worker processes: ``auto`` forks them
+    from this process once it has loaded the batch's suites, towns and rasters
+    (:mod:`agc_agents.bench.warm`) when that is safe, else spawns them."""
 
     out: str
     suite: str = "town10hd"
@@ -104,7 +107,7 @@ class BenchConfig:
     rpm: float | None = None
     progress: bool = True
     ray_address: str | None = None
-    start_method: str = "spawn"
+    start_method: str = AUTO
     figures: bool = True
     wall_limit_s: float | None = DEFAULT_WALL_LIMIT_S
     breaker_threshold: int = DEFAULT_BREAKER_THRESHOLD
@@ -269,6 +272,9 @@ def run_benchmark(
         workers = workers or default_workers()
         if remote:
             fn = partial(guarded_episode, episode_fn, config.breaker_threshold)
+    method = start_method(config.start_method)
+    if executor == "processes" and method == "fork" and todo:
+        warm_up(todo)  # the workers fork from here with all of it loaded
 
     stopped: list[str] = []
     with rd.writer() as writer:
@@ -292,7 +298,7 @@ def run_benchmark(
                 executor=executor,
                 workers=min(workers, max(1, len(todo))),
                 ray_address=config.ray_address,
-                start_method=config.start_method,
+                start_method=method,
                 should_stop=lambda: bool(stopped),
                 time_limit_s=hard_limit,
             )
