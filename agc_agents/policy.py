@@ -12,6 +12,9 @@ plugs in beside ours::
         observations, rewards, terms, truncs, infos = env.step(team.act(observations, infos))
 
 Policies keep their own clock from ``info["time"]``; the env has no notion of decisions.
+A policy that reads its camera only now and then may say so with ``wants_frame()``
+(whether it may read the frame the coming step captures): a harness then leaves the
+other captures unrendered (:meth:`Team.frames_wanted`), which changes nothing it sees.
 """
 
 from __future__ import annotations
@@ -135,6 +138,20 @@ class Team:
             for agent, obs in observations.items()
             if agent in self.policies
         }
+
+    def frames_wanted(self) -> dict[str, bool]:
+        """Whose camera frame of the coming step any policy of the team may read (for
+        :meth:`agc_env.env.AirGroundEnv.set_frames_wanted`): a policy's own
+        ``wants_frame()`` if it has one, False for :class:`Hover` and :class:`Park`
+        (they read nothing), else True."""
+        out = {}
+        for agent, policy in self.policies.items():
+            wants = getattr(policy, "wants_frame", None)
+            if callable(wants):
+                out[agent] = bool(wants())
+            else:
+                out[agent] = not isinstance(policy, (Hover, Park))
+        return out
 
     def extra_log(self) -> dict[str, Any]:
         return {}

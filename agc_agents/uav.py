@@ -177,6 +177,11 @@ class ThreeDSPF:
         self.failures: list[dict[str, Any]] = []
         self.phase_log: list[tuple[float, str]] = []
 
+    def wants_frame(self) -> bool:
+        """Whether the frame of the coming step may be read: only a frame captured while
+        settling or waiting for one (from the moment the drone is stable) is decided on."""
+        return self._phase in ("settle", "capture")
+
     def act(self, observation: Observation, info: Info) -> np.ndarray:
         t = float(info.get("time", 0.0))
         if self._adapter is None:

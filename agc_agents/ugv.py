@@ -336,6 +336,10 @@ class MapRoadPlanner(_UGVBase):
         self.paths: list[dict[str, Any]] = []
         self.events: list[dict[str, Any]] = []
 
+    def wants_frame(self) -> bool:
+        """Never: this UGV plans on the UAV's shared map, not on its own camera."""
+        return False
+
     def act(self, observation: Observation, info: Info) -> np.ndarray:
         t, pose = self._begin(observation, info)
         if info.get("success", False):
@@ -514,9 +518,24 @@ class FirstPersonDriver(_UGVBase):
         self.decisions = 0
         self.actions: list[dict[str, Any]] = []
         self.failures: list[dict[str, Any]] = []
+        self._last_t: float | None = None
+        self._step = math.inf
+
+    def wants_frame(self) -> bool:
+        """Whether the frame of the coming step may be read: only one captured once a
+        decision is due (a step early, by the last step's length) or while waiting for
+        one is decided on."""
+        if self._phase == "capture":
+            return True
+        if self._phase != "decide" or self._last_t is None:
+            return self._phase == "decide"
+        return self._last_t + 2.0 * self._step >= self._next_decision - 1e-6
 
     def act(self, observation: Observation, info: Info) -> np.ndarray:
         t, pose = self._begin(observation, info)
+        if self._last_t is not None:
+            self._step = t - self._last_t
+        self._last_t = t
         image_time = float(np.asarray(observation["image_time"]).reshape(-1)[0])
         if image_time >= 0 and (self._frame is None or image_time != self._frame[1]):
             self._frame = (observation["image"], image_time, pose.copy())

@@ -404,6 +404,19 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         ugv_ctl = self._ugv_pedals(ugv) if ugv is not None else (0.0, 0.0, 1.0)
         return uav_cmd, ugv_ctl
 
+    def set_frames_wanted(self, wanted: Mapping[str, bool]) -> None:
+        """Say whose camera captures of the coming steps will be read (``{"uav": False}``:
+        the UAV's will not). A capture nobody reads is not rendered: that agent's
+        observation keeps its previous image and ``image_time``, as if the camera had not
+        captured. Nothing else changes (a camera that draws noise renders every capture,
+        so the random stream stays the same). For harnesses whose policies say which
+        frames they read (:meth:`agc_agents.policy.Team.frames_wanted`); ``reset`` wants
+        every frame again."""
+        for agent, want in wanted.items():
+            if agent not in self.sim.frames_wanted:
+                raise ValueError(f"unknown agent {agent!r}; the agents are {AGENTS}")
+            self.sim.frames_wanted[agent] = bool(want)
+
     def step(
         self, actions: dict[str, Any]
     ) -> tuple[

@@ -124,6 +124,7 @@ class Simulation:
             "ugv": np.zeros((cfg.ugv_camera.height, cfg.ugv_camera.width, 3), np.uint8),
         }
         self.frame_times = {"uav": -1.0, "ugv": -1.0}
+        self.frames_wanted = {"uav": True, "ugv": True}
         self._after_step()
 
     def step(self, uav_velocity, ugv_control) -> None:
@@ -155,9 +156,18 @@ class Simulation:
             rec.trajectory.append(self._positions[agent])
             if rec.arrival_time is None and self._distances[agent] <= self.success_radius:
                 rec.arrival_time = self.time
-            if self.clocks[agent].due(self.step_count):
+            if self.clocks[agent].due(self.step_count) and self._renders_capture(agent):
                 self.frames[agent] = self.render_camera(agent)
                 self.frame_times[agent] = self.time
+
+    def _renders_capture(self, agent: str) -> bool:
+        """Whether a due capture is rendered: always, unless it is not wanted (see
+        :meth:`AirGroundEnv.set_frames_wanted`) and skipping it changes nothing else (a
+        camera with noise draws from the simulation's random stream at every frame)."""
+        if self.frames_wanted[agent]:
+            return True
+        cam = self.config.uav_camera if agent == "uav" else self.config.ugv_camera
+        return cam.noise_std > 0
 
     # -- ground truth ---------------------------------------------------------------------
 

@@ -326,12 +326,16 @@ def _loop(
     path_at_arrival: dict[str, float] = {}
     next_frame = 0.0
     steps = 0
+    # frames no policy will read are left unrendered (a video shows every frame)
+    frames_wanted = getattr(team, "frames_wanted", None) if video is None else None
     while env.agents:
         if video is not None and sim.time >= next_frame - 1e-9:
             video.add(env.render())
             next_frame += 1.0
         actions = team.act(observations, infos)
         actions = {a: actions.get(a, _idle_action(a)) for a in env.agents}
+        if callable(frames_wanted):
+            env.unwrapped.set_frames_wanted(frames_wanted())
         observations, _, _, _, infos = env.step(actions)
         steps += 1
         for a in AGENTS:

@@ -150,3 +150,39 @@ def test_an_unreachable_vlm_runs_to_the_time_limit():
         log = team.episode_log()[agent]
         assert log["vlm"]["stats"]["calls"] >= 2 and log["vlm"]["stats"]["ok"] == 0
         assert log["failures"] and {f["error"] for f in log["failures"]} <= {"unreachable"}
+
+
+def run_reading(team, frames_wanted: bool, until: float, **env_options):
+    """:func:`run`, telling the env before each step which frames the team will read
+    (``frames_wanted``) or not; the env, and the renders both cameras made."""
+    env = agc_env.parallel_env(suite="town10hd", episodes=1, seed=0, **env_options)
+    sim = env.unwrapped.sim
+    renders = []
+    render_camera = sim.render_camera
+    sim.render_camera = lambda agent: renders.append(agent) or render_camera(agent)
+    observations, infos = env.reset(seed=0)
+    team.reset(infos)
+    while env.agents and infos["uav"]["time"] < until:
+        actions = team.act(observations, infos)
+        if frames_wanted:
+            env.set_frames_wanted(team.frames_wanted())
+        observations, _, _, _, infos = env.step(actions)
+    return env, renders
+
+
+@pytest.mark.parametrize("name", ["agc-vln", "uav-spf", "ugv-fpv"])
+def test_frames_nobody_reads_are_skipped_without_changing_the_episode(name):
+    config = {"config_overrides": {"uav_camera.rate_hz": 2.0, "ugv_camera.rate_hz": 2.0}}
+    logs, poses, renders = [], [], []
+    for wanted in (False, True):
+        team = make_team(name)
+        env, drawn = run_reading(team, wanted, until=40.0, **config)
+        logs.append(without_wall_clock(team.episode_log()))
+        poses.append(np.concatenate([env.unwrapped.sim.pose("uav"), env.unwrapped.sim.pose("ugv")]))
+        renders.append(drawn)
+    assert logs[0] == logs[1]
+    np.testing.assert_array_equal(poses[0], poses[1])
+    assert len(renders[1]) < len(renders[0]) / 2  # most frames are never read
+    # idle teammates and the map-planning UGV read no camera at all
+    reader = {"agc-vln": "uav", "uav-spf": "uav", "ugv-fpv": "ugv"}[name]
+    assert set(renders[1][2:]) == {reader}
