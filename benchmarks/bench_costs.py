@@ -200,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", default="0-4", help="Town10HD episodes, e.g. 0-4 or 0,3,7")
     ap.add_argument("--baseline", type=Path, default=None, help="another checkout to compare")
     ap.add_argument("--rounds", type=int, default=1, help="alternations of the checkouts")
+    ap.add_argument("--section", default="bench-costs", help="the docs/performance.md section")
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args(argv)
     episodes = parse_range(args.episodes)
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     print(text)
     if not args.no_write:
-        write_section("bench-costs", text)
+        write_section(args.section, text)
     return 0
 
 

@@ -3,6 +3,7 @@
     python benchmarks/bench_profile.py                      # default bench, episodes 0-9, 1 run
     python benchmarks/bench_profile.py --episodes 0-49 --runs 1 --no-write
     python benchmarks/bench_profile.py --bench-args "--methods agc-vln"
+    python benchmarks/bench_profile.py --baseline /tmp/main   # that checkout first, then this
 
 Runs the real command (``agc-vln bench ... --no-progress --no-figures`` into a fresh
 ``--out``) under ``py-spy record --subprocesses --format raw`` and reads the collapsed
@@ -26,6 +27,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from perf_doc import machine, write_section  # noqa: E402
 
@@ -89,16 +91,17 @@ def summarise(stacks: list[tuple[list[str], int]], top: int = 15) -> dict:
     }
 
 
-def run(bench_args: list[str], rate: int) -> tuple[dict, dict]:
-    """Run the bench under py-spy; (summary, facts of the run)."""
+def run(bench_args: list[str], rate: int, tree: Path = ROOT) -> tuple[dict, dict]:
+    """Run the bench of checkout ``tree`` under py-spy; (summary, facts of the run)."""
     out = Path(tempfile.mkdtemp(prefix="bench-profile-"))
     raw = out / "profile.txt"
     cmd = [sys.executable, "-m", "agc_agents.cli", "bench", *bench_args]
     cmd += ["--out", str(out / "run"), "--no-progress", "--no-figures"]
     spy = ["py-spy", "record", "--subprocesses", "--format", "raw", "--nonblocking"]
     spy += ["--rate", str(rate), "--output", str(raw), "--", *cmd]
+    env = dict(os.environ, PYTHONPATH=str(tree))
     load0 = os.getloadavg()[0]
-    proc = subprocess.run(spy, capture_output=True, text=True)
+    proc = subprocess.run(spy, capture_output=True, text=True, cwd=str(tree), env=env)
     load1 = os.getloadavg()[0]
     if proc.returncode != 0 or not raw.is_file():
         raise RuntimeError(f"{' '.join(spy)} failed:\n{proc.stderr[-3000:]}")
@@ -108,28 +111,43 @@ def run(bench_args: list[str], rate: int) -> tuple[dict, dict]:
     return summary, {"episodes": len(records), "load": (load0, load1), "rate": rate}
 
 
-def render(summary: dict, facts: dict, shown: str) -> str:
-    total = max(1, summary["total"])
-    rate = facts["rate"]
+def render(runs: list[tuple[str, dict, dict]], shown: str) -> str:
+    """Markdown: the parts of each checkout's profile side by side, then each one's top
+    functions by own samples."""
+    rate = runs[0][2]["rate"]
     lines = [
         "## Where the bench's time goes (`python benchmarks/bench_profile.py`)",
         "",
-        f"`{shown}` ({facts['episodes']} episodes) under `py-spy record --subprocesses` "
-        f"at {rate} samples/s on {machine()}; 1-minute load average "
-        f"{facts['load'][0]:.1f}-{facts['load'][1]:.1f}. {summary['total']} samples, "
-        f"about {summary['total'] / rate:.0f} s of processor time (bench process and "
-        f"workers), {summary['total'] / rate / max(1, facts['episodes']):.2f} s per "
-        "episode. Parts are inclusive and can nest (a camera render is inside env.step).",
+        f"`{shown}` under `py-spy record --subprocesses` at {rate} samples/s on "
+        f"{machine()}, each checkout in turn. A sample is one thread of the bench process "
+        "or of a worker seen running (or ready to run: on a loaded machine that includes "
+        "waiting for a core), so the shares, not the totals, are the figures to read. Parts "
+        "are inclusive and can nest (a camera render is inside env.step).",
         "",
-        "| part | samples | share |",
-        "|---|---|---|",
     ]
-    for label, n in summary["parts"]:
-        lines.append(f"| {label} | {n} | {100 * n / total:.1f}% |")
-    lines += ["", "Functions with the most samples of their own:", ""]
-    lines += ["| function (self) | samples | share |", "|---|---|---|"]
-    for func, n in summary["self"]:
-        lines.append(f"| `{func}` | {n} | {100 * n / total:.1f}% |")
+    for label, summary, facts in runs:
+        per = summary["total"] / rate / max(1, facts["episodes"])
+        lines.append(
+            f"- {label}: {facts['episodes']} episodes, {summary['total']} samples "
+            f"({per:.2f} sampled s per episode), 1-minute load average "
+            f"{facts['load'][0]:.1f}-{facts['load'][1]:.1f}"
+        )
+    head = " | ".join(f"{label}: share (sampled s / episode)" for label, _, _ in runs)
+    lines += ["", f"| part | {head} |"]
+    lines.append("|---|" + "---|" * len(runs))
+    for i, (part, _) in enumerate(PARTS):
+        cells = [
+            f"{100 * summary['parts'][i][1] / max(1, summary['total']):.1f}% "
+            f"({summary['parts'][i][1] / rate / max(1, facts['episodes']):.2f} s)"
+            for _, summary, facts in runs
+        ]
+        lines.append(f"| {part} | " + " | ".join(cells) + " |")
+    for label, summary, _ in runs:
+        total = max(1, summary["total"])
+        lines += ["", f"Functions with the most samples of their own, {label}:", ""]
+        lines += ["| function (self) | share |", "|---|---|"]
+        for func, n in summary["self"]:
+            lines.append(f"| `{func}` | {100 * n / total:.1f}% |")
     return "\n".join(lines)
 
 
@@ -139,13 +157,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=1)
     ap.add_argument("--bench-args", default="", help="more agc-vln bench arguments")
     ap.add_argument("--rate", type=int, default=50, help="py-spy samples per second")
+    ap.add_argument("--baseline", type=Path, default=None, help="another checkout, profiled first")
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args(argv)
     bench_args = ["--episodes", args.episodes, "--runs", str(args.runs)]
     bench_args += shlex.split(args.bench_args)
     shown = " ".join(["agc-vln bench", *bench_args])
-    summary, facts = run(bench_args, args.rate)
-    text = render(summary, facts, shown)
+    trees = [("this branch", ROOT)]
+    if args.baseline is not None:
+        trees.insert(0, (f"baseline ({args.baseline.resolve().name})", args.baseline.resolve()))
+    runs = []
+    for label, tree in trees:
+        summary, facts = run(bench_args, args.rate, tree)
+        print(f"{label}: {summary['total']} samples, {facts}", flush=True)
+        runs.append((label, summary, facts))
+    text = render(runs, shown)
     print(text)
     if not args.no_write:
         write_section("bench-profile", text)

@@ -100,11 +100,12 @@ def per_call(n: int) -> list[tuple[str, float, str]]:
     ]
 
 
-def bench_case(tree: Path) -> dict:
-    """bench_speed's http case run with ``tree``'s agc_agents (cwd and PYTHONPATH)."""
+def bench_case(tree: Path, quick: bool = False) -> dict:
+    """bench_speed's http case run with ``tree``'s agc_agents (cwd and PYTHONPATH);
+    ``quick``: 10 episodes instead of 100."""
     code = (
         "import json, sys; sys.path.insert(0, sys.argv[1]); import bench_speed; "
-        "print('RESULT ' + json.dumps(bench_speed.run_case('http', False, None)))"
+        f"print('RESULT ' + json.dumps(bench_speed.run_case('http', {quick!r}, None)))"
     )
     env = dict(os.environ, PYTHONPATH=str(tree))
     out = subprocess.run(
@@ -138,7 +139,7 @@ def render(parts, load, benches, n) -> str:
         lines += [
             "",
             "`agc-vln bench --methods agc-vln --vlm openai/agc-offline --api-base ...` "
-            "(100 episodes, bench_speed's `http` case), each checkout in turn:",
+            "(bench_speed's `http` case), each checkout in turn:",
             "",
             "| checkout | wall (s) | episodes | errors | CPU s / episode (bench + server) "
             "| load avg | target 180 s |",
@@ -147,6 +148,7 @@ def render(parts, load, benches, n) -> str:
         for label, r in benches:
             cpu = r["cpu_s"] / max(1, r["episodes"])
             met = "met" if r["wall_s"] <= 180.0 else "missed"
+            met = met if r["episodes"] >= 100 else "— (fewer episodes)"
             lines.append(
                 f"| {label} | {r['wall_s']:.1f} | {r['episodes']} | {r['errors']} | {cpu:.2f} "
                 f"| {r['load'][0]:.1f}-{r['load'][1]:.1f} | {met} |"
@@ -159,6 +161,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calls", type=int, default=40, help="calls per measured part")
     ap.add_argument("--bench", action="store_true", help="also run the http bench case")
     ap.add_argument("--baseline", type=Path, default=None, help="another checkout, with --bench")
+    ap.add_argument(
+        "--quick", action="store_true", help="the bench case on 10 episodes (implies --no-write)"
+    )
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
@@ -171,12 +176,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.baseline is not None:
             trees.insert(0, (f"baseline ({args.baseline.resolve().name})", args.baseline.resolve()))
         for label, tree in trees:
-            r = bench_case(tree)
+            r = bench_case(tree, args.quick)
             print(f"{label}: {r['wall_s']:.1f} s, load {r['load']}", flush=True)
             benches.append((label, r))
     text = render(parts, load, benches, args.calls)
     print(text)
-    if not args.no_write:
+    if not (args.no_write or args.quick):
         write_section("http-path", text)
     return 0
 
