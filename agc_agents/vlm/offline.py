@@ -79,28 +79,35 @@ def color_mask(hsv: np.ndarray, color: str, rgb: np.ndarray | None = None) -> np
     """Pixels whose colour a person would call ``color`` (canonical colour word).
 
     Silver is told from pale paving by its cool cast (blue >= red), which needs ``rgb``.
+    Only the asked colour's mask is computed.
     """
-    h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-    cool = True if rgb is None else rgb[..., 2].astype(np.int16) >= rgb[..., 0] + 3
-    chroma = {
-        "red": ((h <= 7) | (h >= 170)) & (s >= 150) & (v >= 80),
-        "orange": (h >= 8) & (h <= 19) & (s >= 150) & (v >= 150),
-        "brown": (h >= 5) & (h <= 22) & (s >= 90) & (v >= 45) & (v < 145),
-        "yellow": (h >= 20) & (h <= 34) & (s >= 130) & (v >= 130),
-        "green": (h >= 58) & (h <= 82) & (s >= 150) & (v >= 60),
-        "cyan": (h >= 86) & (h <= 100) & (s >= 100) & (v >= 80),
-        "blue": (h >= 100) & (h <= 128) & (s >= 130) & (v >= 60),
-        "purple": (h >= 129) & (h <= 160) & (s >= 80) & (v >= 50),
-        "pink": (h >= 150) & (h <= 178) & (s >= 40) & (s < 150) & (v >= 150),
-        "beige": (h >= 12) & (h <= 30) & (s >= 30) & (s < 100) & (v >= 160),
-        "white": (s <= 30) & (v >= 205),
-        "silver": (s <= 40) & (v >= 140) & (v < 210) & cool,
-        "grey": (s <= 30) & (v >= 80) & (v < 140),
-        "black": v < 37,
-    }
-    if color not in chroma:
+    rule = _COLOR_RULES.get(color)
+    if rule is None:
         raise ValueError(f"unknown colour {color!r}")
-    return chroma[color]
+    return rule(hsv[..., 0], hsv[..., 1], hsv[..., 2], rgb)
+
+
+def _cool(rgb: np.ndarray | None):
+    return True if rgb is None else rgb[..., 2].astype(np.int16) >= rgb[..., 0] + 3
+
+
+_COLOR_RULES = {
+    "red": lambda h, s, v, rgb: ((h <= 7) | (h >= 170)) & (s >= 150) & (v >= 80),
+    "orange": lambda h, s, v, rgb: (h >= 8) & (h <= 19) & (s >= 150) & (v >= 150),
+    "brown": lambda h, s, v, rgb: (h >= 5) & (h <= 22) & (s >= 90) & (v >= 45) & (v < 145),
+    "yellow": lambda h, s, v, rgb: (h >= 20) & (h <= 34) & (s >= 130) & (v >= 130),
+    "green": lambda h, s, v, rgb: (h >= 58) & (h <= 82) & (s >= 150) & (v >= 60),
+    "cyan": lambda h, s, v, rgb: (h >= 86) & (h <= 100) & (s >= 100) & (v >= 80),
+    "blue": lambda h, s, v, rgb: (h >= 100) & (h <= 128) & (s >= 130) & (v >= 60),
+    "purple": lambda h, s, v, rgb: (h >= 129) & (h <= 160) & (s >= 80) & (v >= 50),
+    "pink": lambda h, s, v, rgb: (h >= 150) & (h <= 178) & (s >= 40) & (s < 150) & (v >= 150),
+    "beige": lambda h, s, v, rgb: (h >= 12) & (h <= 30) & (s >= 30) & (s < 100) & (v >= 160),
+    "white": lambda h, s, v, rgb: (s <= 30) & (v >= 205),
+    "silver": lambda h, s, v, rgb: (s <= 40) & (v >= 140) & (v < 210) & _cool(rgb),
+    "grey": lambda h, s, v, rgb: (s <= 30) & (v >= 80) & (v < 140),
+    "black": lambda h, s, v, rgb: v < 37,
+}
+"""Each colour word's mask over the H, S, V planes (OpenCV ranges) and the RGB image."""
 
 
 _ANY_VEHICLE_COLORS = ("red", "orange", "yellow", "green", "blue", "purple", "white", "black")
