@@ -14,7 +14,9 @@ Bounded resources: at most ``max_connections`` connections are served at once (m
 wait in the listen backlog of :data:`LISTEN_BACKLOG`), each by a thread of a fixed
 pool; at most ``workers`` requests decode images and run the responder at once; a
 client that stalls for ``timeout_s`` (between requests or in the middle of one) is
-dropped. Loopback by default. With it running::
+dropped. The request's ``temperature`` and ``seed`` reach the responder (it samples
+among its candidate answers at ``temperature > 0``, from ``seed``); a malformed one is
+a 400. Loopback by default. With it running::
 
     LiteLLMClient("openai/agc-offline", api_base="http://127.0.0.1:8765/v1")
 
@@ -315,11 +317,28 @@ class _Handler(BaseHTTPRequestHandler):
             left -= len(chunk)
 
 
+def sampling_params(body: dict[str, Any]) -> tuple[float | None, int | None]:
+    """The request's ``temperature`` and ``seed`` (None where absent); 400 if malformed."""
+    temperature, seed = body.get("temperature"), body.get("seed")
+    if temperature is not None:
+        if isinstance(temperature, bool) or not isinstance(temperature, (int, float)):
+            raise RequestError(400, f"temperature must be a number, got {temperature!r}")
+        if not 0.0 <= temperature <= 2.0:
+            raise RequestError(400, f"temperature must be in [0, 2], got {temperature}")
+        temperature = float(temperature)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise RequestError(400, f"seed must be an integer, got {seed!r}")
+        seed = int(seed)
+    return temperature, seed
+
+
 class OfflineVLMServer(HTTPServer):
     """The HTTP server; ``server_address`` gives the bound (host, port).
 
     Args:
-        host, port: where to listen (port 0: any free port).
+        host: the address to listen on.
+        port: the port (0: any free port).
         responder: the :class:`OfflineVLM` answering (a default one if None).
         max_body_mb: largest request body, MiB (413 beyond).
         verbose: log every request to stderr.
@@ -447,7 +466,8 @@ class OfflineVLMServer(HTTPServer):
             )
         if not images:
             raise RequestError(400, f"task {task!r} needs an image")
-        content = self.responder.respond(task, prompt, images)
+        temperature, seed = sampling_params(body)
+        content = self.responder.respond(task, prompt, images, temperature=temperature, seed=seed)
         with self._lock:
             n = next(self._ids)
         pt = estimate_prompt_tokens(prompt, images)

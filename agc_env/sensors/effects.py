@@ -1,7 +1,8 @@
 """Image-space effects: the post-processing stage after a camera has drawn its frame.
 
-A camera draws a *clean* frame (ground, shadows, objects, in its :class:`Lighting`),
-keeps it in its frame memo, and then passes a copy through its ``effects`` in order:
+A camera draws a *clean* frame (ground, shadows, objects, in its
+:class:`~agc_env.sensors.lighting.Lighting`), keeps it in its frame memo, and then
+passes a copy through its ``effects`` in order:
 each effect takes the image and a :class:`FrameContext` and returns an image of the same
 shape (it may work in place). Effects are where exposure, white balance, haze by
 altitude, rain on the lens, motion blur, vignetting, shot noise or JPEG artefacts

@@ -35,7 +35,7 @@ class Scripted:
     def __init__(self, replies):
         self.replies = list(replies)
 
-    def query(self, task, prompt, images):
+    def query(self, task, prompt, images, seed=None):
         return self.replies.pop(0)
 
 

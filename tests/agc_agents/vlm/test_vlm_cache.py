@@ -125,7 +125,7 @@ def test_echoed_secrets_are_scrubbed_before_storing(tmp_path, monkeypatch):
     class Echo:  # hands the key back in its text, as an echoing server does
         model = "echo"
 
-        def query(self, task, prompt, images):
+        def query(self, task, prompt, images, seed=None):
             raw = "auth: Bearer sk-echoed-secret-0123456789 and key=sk-echoed-secret-0123456789"
             return VLMReply(task, raw=raw, error=NoJSON(f"no JSON in {raw}", raw))
 
@@ -144,7 +144,7 @@ def test_oversized_replies_are_not_stored(tmp_path):
     class Huge:
         model = "huge"
 
-        def query(self, task, prompt, images):
+        def query(self, task, prompt, images, seed=None):
             return VLMReply(task, raw=huge, error=NoJSON("none", huge))
 
     c = CachedClient(Huge(), tmp_path / "h.sqlite")
