@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from agc_agents.bench.executors import run_batch
+from agc_agents.bench.executors import run_batch, run_processes
 from agc_agents.bench.records import AgentOutcome
 from agc_agents.bench.remote import LimitedClient
 from agc_agents.bench.runner import EpisodeSpec, derive_seed, run_episode
@@ -167,11 +167,22 @@ def sleepy_episode(spec: EpisodeSpec):
     return trivial_episode(spec)
 
 
+def load_record_modules():
+    """What an episode's error record imports (the env config), loaded when a worker
+    starts: on a loaded machine the import alone can outlast a 3 s limit."""
+    import agc_env.config  # noqa: F401
+
+
 def test_an_overdue_worker_is_killed_and_the_batch_goes_on():
     got = []
     t0 = time.monotonic()
-    n = run_batch(
-        specs(4), sleepy_episode, got.append, executor="processes", workers=2, time_limit_s=3.0
+    n = run_processes(
+        specs(4),
+        sleepy_episode,
+        got.append,
+        workers=2,
+        initializer=load_record_modules,
+        time_limit_s=3.0,
     )
     assert n == 4 and time.monotonic() - t0 < 100
     by_ep = {r.episode: r for r in got}
