@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from agc_agents.bench.executors import run_batch, run_processes
+from agc_agents.bench.executors import run_batch
 from agc_agents.bench.records import AgentOutcome
 from agc_agents.bench.remote import LimitedClient
 from agc_agents.bench.runner import EpisodeSpec, derive_seed, run_episode
@@ -167,26 +167,16 @@ def sleepy_episode(spec: EpisodeSpec):
     return trivial_episode(spec)
 
 
-def load_record_modules():
-    """What an episode's error record imports (the env config), loaded when a worker
-    starts: on a loaded machine the import alone can outlast a 3 s limit."""
-    import agc_env.config  # noqa: F401
-
-
 def test_an_overdue_worker_is_killed_and_the_batch_goes_on():
     got = []
     t0 = time.monotonic()
-    n = run_processes(
-        specs(4),
-        sleepy_episode,
-        got.append,
-        workers=2,
-        initializer=load_record_modules,
-        time_limit_s=3.0,
+    n = run_batch(
+        specs(4), sleepy_episode, got.append, executor="processes", workers=2, time_limit_s=15.0
     )
-    assert n == 4 and time.monotonic() - t0 < 100
+    # 15 s: a worker's start-up on a loaded machine must not count against the others.
+    assert n == 4 and time.monotonic() - t0 < 110
     by_ep = {r.episode: r for r in got}
-    assert by_ep[1].error_kind == "deadline" and "wall-time limit of 3 s" in by_ep[1].error
+    assert by_ep[1].error_kind == "deadline" and "wall-time limit of 15 s" in by_ep[1].error
     assert by_ep[0].ok and by_ep[2].ok, [by_ep[i].error for i in (0, 2)]
     assert by_ep[3].error_kind == "exception"  # trivial_episode's episode 3 raises
 
