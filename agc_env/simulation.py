@@ -177,11 +177,12 @@ class Simulation:
     def _renders_capture(self, agent: str) -> bool:
         """Whether a due capture is rendered: always, unless it is not wanted (see
         :meth:`AirGroundEnv.set_frames_wanted`) and skipping it changes nothing else (a
-        camera with noise draws from the simulation's random stream at every frame)."""
+        camera with the first release's noise draws from the simulation's random stream
+        at every frame; the appearance's effects draw from a generator per frame)."""
         if self.frames_wanted[agent]:
             return True
         cam = self.config.uav_camera if agent == "uav" else self.config.ugv_camera
-        return cam.noise_std > 0
+        return cam.noise_std > 0 and not self.appearance.random_effects
 
     # -- ground truth ---------------------------------------------------------------------
 

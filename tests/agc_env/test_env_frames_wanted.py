@@ -35,8 +35,9 @@ def test_an_unwanted_capture_keeps_the_last_frame_and_its_time():
     assert obs["uav"]["image_time"][0] == obs["ugv"]["image_time"][0] == pytest.approx(0.25)
 
 
-def test_a_noisy_camera_renders_every_capture():
-    env = make(config_overrides={**RATES, "uav_camera.noise_std": 4.0})
+def test_a_camera_drawing_from_the_simulation_stream_renders_every_capture():
+    # the first release's noise (the fixed look): one stream across frames
+    env = make(appearance="fixed", config_overrides={**RATES, "uav_camera.noise_std": 4.0})
     env.reset(seed=0)
     env.set_frames_wanted({"uav": False, "ugv": False})
     obs = step_for(env, 0.5)
