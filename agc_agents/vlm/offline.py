@@ -116,34 +116,46 @@ def color_mask(
     :func:`~agc_agents.vlm.asphalt.local_light`) makes the rules shadow-invariant:
     brightness is judged relative to it, and shade's bluer cast is tolerated. Black is
     judged on the brightness seen (it reflects almost nothing, lit or not; and a black
-    vehicle darkens the road light is read from).
+    vehicle darkens the road light is read from). Only the asked colour's mask is computed.
     """
+    rule = _COLOR_RULES.get(color)
+    if rule is None:
+        raise ValueError(f"unknown colour {color!r}")
     h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
     v_seen = v
     if light is not None:
         lit = np.clip(np.asarray(light, np.float32), 0.3, 1.0)
         v = np.minimum(v.astype(np.float32) / lit, 255.0)
         s = s.astype(np.float32) - 40.0 * (1.0 - lit)  # sky-lit shade is bluer
-    cool = True if rgb is None else rgb[..., 2].astype(np.int16) >= rgb[..., 0] + 8
-    chroma = {
-        "red": ((h <= 7) | (h >= 170)) & (s >= 150) & (v >= 80),
-        "orange": (h >= 8) & (h <= 19) & (s >= 150) & (v >= 150),
-        "brown": (h >= 5) & (h <= 22) & (s >= 90) & (v >= 45) & (v < 145),
-        "yellow": (h >= 20) & (h <= 34) & (s >= 130) & (v >= 130),
-        "green": (h >= 58) & (h <= 82) & (s >= 150) & (v >= 60),
-        "cyan": (h >= 86) & (h <= 100) & (s >= 100) & (v >= 80),
-        "blue": (h >= 100) & (h <= 128) & (s >= 130) & (v >= 60),
-        "purple": (h >= 129) & (h <= 160) & (s >= 80) & (v >= 50),
-        "pink": (h >= 150) & (h <= 178) & (s >= 40) & (s < 150) & (v >= 150),
-        "beige": (h >= 12) & (h <= 30) & (s >= 30) & (s < 100) & (v >= 160),
-        "white": (s <= 30) & (v >= 205),
-        "silver": (s <= 40) & (v >= 140) & (v < 210) & cool,
-        "grey": (s <= 30) & (v >= 80) & (v < 140),
-        "black": v_seen < 37,  # black is black in sun and shade
-    }
-    if color not in chroma:
-        raise ValueError(f"unknown colour {color!r}")
-    return chroma[color]
+    return rule(h, s, v, v_seen, rgb)
+
+
+def _cool(rgb: np.ndarray | None):
+    return True if rgb is None else rgb[..., 2].astype(np.int16) >= rgb[..., 0] + 8
+
+
+_COLOR_RULES = {
+    "red": lambda h, s, v, v_seen, rgb: ((h <= 7) | (h >= 170)) & (s >= 150) & (v >= 80),
+    "orange": lambda h, s, v, v_seen, rgb: (h >= 8) & (h <= 19) & (s >= 150) & (v >= 150),
+    "brown": lambda h, s, v, v_seen, rgb: (h >= 5) & (h <= 22) & (s >= 90) & (v >= 45) & (v < 145),
+    "yellow": lambda h, s, v, v_seen, rgb: (h >= 20) & (h <= 34) & (s >= 130) & (v >= 130),
+    "green": lambda h, s, v, v_seen, rgb: (h >= 58) & (h <= 82) & (s >= 150) & (v >= 60),
+    "cyan": lambda h, s, v, v_seen, rgb: (h >= 86) & (h <= 100) & (s >= 100) & (v >= 80),
+    "blue": lambda h, s, v, v_seen, rgb: (h >= 100) & (h <= 128) & (s >= 130) & (v >= 60),
+    "purple": lambda h, s, v, v_seen, rgb: (h >= 129) & (h <= 160) & (s >= 80) & (v >= 50),
+    "pink": lambda h, s, v, v_seen, rgb: (
+        (h >= 150) & (h <= 178) & (s >= 40) & (s < 150) & (v >= 150)
+    ),
+    "beige": lambda h, s, v, v_seen, rgb: (
+        (h >= 12) & (h <= 30) & (s >= 30) & (s < 100) & (v >= 160)
+    ),
+    "white": lambda h, s, v, v_seen, rgb: (s <= 30) & (v >= 205),
+    "silver": lambda h, s, v, v_seen, rgb: (s <= 40) & (v >= 140) & (v < 210) & _cool(rgb),
+    "grey": lambda h, s, v, v_seen, rgb: (s <= 30) & (v >= 80) & (v < 140),
+    "black": lambda h, s, v, v_seen, rgb: v_seen < 37,  # black in sun and shade alike
+}
+"""Each colour word's mask over the H, S, V planes (OpenCV ranges; S and V relative to the
+light), V as seen, and the RGB image."""
 
 
 _ANY_VEHICLE_COLORS = ("red", "orange", "yellow", "green", "blue", "purple", "white", "black")
