@@ -27,7 +27,8 @@ def test_the_draw_is_recorded_and_reproduced_by_the_seed():
 
 
 def test_fixed_is_the_same_look_whatever_the_seed():
-    env = make(appearance="fixed")
+    # Without traffic: the seed moves the cars and pedestrians, not the look.
+    env = make(appearance="fixed", config_overrides={"traffic.density": "off"})
     a_uav, a_ugv, a = frames(env, 1)
     b_uav, b_ugv, b = frames(env, 2)
     assert a == b and a["fog"] == 0 and not a["paint"]
