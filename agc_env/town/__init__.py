@@ -1,11 +1,12 @@
 """Towns: the static world (roads, dressing, road graph) and how to load one."""
 
-from agc_env.town.loader import TownLoadError, load_town
+from agc_env.town.loader import TownLoadError, TownLoadWarning, load_town
 from agc_env.town.model import (
     LANE_TYPES,
     Building,
     Landmark,
     LaneCenterline,
+    LoadReport,
     Marking,
     RoadGraph,
     Town,
@@ -18,10 +19,12 @@ __all__ = [
     "Building",
     "Landmark",
     "LaneCenterline",
+    "LoadReport",
     "Marking",
     "RoadGraph",
     "Town",
     "TownLoadError",
+    "TownLoadWarning",
     "Tree",
     "Vehicle",
     "load_town",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import importlib.resources
 import os
+import warnings
 from pathlib import Path
 
 from agc_env.town.city import dress_town
@@ -19,6 +20,10 @@ class TownLoadError(ValueError):
     """A town that cannot be loaded: unknown name, unreadable or malformed map."""
 
 
+class TownLoadWarning(UserWarning):
+    """A town loaded, but something of the map was left out (see :class:`LoadReport`)."""
+
+
 def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = None) -> Town:
     """Load a dressed :class:`Town`.
 
@@ -26,7 +31,10 @@ def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = N
     OpenDRIVE ``.xodr`` file, ``"procedural"`` (generated from ``seed``, default 0) or
     ``"procedural:SEED"``. ``seed`` seeds the dressing of real maps (default 0, so
     Town10HD is always the same town). Towns are cached per process and must be treated
-    as immutable. Raises :class:`TownLoadError` naming the map and the problem.
+    as immutable. A file is read as an OpenDRIVE document, nothing else. Raises
+    :class:`TownLoadError` naming the map and the problem; warns
+    (:class:`TownLoadWarning`) when lanes of the map have no surface here. The town's
+    :attr:`~Town.report` says what was imported.
     """
     spec = os.fspath(name_or_path).strip()
     low = spec.lower()
@@ -41,11 +49,13 @@ def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = N
     if low in PACKAGED:
         return _packaged(PACKAGED[low], dress_seed)
     path = Path(spec).expanduser()
-    if not path.is_file():
+    if not path.exists():
         known = ", ".join(sorted(PACKAGED))
         raise TownLoadError(
             f"{spec!r}: no such map file; use {known}, 'procedural[:SEED]' or an .xodr path"
         )
+    if not path.is_file():
+        raise TownLoadError(f"{spec}: not a regular file (an .xodr map file is needed)")
     path = path.resolve()
     stat = path.stat()
     return _from_file(str(path), stat.st_mtime_ns, stat.st_size, dress_seed)
@@ -53,37 +63,34 @@ def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = N
 
 @functools.lru_cache(maxsize=16)
 def _packaged(filename: str, seed: int) -> Town:
+    where = f"agc_env/data/{filename}"
     try:
-        text = importlib.resources.files("agc_env").joinpath("data", filename).read_text("utf-8")
+        data = importlib.resources.files("agc_env").joinpath("data", filename).read_bytes()
     except OSError:
         # importlib.resources cannot read namespace-style (stale editable) installs
         try:
-            text = (Path(__file__).resolve().parents[1] / "data" / filename).read_text("utf-8")
+            data = (Path(__file__).resolve().parents[1] / "data" / filename).read_bytes()
         except OSError as exc:
             raise TownLoadError(f"packaged map {filename}: cannot read it ({exc})") from exc
-    return _build(text, Path(filename).stem, f"agc_env/data/{filename}", seed)
+    return _build(data, Path(filename).stem, where, seed)
 
 
 @functools.lru_cache(maxsize=16)
 def _from_file(path: str, mtime_ns: int, size: int, seed: int) -> Town:
     del mtime_ns, size  # part of the cache key only: a changed file is re-read
-    try:
-        text = Path(path).read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise TownLoadError(f"{path}: cannot read it ({exc.strerror or exc})") from exc
-    return _build(text, Path(path).stem, path, seed)
+    return _build(Path(path), Path(path).stem, path, seed)
 
 
-def _build(text: str, name: str, source: str, seed: int) -> Town:
+def _build(source: bytes | Path, name: str, where: str, seed: int) -> Town:
+    """Parse (the file's content only, as XML), report what was dropped, dress."""
     try:
-        town = parse_opendrive(text, name=name)
+        town = parse_opendrive(source, name=name, where=where)
     except OpenDriveError as exc:
-        msg = str(exc).replace("<xodr text>", source, 1)
-        if source not in msg:
-            msg = f"{source}: {msg}"
-        raise TownLoadError(msg) from exc
+        raise TownLoadError(str(exc)) from exc
+    for message in town.report.warnings if town.report else ():
+        warnings.warn(message, TownLoadWarning, stacklevel=4)
     town = dress_town(town, seed)
-    town.source = source
+    town.source = where
     return town
 
 

@@ -161,6 +161,62 @@ class Landmark:
     description: str
 
 
+@dataclass(frozen=True)
+class LoadReport:
+    """What a town import kept and dropped, for the user to check a map against.
+
+    Attributes:
+        source: the path or generator spec.
+        roads: roads in the map (OpenDRIVE ``<road>`` elements, or generated segments).
+        junctions: junctions in the map.
+        lanes_kept: lanes (one per lane section) by source lane type, that became a surface.
+        lanes_dropped: lanes with a non-zero width whose type has no surface here, by type.
+        dropped_area: their area in m2.
+        driving_area: area of the driving surface, m2.
+        extent: ``(width, height)`` of the road network's bounding box, metres.
+        elevation: ``(min, max)`` road elevation, metres.
+        levels: number of distinct road levels where roads cross (1 = no bridges).
+    """
+
+    source: str
+    roads: int
+    junctions: int
+    lanes_kept: dict[str, int]
+    lanes_dropped: dict[str, int]
+    dropped_area: float
+    driving_area: float
+    extent: tuple[float, float]
+    elevation: tuple[float, float] = (0.0, 0.0)
+    levels: int = 1
+
+    @property
+    def warnings(self) -> list[str]:
+        """Things a user should know about the import (empty if nothing was lost)."""
+        if not self.lanes_dropped:
+            return []
+        kinds = ", ".join(f"{n} {k!r}" for k, n in sorted(self.lanes_dropped.items()))
+        return [
+            f"{self.source}: dropped {sum(self.lanes_dropped.values())} lanes with no surface"
+            f" type here ({kinds}; {self.dropped_area:.0f} m2)"
+        ]
+
+    def summary(self) -> str:
+        """One line per fact, for logs and ``agc-vln suite``."""
+        kept = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_kept.items())) or "none"
+        dropped = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_dropped.items())) or "none"
+        lo, hi = self.elevation
+        return "\n".join(
+            [
+                f"{self.source}: {self.roads} roads, {self.junctions} junctions",
+                f"  lanes kept: {kept}",
+                f"  lanes dropped: {dropped}",
+                f"  driving area {self.driving_area:.0f} m2,"
+                f" extent {self.extent[0]:.0f} x {self.extent[1]:.0f} m",
+                f"  elevation {lo:.1f}..{hi:.1f} m, {self.levels} road level(s)",
+            ]
+        )
+
+
 @dataclass(eq=False)
 class RoadGraph:
     """An undirected graph over sampled lane-centreline points.
@@ -198,6 +254,7 @@ class Town:
             (paved squares), ``"parking"`` (lots); drawn under the dressing.
         bounds: ``(x_min, y_min, x_max, y_max)`` of the whole map, border included.
         source: the path or generator spec it was built from.
+        report: what the import kept and dropped (:class:`LoadReport`), if known.
     """
 
     name: str
@@ -214,6 +271,7 @@ class Town:
     areas: dict[str, list[np.ndarray]] = field(default_factory=dict)
     bounds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     source: str = ""
+    report: LoadReport | None = None
 
     MASK_RESOLUTION = 0.25  # metres per cell of the cached surface masks
 
@@ -228,18 +286,16 @@ class Town:
     def surface_mask(self, lane_type: str) -> np.ndarray:
         """A boolean grid of ``lane_type`` surface at :attr:`MASK_RESOLUTION` m/cell.
 
-        Row 0 is the northern edge (``y = bounds[3]``), column 0 the western edge.
+        Row 0 is the northern edge (``y = bounds[3]``), column 0 the western edge. Built
+        on first use per type.
         """
-        return self._surface_masks[lane_type]
-
-    @functools.cached_property
-    def _surface_masks(self) -> dict[str, np.ndarray]:
-        x0, y1, w, h = self._mask_transform
-        res = self.MASK_RESOLUTION
-        return {
-            kind: rasterize_polygons(self.lanes.get(kind, []), x0, y1, res, (h, w))
-            for kind in LANE_TYPES
-        }
+        masks = self.__dict__.setdefault("_surface_masks", {})
+        if lane_type not in masks:
+            x0, y1, w, h = self._mask_transform
+            masks[lane_type] = rasterize_polygons(
+                self.lanes.get(lane_type, []), x0, y1, self.MASK_RESOLUTION, (h, w)
+            )
+        return masks[lane_type]
 
     def world_to_mask(self, xy) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of the mask cells holding points ``xy`` (N, 2)."""

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import xml.etree.ElementTree as ET
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +26,7 @@ import numpy as np
 
 from agc_env.town.city import BORDER_MARGIN, describe_junctions
 from agc_env.town.graph import build_road_graph
-from agc_env.town.model import LaneCenterline, Marking, Town
+from agc_env.town.model import LaneCenterline, LoadReport, Marking, Town
 
 LANE_TYPE_MAP: dict[str, str] = {
     **dict.fromkeys(
@@ -67,7 +68,8 @@ LANE_TYPE_MAP: dict[str, str] = {
     "median": "median",
     "restricted": "median",
 }
-"""OpenDRIVE lane type (lower case) -> surface type; unlisted types (``none``) are dropped."""
+"""OpenDRIVE lane type (lower case) -> surface type; unlisted types (``none``) are dropped
+and counted in the town's :class:`~agc_env.town.model.LoadReport`."""
 
 MARK_STYLES: dict[str, str] = {
     "solid": "solid",
@@ -482,6 +484,9 @@ class _Built:
     markings: list[Marking] = field(default_factory=list)
     crosswalks: list[np.ndarray] = field(default_factory=list)
     junction_points: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    kept: Counter = field(default_factory=Counter)  # source lane type -> lanes
+    dropped: Counter = field(default_factory=Counter)
+    dropped_area: float = 0.0
 
 
 def _build_road(road: _Road, smp: _Sampled, out: _Built) -> None:
@@ -506,6 +511,13 @@ def _build_road(road: _Road, smp: _Sampled, out: _Built) -> None:
                     outer_t = inner_t + side * np.maximum(lane.width(ds), 0.0)
                 width = np.abs(outer_t - inner_t)
                 kind = LANE_TYPE_MAP.get(lane.type)
+                if width.max() > 0.01:
+                    if kind is None:
+                        out.dropped[lane.type] += 1
+                        mean_width = (width[1:] + width[:-1]) / 2
+                        out.dropped_area += float((mean_width * np.diff(ds)).sum())
+                    else:
+                        out.kept[lane.type] += 1
                 if kind is not None and width.max() > 0.01:
                     inner = smp.lateral(sl, inner_t)
                     outer = smp.lateral(sl, outer_t)
@@ -636,33 +648,61 @@ def _link_lanes(
     ]
 
 
-def _read(source: str | os.PathLike) -> tuple[str, str, str]:
-    """The XML text, a display name and the source description of ``source``."""
-    if isinstance(source, str) and source.lstrip().startswith("<"):
-        return source, "opendrive", "<xodr text>"
-    path = Path(source)
+_XML_STARTS = (b"<", b"\xef\xbb\xbf", b"\xff\xfe", b"\xfe\xff")  # '<' or a BOM
+
+
+def read_xodr(path: str | os.PathLike) -> bytes:
+    """The bytes of an ``.xodr`` file: a non-empty regular file that starts like XML.
+
+    Only the file's content is ever read as the document (never a path it may hold);
+    a file that is empty or does not start with ``<`` is refused after its first bytes.
+    Raises :class:`OpenDriveError` naming the file.
+    """
+    p = Path(path)
     try:
-        return path.read_text(encoding="utf-8", errors="replace"), path.stem, str(path)
+        if not p.is_file():
+            raise OpenDriveError(f"{p}: not a regular file")
+        with p.open("rb") as fh:
+            head = fh.read(4096).lstrip()
+            if not head:
+                raise OpenDriveError(f"{p}: the file is empty")
+            if not head.startswith(_XML_STARTS):
+                shown = head[:24].decode("utf-8", "replace")
+                raise OpenDriveError(f"{p}: not an XML document (it starts with {shown!r})")
+            return head + fh.read()
     except OSError as exc:
-        raise OpenDriveError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+        raise OpenDriveError(f"{p}: cannot read: {exc.strerror or exc}") from exc
 
 
 def parse_opendrive(
-    source: str | os.PathLike,
+    source: str | bytes | os.PathLike,
     *,
     name: str | None = None,
     margin: float = BORDER_MARGIN,
+    where: str | None = None,
 ) -> Town:
-    """Build an undressed :class:`Town` from an ``.xodr`` path or XML text.
+    """Build an undressed :class:`Town` from an OpenDRIVE document.
 
-    ``margin`` (m) is added around the road surfaces in :attr:`Town.bounds`, room for
-    the building band :func:`~agc_env.town.city.dress_town` puts outside the outer
-    roads. Raises :class:`OpenDriveError` (a ``ValueError``) naming the file and the
-    problem if the document is unreadable or malformed.
+    ``source`` is the document itself (``str`` or ``bytes``) or a path (any
+    ``os.PathLike``, e.g. a :class:`pathlib.Path`; read with :func:`read_xodr`). A
+    string is always the document, never a file name. ``where`` names the source in
+    errors and :attr:`Town.source` (default: the path, or ``"<xodr text>"``). ``margin``
+    (m) is added around the road surfaces in :attr:`Town.bounds`, room for the building
+    band :func:`~agc_env.town.city.dress_town` puts outside the outer roads. Raises
+    :class:`OpenDriveError` (a ``ValueError``) naming the source and the problem if the
+    document is unreadable or malformed. The town's :attr:`~Town.report` says what was
+    kept and dropped.
     """
-    text, stem, where = _read(source)
+    if isinstance(source, (str, bytes)):
+        data, stem = source, "opendrive"
+        where = where or "<xodr text>"
+    else:
+        data, stem = read_xodr(source), Path(source).stem
+        where = where or str(source)
+    if not data.strip():
+        raise OpenDriveError(f"{where}: the document is empty")
     try:
-        root = ET.fromstring(text)
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise OpenDriveError(f"{where}: not well-formed XML ({exc})") from exc
     if root.tag != "OpenDRIVE":
@@ -695,7 +735,7 @@ def parse_opendrive(
         arms.append(len({c.incoming for c in junctions.get(jid, [])}))
     all_pts = np.concatenate([p for polys in built.lanes.values() for p in polys])
     lo, hi = all_pts.min(axis=0), all_pts.max(axis=0)
-    return Town(
+    town = Town(
         name=name or stem,
         lanes=built.lanes,
         centerlines=centerlines,
@@ -712,3 +752,14 @@ def parse_opendrive(
         ),
         source=where,
     )
+    town.report = LoadReport(
+        source=where,
+        roads=len(roads),
+        junctions=len(junctions),
+        lanes_kept=dict(built.kept),
+        lanes_dropped=dict(built.dropped),
+        dropped_area=built.dropped_area,
+        driving_area=town.surface_area("driving"),
+        extent=(float(hi[0] - lo[0]), float(hi[1] - lo[1])),
+    )
+    return town

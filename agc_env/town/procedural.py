@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from agc_env.town.city import BORDER_MARGIN, CityConfig, describe_junctions, dress_town
 from agc_env.town.graph import build_road_graph
-from agc_env.town.model import LaneCenterline, Marking, Town
+from agc_env.town.model import LaneCenterline, LoadReport, Marking, Town
 from agc_env.town.opendrive import ccw, convex_hull, strip_polygons
 
 
@@ -270,6 +271,7 @@ class _Parts:
     markings: list[Marking] = field(default_factory=list)
     crosswalks: list[np.ndarray] = field(default_factory=list)
     arms: dict[int, list[_Arm]] = field(default_factory=dict)
+    kept: Counter = field(default_factory=Counter)  # lanes by surface type
 
 
 def generate_town(
@@ -327,6 +329,16 @@ def generate_town(
         bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
         source=f"procedural:{seed}",
     )
+    town.report = LoadReport(
+        source=town.source,
+        roads=len(edges),
+        junctions=len(junction_polys),
+        lanes_kept=dict(parts.kept),
+        lanes_dropped={},
+        dropped_area=0.0,
+        driving_area=town.surface_area("driving"),
+        extent=(float(hi[0] - lo[0] - 2 * cfg.margin), float(hi[1] - lo[1] - 2 * cfg.margin)),
+    )
     if cfg.dress:
         town = dress_town(town, seed, cfg.city)
     return town
@@ -376,6 +388,7 @@ def _build_road(
         bands.append(("sidewalk", side * t, side * (t + prof.sidewalk)))
     for kind, t0, t1 in bands:
         parts.lanes[kind].extend(strip_polygons(lateral(t0), lateral(t1)))
+        parts.kept[kind] += 1
 
     # markings stop short of the crosswalks at junctions
     cum = _arclength(axis)

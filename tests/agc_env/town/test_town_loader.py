@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from agc_env.town import Town, TownLoadError, load_town
+from agc_env.town import Town, TownLoadError, TownLoadWarning, load_town
 
 TOWN01 = Path(__file__).resolve().parents[4] / "shared" / "maps" / "carla_xodr" / "Town01.xodr"
 
@@ -75,3 +75,61 @@ def test_changed_file_is_reloaded(tmp_path):
     path.write_text("not xml")
     with pytest.raises(TownLoadError):
         load_town(str(path))
+
+
+def test_a_file_is_read_as_xml_never_as_the_path_it_holds(tmp_path):
+    pointer = tmp_path / "pointer.xodr"
+    pointer.write_text(str(TOWN01) + "\n")  # a valid map's path as the file's text
+    with pytest.raises(TownLoadError, match="pointer.xodr.*not an XML document"):
+        load_town(pointer)
+    zero = tmp_path / "zero.xodr"
+    zero.write_text("/dev/zero")
+    with pytest.raises(TownLoadError, match="zero.xodr.*not an XML document"):
+        load_town(zero)
+
+
+@pytest.mark.parametrize("content", [b"", b"  \n\t ", b"\x00\x01\x02binary", b"PK\x03\x04zip"])
+def test_empty_or_non_xml_files_name_the_file(tmp_path, content):
+    path = tmp_path / "bad map.xodr"
+    path.write_bytes(content)
+    with pytest.raises(TownLoadError, match="bad map.xodr: (the file is empty|not an XML)"):
+        load_town(path)
+
+
+def test_devices_and_folders_are_refused_without_reading(tmp_path):
+    for target in ("/dev/zero", tmp_path):
+        with pytest.raises(TownLoadError, match="not a regular file"):
+            load_town(target)
+
+
+_ROAD = (
+    '<road id="{rid}" junction="-1" length="40"><planView>'
+    '<geometry s="0" x="0" y="{y}" hdg="0" length="40"><line/></geometry></planView>'
+    '<lanes><laneSection s="0"><center><lane id="0" type="none"/></center><right>'
+    '<lane id="-1" type="driving"><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>'
+    '<lane id="-2" type="{outer}"><width sOffset="0" a="2" b="0" c="0" d="0"/></lane>'
+    "</right></laneSection></lanes></road>"
+)
+
+
+def test_load_report_counts_kept_and_dropped_lanes_and_warns(tmp_path):
+    path = tmp_path / "two_roads.xodr"
+    roads = _ROAD.format(rid=1, y=0, outer="none") + _ROAD.format(rid=2, y=30, outer="sidewalk")
+    path.write_text(f"<OpenDRIVE>{roads}</OpenDRIVE>")
+    with pytest.warns(TownLoadWarning, match=r"two_roads.xodr: dropped 1 lanes.*'none'.*80 m2"):
+        town = load_town(path)
+    report = town.report
+    assert report.roads == 2 and report.junctions == 0
+    assert report.lanes_kept == {"driving": 2, "sidewalk": 1}
+    assert report.lanes_dropped == {"none": 1}
+    assert report.dropped_area == pytest.approx(80.0)
+    assert report.driving_area == pytest.approx(2 * 40 * 3.5, rel=0.02)
+    assert "lanes dropped: none 1" in report.summary()
+
+
+def test_a_map_that_drops_nothing_loads_without_warning(tmp_path, recwarn):
+    path = tmp_path / "clean.xodr"
+    path.write_text(f"<OpenDRIVE>{_ROAD.format(rid=1, y=0, outer='shoulder')}</OpenDRIVE>")
+    town = load_town(path)
+    assert town.report.lanes_dropped == {} and town.report.warnings == []
+    assert not [w for w in recwarn if issubclass(w.category, TownLoadWarning)]

@@ -195,6 +195,13 @@ def test_malformed_documents_raise_clear_errors(text, needle):
         parse_opendrive(text)
 
 
+def test_a_string_is_the_document_never_a_file_name():
+    with pytest.raises(OpenDriveError, match="not well-formed"):
+        parse_opendrive(str(DATA / "Town10HD.xodr"))
+    with pytest.raises(OpenDriveError, match="empty"):
+        parse_opendrive("  ")
+
+
 def test_unreadable_path_names_the_file(tmp_path):
     missing = tmp_path / "nope.xodr"
     with pytest.raises(OpenDriveError, match="nope.xodr"):
