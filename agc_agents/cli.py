@@ -335,6 +335,45 @@ def cmd_episodes(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_suite(args: argparse.Namespace) -> int:
+    """``agc-vln suite make``: generate a suite file with the task generator."""
+    from agc_env.scenario import SuiteError, make_suite, save_suite
+    from agc_env.tasks import TaskError, knobs_for
+
+    try:
+        overrides = {}
+        for item in args.set:
+            key, sep, value = item.partition("=")
+            if not sep or not key.strip():
+                raise TaskError(f"--set wants KNOB=VALUE, got {item!r}")
+            overrides[key.strip()] = parse_value(value)
+        knobs = knobs_for(args.difficulty, **overrides)
+        scenarios = make_suite(
+            args.town,
+            n=args.n,
+            seed=args.seed,
+            difficulty=args.difficulty,
+            knobs=knobs,
+            name=args.name or Path(args.out).stem,
+        )
+        generator = {
+            "town": args.town,
+            "difficulty": args.difficulty,
+            "n": args.n,
+            "seed": args.seed,
+            "knobs": knobs.to_dict(),
+        }
+        save_suite(scenarios, args.out, generator=generator)
+    except (SuiteError, TaskError) as e:
+        raise UsageError(str(e)) from None
+    road = sorted(s.properties["road_distance"] for s in scenarios)
+    print(
+        f"wrote {args.out}: {len(scenarios)} {args.difficulty} tasks on {args.town},"
+        f" {road[0]:.0f}-{road[-1]:.0f} m by road (median {road[len(road) // 2]:.0f} m)"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from agc_agents.bench.batch import ABLATIONS, DEFAULT_METHODS
 
@@ -376,6 +415,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("episodes", help="list a suite's episodes")
     p.add_argument("--suite", default="town10hd")
     p.set_defaults(func=cmd_episodes)
+    p = sub.add_parser("suite", help="make a suite of tasks on any town")
+    p.add_argument("action", choices=["make"])
+    p.add_argument("town", help="town10hd, town01, procedural:SEED or an .xodr path")
+    p.add_argument("--difficulty", choices=["easy", "medium", "hard"], default="easy")
+    p.add_argument("-n", type=int, default=50, help="number of tasks (default 50)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="the suite .json to write")
+    p.add_argument("--name", default=None, help="the suite's name (default: the file's)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KNOB=VALUE",
+        help="override a task knob (agc_env.tasks.TaskKnobs), e.g. cars=[0,2]",
+    )
+    p.set_defaults(func=cmd_suite)
     sub.add_parser(
         "serve", help="OpenAI-compatible offline VLM server (agc-vln serve -h)", add_help=False
     )

@@ -2,27 +2,31 @@
 
 A :class:`Scenario` fixes everything an episode needs: the town, the UGV's start pose,
 the UAV's start, the target truck, the distractors dressed around it, the time budget,
-the success radius and the instruction. It round-trips through JSON, so a suite can be
-written out, edited and loaded back.
+the success radius and the instruction. It round-trips through JSON.
 
-Suites:
-- ``"town10hd"``: the 50 published AGC-VLN start/goal pairs on Town10HD (coordinates
-  only; converted from CARLA's frame), dressed here with seeded distractors and given
-  this project's own instructions.
-- ``"procedural:SEED"``: random pairs on a generated town.
-- a path to an ``.xodr`` file: random pairs on that road network.
-- a path to a suite ``.json`` (as written by :func:`save_suite`).
+Suites (:func:`load_suite` names):
 
-Random pairs are drawn as the published suite was: start and goal on driving lanes,
-40-60 m apart in a straight line.
+- a built-in suite, shipped as fixed JSON in ``agc_env/data/suites`` (see
+  :func:`builtin_suites`): ``"town10hd"``, the 50 published AGC-VLN start/goal pairs
+  on Town10HD (coordinates only, converted from CARLA's frame; dressing and instructions
+  are this project's own), and generated ones such as ``"town10hd-hard"``;
+- ``"procedural:SEED"`` or a path to an ``.xodr`` file: 50 ``easy`` tasks drawn on
+  that town (seed ``SEED``, or 0);
+- a path to a suite ``.json`` (as :func:`save_suite` writes it).
+
+Suite files are portable: a town is named by its built-in name or procedural spec, or
+by a path relative to the suite file plus the file's SHA-256, which loading checks.
+:func:`make_suite` draws new suites with the task generator (:mod:`agc_env.tasks`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -30,37 +34,39 @@ from typing import Any
 
 import numpy as np
 
-from agc_env.frames import compass, world_to_carla, wrap_angle
+from agc_env.frames import world_to_carla
+from agc_env.tasks import (
+    CAR_COLORS,
+    TRUCK_COLORS,
+    TRUCK_KINDS,
+    TaskError,
+    TaskKnobs,
+    knobs_for,
+    make_vehicle,
+    write_instruction,
+)
 from agc_env.town import Town, Vehicle
 
-TRUCK_COLORS: dict[str, tuple[int, int, int]] = {
-    "red": (200, 35, 30),
-    "blue": (30, 70, 200),
-    "green": (40, 150, 60),
-    "yellow": (235, 200, 30),
-    "white": (235, 235, 230),
-    "orange": (240, 120, 20),
-    "black": (30, 30, 32),
-    "silver": (165, 170, 175),
-}
-"""Colours trucks are painted in, by the word an instruction uses."""
-
-CAR_COLORS: dict[str, tuple[int, int, int]] = {
-    **TRUCK_COLORS,
-    "dark blue": (25, 35, 90),
-    "maroon": (110, 25, 35),
-    "beige": (200, 185, 150),
-}
-
-TRUCK_KINDS = {
-    # name -> (length, width, height)
-    "box truck": (5.4, 2.3, 3.2),
-    "delivery truck": (5.2, 2.2, 3.0),
-    "cargo truck": (5.6, 2.35, 3.4),
-}
+__all__ = [
+    "CAR_COLORS",
+    "TRUCK_COLORS",
+    "TRUCK_KINDS",
+    "Scenario",
+    "SuiteError",
+    "builtin_suites",
+    "dress_scene",
+    "get_scenario",
+    "lane_heading_at",
+    "load_suite",
+    "make_suite",
+    "make_target",
+    "save_suite",
+    "write_instruction",
+]
 
 DEFAULT_UAV_ALTITUDE = 60.0
-GOAL_Z = 0.6  # the published goals' z in CARLA (the truck's spawn height)
+
+SUITE_FORMAT = "agc-vln-suite/2"
 
 
 class SuiteError(ValueError):
@@ -84,7 +90,9 @@ class Scenario:
         time_budget: T_max, seconds.
         success_radius: eps, metres.
         instruction: the text describing the target.
-        seed: the seed the dressing was drawn with.
+        seed: the seed the task was drawn with.
+        properties: what the generator measured about the task (road distance, target
+            in view, distractor counts, occlusion, ...; see :func:`agc_env.tasks.measure_task`).
     """
 
     id: str
@@ -99,6 +107,7 @@ class Scenario:
     success_radius: float = 5.0
     instruction: str = ""
     seed: int = 0
+    properties: dict[str, Any] = field(default_factory=dict)
 
     @property
     def vehicles(self) -> list[Vehicle]:
@@ -153,6 +162,7 @@ class Scenario:
                 success_radius=float(d.get("success_radius", 5.0)),
                 instruction=str(d.get("instruction", "")),
                 seed=int(d.get("seed", 0)),
+                properties=dict(d.get("properties") or {}),
             )
         except (KeyError, TypeError, ValueError) as e:
             raise SuiteError(f"invalid scenario {d.get('id', '?')!r}: {e!r}") from None
@@ -226,20 +236,8 @@ def make_target(rng: np.random.Generator, goal, heading: float) -> tuple[Vehicle
     """The target truck at ``goal`` along ``heading``; returns it and its kind's name."""
     color_name = str(rng.choice(list(TRUCK_COLORS)))
     kind_name = str(rng.choice(list(TRUCK_KINDS)))
-    length, width, height = TRUCK_KINDS[kind_name]
     yaw = heading + (math.pi if rng.random() < 0.5 else 0.0)
-    truck = Vehicle(
-        x=float(goal[0]),
-        y=float(goal[1]),
-        yaw=float(wrap_angle(yaw)),
-        length=length,
-        width=width,
-        height=height,
-        color=TRUCK_COLORS[color_name],
-        color_name=color_name,
-        kind="truck",
-        id="target",
-    )
+    truck = make_vehicle(goal, yaw, TRUCK_KINDS[kind_name], color_name, "truck", "target")
     return truck, kind_name
 
 
@@ -324,167 +322,199 @@ def dress_scene(
     return out
 
 
-# -- instructions ---------------------------------------------------------------------------
-
-_TEMPLATES = (
-    "Find the {color} {kind} parked {where}.",
-    "Go to the {color} {kind}; it is parked {where}.",
-    "The target is a {color} {kind} standing {where}. Reach it.",
-    "Navigate to the {color} {kind} {where}.",
-    "Locate the {color} {kind} that is parked {where} and get close to it.",
-)
-
-
-def write_instruction(town: Town, target: Vehicle, kind_name: str, rng) -> str:
-    """This project's instruction for a target: colour, kind and a landmark."""
-    where = "on the street"
-    if town.landmarks:
-        d = [math.hypot(lm.x - target.x, lm.y - target.y) for lm in town.landmarks]
-        lm = town.landmarks[int(np.argmin(d))]
-        dist = min(d)
-        if dist < 12:
-            where = f"at {lm.description}"
-        else:
-            side = compass(target.x - lm.x, target.y - lm.y)
-            where = f"about {int(round(dist / 5.0) * 5)} m {side} of {lm.description}"
-    template = _TEMPLATES[int(rng.integers(len(_TEMPLATES)))]
-    return template.format(color=target.color_name, kind=kind_name, where=where)
-
-
 # -- suites ---------------------------------------------------------------------------------
 
 
-def build_scenario(
-    town: Town,
-    *,
-    id: str,
-    suite: str,
-    town_spec: str,
-    ugv_start: tuple[float, float, float],
-    goal: tuple[float, float, float],
-    seed: int,
-    time_budget: float = 180.0,
-    success_radius: float = 5.0,
-    uav_altitude: float = DEFAULT_UAV_ALTITUDE,
-) -> Scenario:
-    """Dress a start/goal pair into a full scenario, deterministically from ``seed``."""
-    rng = np.random.default_rng(seed)
-    heading, _ = lane_heading_at(town, goal[0], goal[1])
-    target, kind_name = make_target(rng, goal, heading)
-    distractors = dress_scene(town, rng, target, keep_clear=[ugv_start[:2]])
-    return Scenario(
-        id=id,
-        suite=suite,
-        town=town_spec,
-        ugv_start=tuple(float(v) for v in ugv_start),
-        uav_start=(float(ugv_start[0]), float(ugv_start[1]), float(uav_altitude), 0.0),
-        goal=tuple(float(v) for v in goal),
-        target=target,
-        distractors=distractors,
-        time_budget=time_budget,
-        success_radius=success_radius,
-        instruction=write_instruction(town, target, kind_name, rng),
-        seed=seed,
-    )
+def town_spec_of(town: Town) -> str:
+    """What :func:`agc_env.town.load_town` takes to load ``town`` again."""
+    from agc_env.town.loader import PACKAGED
 
-
-def _town10hd_suite() -> list[Scenario]:
-    from agc_env.town import load_town
-
-    spec = json.loads(
-        resources.files("agc_env").joinpath("data/suites/town10hd.json").read_text("utf-8")
-    )
-    town = load_town(spec["town"])
-    return [
-        build_scenario(
-            town,
-            id=p["id"],
-            suite="town10hd",
-            town_spec=spec["town"],
-            ugv_start=tuple(p["ugv_start"]),
-            goal=tuple(p["goal"]),
-            seed=1000 + i,
-            time_budget=spec["time_budget"],
-            success_radius=spec["success_radius"],
-            uav_altitude=spec["uav_altitude"],
-        )
-        for i, p in enumerate(spec["pairs"])
-    ]
-
-
-def random_pairs(
-    town: Town,
-    n: int,
-    seed: int,
-    min_dist: float = 40.0,
-    max_dist: float = 60.0,
-) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
-    """``n`` (start pose, goal) pairs on driving lanes, ``min_dist``-``max_dist`` apart.
-
-    Points are sampled on lane centrelines outside junctions; the start faces along
-    its lane. Raises :class:`SuiteError` if the town has too few lanes to draw from.
-    """
-    rng = np.random.default_rng(seed)
-    a, b, _ = _lane_segments(town)
-    if len(a) == 0:
-        raise SuiteError(f"town {town.name!r} has no driving lanes")
-    seg_len = np.hypot(*(b - a).T)
-    prob = seg_len / seg_len.sum()
-
-    def sample():
-        i = int(rng.choice(len(a), p=prob))
-        t = rng.random()
-        p = a[i] + (b[i] - a[i]) * t
-        return float(p[0]), float(p[1]), float(math.atan2(*(b[i] - a[i])[::-1]))
-
-    pairs = []
-    for _ in range(n * 400):
-        if len(pairs) == n:
-            break
-        sx, sy, syaw = sample()
-        gx, gy, _ = sample()
-        if not (min_dist <= math.hypot(gx - sx, gy - sy) <= max_dist):
-            continue
-        if _in_junction(town, sx, sy) or _in_junction(town, gx, gy):
-            continue
-        if rng.random() < 0.5:
-            syaw = float(wrap_angle(syaw + math.pi))
-        pairs.append(((sx, sy, syaw), (gx, gy, GOAL_Z)))
-    if len(pairs) < n:
-        raise SuiteError(
-            f"could only draw {len(pairs)} of {n} start/goal pairs {min_dist}-{max_dist} m apart"
-            f" on town {town.name!r}"
-        )
-    return pairs
+    src = town.source or town.name
+    for name, filename in PACKAGED.items():
+        if src == f"agc_env/data/{filename}":
+            return name
+    return src
 
 
 def make_suite(
-    town_spec: str, n: int = 50, seed: int = 0, name: str | None = None
+    town: str | os.PathLike | Town,
+    n: int = 50,
+    seed: int = 0,
+    difficulty: str = "easy",
+    *,
+    name: str | None = None,
+    knobs: TaskKnobs | None = None,
+    **overrides: Any,
 ) -> list[Scenario]:
-    """A suite of ``n`` random scenarios on any town ``load_town`` accepts."""
-    from agc_env.town import load_town
+    """``n`` generated tasks on ``town`` (a :func:`~agc_env.town.load_town` spec or a
+    loaded town), drawn from ``seed`` with the ``difficulty`` preset
+    (:data:`agc_env.tasks.DIFFICULTIES`) and any knob ``overrides``
+    (:class:`agc_env.tasks.TaskKnobs` field names), or with ``knobs`` given in full.
 
-    town = load_town(town_spec)
-    name = name or town_spec
-    return [
-        build_scenario(
-            town,
-            id=f"{Path(name).stem if name.endswith('.xodr') else name}_{i:03d}",
-            suite=name,
-            town_spec=town_spec,
-            ugv_start=start,
-            goal=goal,
-            seed=seed * 100_003 + i,
+    Raises :class:`SuiteError` if the town cannot be loaded or the knobs not met.
+    """
+    from agc_env.tasks import DIFFICULTIES, generate_tasks
+    from agc_env.town import TownLoadError, load_town
+
+    if int(n) < 1:
+        raise SuiteError(f"a suite needs at least 1 task, got n={n}")
+    try:
+        if isinstance(town, Town):
+            spec, loaded = town_spec_of(town), town
+        else:
+            spec = os.fspath(town)
+            if os.path.isfile(spec):
+                spec = str(Path(spec).resolve())
+            loaded = load_town(spec)
+        if knobs is None:
+            knobs = knobs_for(difficulty, **overrides)
+        elif overrides:
+            knobs = TaskKnobs.from_dict({**knobs.to_dict(), **overrides})
+        label = name or (Path(spec).stem if spec.lower().endswith(".xodr") else spec)
+        return generate_tasks(
+            loaded,
+            town_spec=spec,
+            n=int(n),
+            seed=int(seed),
+            knobs=knobs,
+            name=label,
+            difficulty=difficulty
+            if knobs == DIFFICULTIES.get(difficulty)
+            else f"{difficulty}+custom",
         )
-        for i, (start, goal) in enumerate(random_pairs(town, n, seed))
-    ]
+    except (TaskError, TownLoadError) as exc:
+        raise SuiteError(str(exc)) from exc
+
+
+def _suites_dir() -> Path:
+    try:
+        d = Path(str(resources.files("agc_env").joinpath("data", "suites")))
+        if d.is_dir():
+            return d
+    except (TypeError, OSError):
+        pass
+    return Path(__file__).resolve().parent / "data" / "suites"
+
+
+def builtin_suites() -> dict[str, Path]:
+    """The suites shipped with the package: name -> file."""
+    return {p.stem: p for p in sorted(_suites_dir().glob("*.json"))}
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _is_builtin_town(spec: str) -> bool:
+    from agc_env.town.loader import PACKAGED
+
+    low = spec.strip().lower()
+    return low in PACKAGED or low == "procedural" or low.startswith("procedural:")
+
+
+@functools.lru_cache(maxsize=8)
+def _packaged_hashes() -> dict[str, str]:
+    """sha256 of each packaged map -> its built-in name."""
+    from agc_env.town.loader import PACKAGED, packaged_path
+
+    return {file_sha256(packaged_path(f)): name for name, f in PACKAGED.items()}
+
+
+def save_suite(
+    scenarios: list[Scenario],
+    path: str | os.PathLike,
+    *,
+    name: str | None = None,
+    description: str = "",
+    generator: dict[str, Any] | None = None,
+) -> None:
+    """Write scenarios as a portable suite JSON that :func:`load_suite` reads back.
+
+    Towns given by a file path are stored relative to the suite file with their SHA-256
+    (a map identical to a packaged one is stored by its built-in name).
+    """
+    out = Path(path)
+    towns: dict[str, dict[str, str]] = {}
+    refs: dict[str, str] = {}
+    for sc in scenarios:
+        if sc.town in refs or _is_builtin_town(sc.town):
+            continue
+        file = Path(sc.town).expanduser()
+        if not file.is_file():
+            raise SuiteError(f"scenario {sc.id}: town {sc.town!r} is neither built in nor a file")
+        digest = file_sha256(file)
+        builtin = _packaged_hashes().get(digest)
+        if builtin:
+            refs[sc.town] = builtin
+            continue
+        key = file.stem
+        while key in towns:
+            key += "_"
+        rel = os.path.relpath(file.resolve(), out.resolve().parent)
+        towns[key] = {"path": Path(rel).as_posix(), "sha256": digest}
+        refs[sc.town] = key
+    data = {
+        "format": SUITE_FORMAT,
+        "name": name or (scenarios[0].suite if scenarios else out.stem),
+        "description": description,
+        "towns": towns,
+        "generator": generator or {},
+        "scenarios": [{**sc.to_dict(), "town": refs.get(sc.town, sc.town)} for sc in scenarios],
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n", "utf-8")
+    os.replace(tmp, out)
+
+
+def read_suite_file(path: str | os.PathLike) -> list[Scenario]:
+    """The scenarios of a suite file, with each town resolved and its hash checked."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text("utf-8"))
+    except (OSError, ValueError) as e:
+        raise SuiteError(f"unreadable suite file {str(path)!r}: {e}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("scenarios"), list):
+        raise SuiteError(f"unreadable suite file {str(path)!r}: no 'scenarios' list")
+    resolved: dict[str, str] = {}
+    for key, entry in (data.get("towns") or {}).items():
+        try:
+            file = (path.parent / entry["path"]).resolve()
+            expected = str(entry["sha256"]).lower()
+        except (KeyError, TypeError):
+            raise SuiteError(f"suite file {path}: town {key!r} needs 'path' and 'sha256'") from None
+        if not file.is_file():
+            raise SuiteError(f"suite file {path}: town {key!r} not found at {file}")
+        digest = file_sha256(file)
+        if digest != expected:
+            raise SuiteError(
+                f"suite file {path}: town {key!r} at {file} has changed"
+                f" (sha256 {digest[:12]}..., the suite was made on {expected[:12]}...)"
+            )
+        resolved[key] = str(file)
+    scenarios = []
+    for d in data["scenarios"]:
+        sc = Scenario.from_dict(d)
+        town = resolved.get(sc.town, sc.town)
+        if town == sc.town and not _is_builtin_town(town):
+            raise SuiteError(
+                f"suite file {path}: scenario {sc.id} names town {sc.town!r}, which is neither"
+                " built in nor listed under 'towns'"
+            )
+        scenarios.append(dataclasses.replace(sc, town=town))
+    return scenarios
 
 
 @functools.lru_cache(maxsize=16)
 def _cached_suite(name: str) -> tuple[Scenario, ...]:
-    low = name.lower()
-    if low == "town10hd":
-        return tuple(_town10hd_suite())
+    builtin = builtin_suites()
+    low = name.strip().lower()
+    if low in builtin:
+        return tuple(read_suite_file(builtin[low]))
     if low.startswith("procedural"):
         _, _, seed = name.partition(":")
         try:
@@ -497,34 +527,52 @@ def _cached_suite(name: str) -> tuple[Scenario, ...]:
         if not path.is_file():
             raise SuiteError(f"no OpenDRIVE file at {name!r}")
         return tuple(make_suite(str(path), n=50, seed=0, name=path.stem))
-    if path.suffix.lower() == ".json":
-        if not path.is_file():
-            raise SuiteError(f"no suite file at {name!r}")
-        try:
-            data = json.loads(path.read_text("utf-8"))
-            return tuple(Scenario.from_dict(d) for d in data["scenarios"])
-        except (OSError, ValueError, KeyError, TypeError) as e:
-            raise SuiteError(f"unreadable suite file {name!r}: {e}") from None
     raise SuiteError(
-        f"unknown suite {name!r}: use 'town10hd', 'procedural:SEED', an .xodr path or a suite .json"
+        f"unknown suite {name!r}: use one of {', '.join(builtin)}, 'procedural:SEED',"
+        " an .xodr path or a suite .json"
     )
+
+
+_FILE_SUITES: dict[str, tuple[tuple, tuple[Scenario, ...]]] = {}
+
+
+def _stamp(paths) -> tuple:
+    out = []
+    for p in paths:
+        try:
+            st = os.stat(p)
+            out.append((str(p), st.st_mtime_ns, st.st_size))
+        except OSError:
+            out.append((str(p), None, None))
+    return tuple(out)
+
+
+def _suite(name: str) -> tuple[Scenario, ...]:
+    """A suite by name; suite files are re-read when they or their maps change."""
+    name = str(name)
+    if Path(name).suffix.lower() != ".json":
+        return _cached_suite(name)
+    path = Path(name).expanduser()
+    if not path.is_file():
+        raise SuiteError(f"no suite file at {name!r}")
+    key = str(path.resolve())
+    hit = _FILE_SUITES.get(key)
+    if hit is not None and _stamp(p for p, _, _ in hit[0]) == hit[0]:
+        return hit[1]
+    scenarios = tuple(read_suite_file(path))
+    maps = {s.town for s in scenarios if not _is_builtin_town(s.town)}
+    _FILE_SUITES[key] = (_stamp([key, *sorted(maps)]), scenarios)
+    return scenarios
 
 
 def load_suite(name: str = "town10hd") -> list[Scenario]:
     """The scenarios of a suite (see the module docstring for accepted names)."""
-    return list(_cached_suite(str(name)))
+    return list(_suite(name))
 
 
 def get_scenario(suite: str, episode: int) -> Scenario:
     """Scenario ``episode`` (0-based index) of ``suite``."""
-    scenarios = _cached_suite(str(suite))
+    scenarios = _suite(suite)
     if not 0 <= int(episode) < len(scenarios):
         raise SuiteError(f"episode {episode} out of range: suite {suite!r} has {len(scenarios)}")
     return scenarios[int(episode)]
-
-
-def save_suite(scenarios: list[Scenario], path: str | Path) -> None:
-    """Write scenarios as a suite JSON that :func:`load_suite` reads back."""
-    Path(path).write_text(
-        json.dumps({"scenarios": [s.to_dict() for s in scenarios]}, indent=1), "utf-8"
-    )

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from agc_env.frames import compass
 from agc_env.town.model import (
     LANE_TYPES,
     Building,
@@ -171,60 +170,20 @@ def _centroid(p: np.ndarray) -> np.ndarray:
 _ARMS = {3: "T-junction", 4: "four-way junction", 5: "five-way junction", 6: "six-way junction"}
 
 
-def describe_junctions(
-    polygons: Sequence[np.ndarray], arms: Sequence[int], center
-) -> list[Landmark]:
+def describe_junctions(polygons: Sequence[np.ndarray], arms: Sequence[int]) -> list[Landmark]:
     """Junction landmarks named by their number of arms ("the T-junction").
 
-    Names are made unique: a compass word relative to ``center`` ("the north
-    T-junction"), then, where that still repeats, "inner"/"outer" (distance from
-    ``center``) or "northern"/"southern"/"western"/"eastern" (along the group's spread).
+    Names say what a junction is, not where it lies in the town: an instruction tells
+    junctions apart by what is near the target (see :func:`agc_env.tasks.describe_place`).
     Junctions with fewer than 3 arms are bends and get no landmark.
     """
-    cx, cy = float(center[0]), float(center[1])
-    items = []
+    out = []
     for poly, n in zip(polygons, arms, strict=True):
         if n >= 3:
             c = _centroid(np.asarray(poly, dtype=float))
-            items.append([float(c[0]), float(c[1]), _ARMS.get(n, f"{n}-way junction"), []])
-    _disambiguate(items, lambda it: it[2], cx, cy, use_compass=True)
-    out = []
-    for x, y, name, words in items:
-        out.append(Landmark("junction", x, y, " ".join(["the", *words, name])))
+            name = _ARMS.get(n, f"{n}-way junction")
+            out.append(Landmark("junction", float(c[0]), float(c[1]), f"the {name}"))
     return out
-
-
-def _disambiguate(items: list, key, cx: float, cy: float, use_compass: bool) -> None:
-    """Prepend words to ``item[3]`` until ``key(item) + words`` is unique per item."""
-    groups: dict[str, list] = {}
-    for it in items:
-        groups.setdefault(" ".join([*it[3], key(it)]), []).append(it)
-    for group in groups.values():
-        if len(group) < 2:
-            continue
-        if use_compass:
-            for it in group:
-                dx, dy = it[0] - cx, it[1] - cy
-                it[3].insert(0, "central" if math.hypot(dx, dy) < 15.0 else compass(dx, dy))
-            _disambiguate(group, key, cx, cy, use_compass=False)
-            continue
-        r = np.array([math.hypot(it[0] - cx, it[1] - cy) for it in group])
-        order = np.argsort(r)
-        ratios = r[order][1:] / np.maximum(r[order][:-1], 1e-6)
-        if ratios.max() >= 1.3:
-            cut = int(np.argmax(ratios)) + 1
-            for rank, i in enumerate(order):
-                group[i][3].insert(0, "inner" if rank < cut else "outer")
-        else:
-            xy = np.array([it[:2] for it in group])
-            axis = int(np.argmax(xy.max(axis=0) - xy.min(axis=0)))
-            vals = xy[:, axis]
-            srt = np.argsort(vals)
-            cut = int(np.argmax(np.diff(vals[srt]))) + 1
-            low, high = ("western", "eastern") if axis == 0 else ("southern", "northern")
-            for rank, i in enumerate(srt):
-                group[i][3].insert(0, low if rank < cut else high)
-        _disambiguate(group, key, cx, cy, use_compass=False)
 
 
 # -- dressing -------------------------------------------------------------------------------
@@ -289,7 +248,7 @@ def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> T
     outer = np.isin(labels, [b for b in border if b != 0])
     _build_band(ctx, outer)
     for k in parks:
-        trees += _make_park(ctx, labels == k, landmarks, center, len(parks))
+        trees += _make_park(ctx, labels == k, landmarks)
     for k in verges:
         comp = cv2.dilate((labels == k).astype(np.uint8), np.ones((3, 3), np.uint8)) & (road == 0)
         ctx.areas.setdefault("grass", []).extend(_contour_polys(grid, comp, 0.7, 4.0))
@@ -539,9 +498,7 @@ def _poisson(
     return cand[np.sort(np.array(keep, dtype=int))]
 
 
-def _make_park(
-    ctx: _Ctx, comp: np.ndarray, landmarks: list[Landmark], center, n_parks: int
-) -> list[Tree]:
+def _make_park(ctx: _Ctx, comp: np.ndarray, landmarks: list[Landmark]) -> list[Tree]:
     cfg, rng, grid = ctx.cfg, ctx.rng, ctx.grid
     park = cv2.dilate(comp.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=3)
     park &= ctx.road == 0
@@ -554,7 +511,7 @@ def _make_park(
     r, c = rows[i], cols[i]
     px, py = grid.to_world(np.array([[c, r]]))[0]
     keep_out = np.zeros_like(park)
-    name = "the park" if n_parks == 1 else f"the {compass(px - center[0], py - center[1])} park"
+    name = "the park"
     landmarks.append(Landmark("park", float(px), float(py), name))
     if inner[r, c] >= 8.0:
         rp = min(8.0, 0.45 * float(inner[r, c]))

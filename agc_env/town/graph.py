@@ -22,7 +22,8 @@ JOIN_RADIUS = 1.2  # m: lane ends this close to another lane's node are connecte
 SIDE_SLACK = 0.4  # m of tolerance on the centre distance of neighbouring lanes
 
 
-def _resample(points: np.ndarray, spacing: float) -> np.ndarray:
+def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Points every ~``spacing`` m along a polyline, both ends included."""
     seg = np.hypot(*np.diff(points, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     if cum[-1] <= 1e-9:
@@ -62,13 +63,36 @@ def _pairs_within(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, n
     return i[keep], j[keep]
 
 
+def nearest_nodes(graph: RoadGraph, points) -> np.ndarray:
+    """The index of the nearest node to each of ``points`` (N, 2), as
+    :meth:`RoadGraph.nearest_node` gives for one point."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
+    nodes = graph.nodes
+    out = np.zeros(len(pts), dtype=int)
+    best = np.full(len(pts), np.inf)
+    for r in (4.0, 16.0):  # nodes are ~2 m apart: most points find theirs within 4 m
+        todo = np.nonzero(~np.isfinite(best))[0]
+        if not len(todo):
+            break
+        i, j = _pairs_within(pts[todo], nodes, r)
+        d = np.hypot(*(pts[todo][i] - nodes[j]).T)
+        order = np.lexsort((j, d, i))  # per point, nearest first (ties: lowest index)
+        i, j, d = i[order], j[order], d[order]
+        first = np.concatenate([[True], i[1:] != i[:-1]]) if len(i) else np.zeros(0, bool)
+        out[todo[i[first]]] = j[first]
+        best[todo[i[first]]] = d[first]
+    for k in np.nonzero(~np.isfinite(best))[0]:
+        out[k] = graph.nearest_node(pts[k])
+    return out
+
+
 def build_road_graph(
     centerlines: Sequence[LaneCenterline],
     spacing: float = NODE_SPACING,
     join_radius: float = JOIN_RADIUS,
 ) -> RoadGraph:
     """The undirected :class:`RoadGraph` of ``centerlines`` (see the module docstring)."""
-    samples = [_resample(np.asarray(c.points, dtype=float), spacing) for c in centerlines]
+    samples = [resample_polyline(np.asarray(c.points, dtype=float), spacing) for c in centerlines]
     sizes = np.array([len(s) for s in samples], dtype=int)
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     if offsets[-1] == 0:
@@ -157,6 +181,50 @@ def connected_components(graph: RoadGraph) -> np.ndarray:
                     stack.append(int(v))
         current += 1
     return labels
+
+
+def distances_from(graph: RoadGraph, start, limit: float = math.inf) -> np.ndarray:
+    """Road distance (m) from ``start`` to every node, ``inf`` beyond ``limit``.
+
+    ``start`` joins its nearest node by a straight segment, which is counted, as in
+    :func:`shortest_path`: the distance to a point ``p`` near node ``k`` is
+    ``out[k] + |p - nodes[k]|``, what :func:`shortest_path` returns for it.
+    """
+    n = len(graph.nodes)
+    out = np.full(n, math.inf)
+    if n == 0:
+        return out
+    start = np.asarray(start, dtype=float)[:2]
+    s = graph.nearest_node(start)
+    indptr, nbr, wts = _adjacency_lists(graph)
+    d0 = float(np.hypot(*(start - graph.nodes[s])))
+    dist = out.tolist()
+    dist[s] = d0
+    heap = [(d0, s)]
+    while heap:
+        du, u = heapq.heappop(heap)
+        if du > dist[u] or du > limit:
+            continue
+        for k in range(indptr[u], indptr[u + 1]):
+            v = nbr[k]
+            dv = du + wts[k]
+            if dv < dist[v]:
+                dist[v] = dv
+                heapq.heappush(heap, (dv, v))
+    out[:] = dist
+    out[out > limit] = math.inf
+    return out
+
+
+def _adjacency_lists(graph: RoadGraph) -> tuple[list[int], list[int], list[float]]:
+    """:func:`_adjacency` as Python lists (fast to index in a Python loop), cached."""
+    cached = graph.__dict__.get("_csr_lists")
+    if cached is not None and cached[0] == len(graph.edges):
+        return cached[1]
+    indptr, nbr, wts = _adjacency(graph)
+    lists = (indptr.tolist(), nbr.tolist(), wts.tolist())
+    graph.__dict__["_csr_lists"] = (len(graph.edges), lists)
+    return lists
 
 
 def shortest_path(graph: RoadGraph, start, goal) -> tuple[float, np.ndarray]:

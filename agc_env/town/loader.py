@@ -12,7 +12,7 @@ from agc_env.town.city import dress_town
 from agc_env.town.model import Town
 from agc_env.town.opendrive import OpenDriveError, parse_opendrive
 
-PACKAGED = {"town10hd": "Town10HD.xodr"}
+PACKAGED = {"town10hd": "Town10HD.xodr", "town01": "Town01.xodr"}
 """Names of the maps shipped in ``agc_env/data`` (lower case) and their files."""
 
 
@@ -27,9 +27,9 @@ class TownLoadWarning(UserWarning):
 def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = None) -> Town:
     """Load a dressed :class:`Town`.
 
-    ``name_or_path`` is a packaged map name (``"town10hd"``, any case), a path to an
-    OpenDRIVE ``.xodr`` file, ``"procedural"`` (generated from ``seed``, default 0) or
-    ``"procedural:SEED"``. ``seed`` seeds the dressing of real maps (default 0, so
+    ``name_or_path`` is a packaged map name (``"town10hd"``, ``"town01"``, any case), a
+    path to an OpenDRIVE ``.xodr`` file, ``"procedural"`` (generated from ``seed``,
+    default 0) or ``"procedural:SEED"``. ``seed`` seeds the dressing of real maps (default 0, so
     Town10HD is always the same town). Towns are cached per process and must be treated
     as immutable. A file is read as an OpenDRIVE document, nothing else. Raises
     :class:`TownLoadError` naming the map and the problem; warns
@@ -61,17 +61,24 @@ def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = N
     return _from_file(str(path), stat.st_mtime_ns, stat.st_size, dress_seed)
 
 
+def packaged_path(filename: str) -> Path:
+    """The file of a packaged map (``PACKAGED`` values)."""
+    try:
+        p = Path(str(importlib.resources.files("agc_env").joinpath("data", filename)))
+        if p.is_file():
+            return p
+    except (TypeError, OSError):  # namespace-style (stale editable) installs
+        pass
+    return Path(__file__).resolve().parents[1] / "data" / filename
+
+
 @functools.lru_cache(maxsize=16)
 def _packaged(filename: str, seed: int) -> Town:
     where = f"agc_env/data/{filename}"
     try:
-        data = importlib.resources.files("agc_env").joinpath("data", filename).read_bytes()
-    except OSError:
-        # importlib.resources cannot read namespace-style (stale editable) installs
-        try:
-            data = (Path(__file__).resolve().parents[1] / "data" / filename).read_bytes()
-        except OSError as exc:
-            raise TownLoadError(f"packaged map {filename}: cannot read it ({exc})") from exc
+        data = packaged_path(filename).read_bytes()
+    except OSError as exc:
+        raise TownLoadError(f"packaged map {filename}: cannot read it ({exc})") from exc
     return _build(data, Path(filename).stem, where, seed)
 
 

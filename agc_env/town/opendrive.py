@@ -743,7 +743,7 @@ def parse_opendrive(
         junctions=junction_polys,
         crosswalks=built.crosswalks,
         markings=built.markings,
-        landmarks=describe_junctions(junction_polys, arms, (lo + hi) / 2),
+        landmarks=describe_junctions(junction_polys, arms),
         bounds=(
             float(lo[0] - margin),
             float(lo[1] - margin),

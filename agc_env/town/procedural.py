@@ -325,7 +325,7 @@ def generate_town(
         junctions=junction_polys,
         crosswalks=parts.crosswalks,
         markings=parts.markings,
-        landmarks=describe_junctions(junction_polys, junction_arms, (lo + hi) / 2),
+        landmarks=describe_junctions(junction_polys, junction_arms),
         bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
         source=f"procedural:{seed}",
     )

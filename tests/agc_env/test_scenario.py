@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from agc_env import load_suite, load_town
-from agc_env.scenario import Scenario, SuiteError, make_suite, save_suite
+from agc_env.scenario import Scenario, SuiteError, builtin_suites, save_suite
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "maps" / "agc_vln"
 
@@ -86,11 +86,12 @@ def test_instructions_vary(suite):
     assert len({s.instruction for s in suite}) >= 45
 
 
-def test_suite_is_deterministic(suite):
-    from agc_env.scenario import _town10hd_suite
-
-    again = _town10hd_suite()
-    assert [s.to_dict() for s in again] == [s.to_dict() for s in suite]
+def test_published_suite_keeps_the_published_pairs(suite):
+    data = json.loads(builtin_suites()["town10hd"].read_text())
+    for s, p in zip(suite, data["pairs"], strict=True):
+        assert s.id == p["id"]
+        assert s.ugv_start == pytest.approx(p["ugv_start"]) and s.goal == pytest.approx(p["goal"])
+        assert s.properties["road_distance"] > s.properties["straight_distance"] - 1e-6
 
 
 def test_json_round_trip(suite, tmp_path):
@@ -108,15 +109,5 @@ def test_bad_suite_file_is_a_clear_error(tmp_path):
         load_suite(str(p))
     with pytest.raises(SuiteError, match="invalid scenario"):
         Scenario.from_dict({"id": "x"})
-
-
-def test_procedural_suite_pairs_are_40_to_60_m_apart():
-    scenarios = make_suite("procedural:3", n=10, seed=3)
-    town = load_town("procedural:3")
-    for s in scenarios:
-        d = math.hypot(s.goal[0] - s.ugv_start[0], s.goal[1] - s.ugv_start[1])
-        assert 40.0 <= d <= 60.0
-        assert town.is_drivable(*s.ugv_start[:2]) and town.is_drivable(*s.goal[:2])
-    assert [s.to_dict() for s in make_suite("procedural:3", n=10, seed=3)] == [
-        s.to_dict() for s in scenarios
-    ]
+    with pytest.raises(SuiteError, match="unknown suite.*town10hd-hard"):
+        load_suite("town99-hard")

@@ -106,8 +106,11 @@ def test_landmarks(town):
     kinds = [lm.kind for lm in town.landmarks]
     assert kinds.count("junction") == 9
     assert "park" in kinds and "tower" in kinds and "boulevard" in kinds
-    descriptions = [lm.description for lm in town.landmarks]
-    assert len(descriptions) == len(set(descriptions))
+    # names say what a landmark is; instructions tell equal names apart by what is near
+    assert {lm.description for lm in town.landmarks if lm.kind == "junction"} == {
+        "the T-junction",
+        "the four-way junction",
+    }
     tower = next(lm for lm in town.landmarks if lm.kind == "tower")
     tallest = max(town.buildings, key=lambda b: b.height)
     assert np.allclose([tower.x, tower.y], tallest.centroid)
@@ -152,12 +155,15 @@ def test_config_switches_dressing_parts(town):
     assert all(10.0 <= b.height <= 12.0 for b in out.buildings)
 
 
-def test_junction_names_are_unique():
+def test_junctions_are_named_by_their_arms():
     square = np.array([[-5, -5], [5, -5], [5, 5], [-5, 5]], float)
     polys = [square + [x, y] for x, y in [(0, 100), (100, 0), (-100, 0), (0, -100), (3, 0)]]
-    lms = describe_junctions(polys, [3, 3, 3, 4, 3], (0.0, 0.0))
-    names = [lm.description for lm in lms]
-    assert len(set(names)) == 5
-    assert "the four-way junction" in names
-    assert "the north T-junction" in names and "the central T-junction" in names
-    assert describe_junctions(polys[:1], [2], (0, 0)) == []
+    lms = describe_junctions(polys, [3, 3, 5, 4, 2])
+    assert [lm.description for lm in lms] == [
+        "the T-junction",
+        "the T-junction",
+        "the five-way junction",
+        "the four-way junction",
+    ]
+    assert (lms[0].x, lms[0].y) == pytest.approx((0, 100))
+    assert describe_junctions(polys[:1], [2]) == []

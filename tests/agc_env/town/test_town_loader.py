@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from agc_env.town import Town, TownLoadError, TownLoadWarning, load_town
+from agc_env.town.loader import packaged_path
 
-TOWN01 = Path(__file__).resolve().parents[4] / "shared" / "maps" / "carla_xodr" / "Town01.xodr"
+TOWN01 = packaged_path("Town01.xodr")
 
 
 def test_packaged_town10hd_by_any_case_is_one_cached_town():
@@ -34,8 +33,8 @@ def test_procedural_specs():
         load_town("procedural:x")
 
 
-@pytest.mark.skipif(not TOWN01.exists(), reason="Town01.xodr not available")
-def test_town01_from_a_path():
+def test_town01_by_name_and_from_a_path():
+    assert load_town("Town01").name == "Town01"
     town = load_town(str(TOWN01))
     assert town.name == "Town01" and town.source == str(TOWN01.resolve())
     assert len(town.junctions) == 12
@@ -65,9 +64,7 @@ def test_malformed_map_names_file_and_problem(tmp_path):
 
 
 def test_changed_file_is_reloaded(tmp_path):
-    src = TOWN01 if TOWN01.exists() else None
-    if src is None:
-        pytest.skip("Town01.xodr not available")
+    src = TOWN01
     path = tmp_path / "t.xodr"
     path.write_bytes(src.read_bytes())
     first = load_town(str(path))
