@@ -516,12 +516,14 @@ def _cached_suite(name: str) -> tuple[Scenario, ...]:
     if low in builtin:
         return tuple(read_suite_file(builtin[low]))
     if low.startswith("procedural"):
-        _, _, seed = name.partition(":")
+        seed = name.split(":")[1] if ":" in name else "0"
         try:
             s = int(seed or 0)
         except ValueError:
-            raise SuiteError(f"bad procedural suite {name!r}: expected 'procedural:SEED'") from None
-        return tuple(make_suite(f"procedural:{s}", n=50, seed=s, name=f"procedural:{s}"))
+            raise SuiteError(
+                f"bad procedural suite {name!r}: expected 'procedural:SEED[:COLSxROWS]'"
+            ) from None
+        return tuple(make_suite(name.strip(), n=50, seed=s, name=name.strip()))
     path = Path(name)
     if path.suffix.lower() == ".xodr":
         if not path.is_file():

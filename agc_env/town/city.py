@@ -13,6 +13,7 @@ a road surface.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from agc_env.town.graph import pairs_within
 from agc_env.town.model import (
     LANE_TYPES,
     Building,
@@ -119,6 +121,14 @@ class _Grid:
             [self.x0 + (px[:, 0] + 0.5) * self.res, self.y1 - (px[:, 1] + 0.5) * self.res]
         )
 
+    def window(self, r0: int, r1: int, c0: int, c1: int) -> tuple[_Grid, tuple[slice, slice]]:
+        """The sub-grid of rows ``r0:r1`` and columns ``c0:c1`` (clipped to this grid) and
+        the slices that cut it from this grid's arrays."""
+        r0, c0 = max(int(r0), 0), max(int(c0), 0)
+        r1, c1 = min(int(r1), self.h), min(int(c1), self.w)
+        sub = _Grid(self.x0 + c0 * self.res, self.y1 - r0 * self.res, self.res, c1 - c0, r1 - r0)
+        return sub, (slice(r0, r1), slice(c0, c1))
+
     def fill(self, polys: Sequence[np.ndarray], mask: np.ndarray | None = None) -> np.ndarray:
         """Cells whose centre lies in any of ``polys``, OR-ed into ``mask`` if given."""
         m = rasterize_polygons(polys, self.x0, self.y1, self.res, (self.h, self.w))
@@ -126,6 +136,45 @@ class _Grid:
             return m.astype(np.uint8)
         mask |= m
         return mask
+
+
+@dataclass(frozen=True)
+class _Window:
+    """A grid-sized mask that is zero outside a window: ``data`` at rows ``r0:``, columns
+    ``c0:`` (blocks are small next to the town: their masks live in their bounding box)."""
+
+    data: np.ndarray
+    r0: int = 0
+    c0: int = 0
+
+    def get(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """The mask's ``[r0:r1, c0:c1]`` (grid coordinates)."""
+        out = np.zeros((r1 - r0, c1 - c0), self.data.dtype)
+        h, w = self.data.shape
+        a0, a1 = max(r0, self.r0), min(r1, self.r0 + h)
+        b0, b1 = max(c0, self.c0), min(c1, self.c0 + w)
+        if a1 > a0 and b1 > b0:
+            out[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] = self.data[
+                a0 - self.r0 : a1 - self.r0, b0 - self.c0 : b1 - self.c0
+            ]
+        return out
+
+    def at(self, r: int, c: int) -> bool:
+        h, w = self.data.shape
+        r, c = r - self.r0, c - self.c0
+        return bool(0 <= r < h and 0 <= c < w and self.data[r, c])
+
+
+def _component(labels: np.ndarray, stats, k: int, margin: int = 0) -> tuple[np.ndarray, tuple]:
+    """Component ``k`` of ``labels`` cut to its bounding box grown by ``margin`` cells:
+    the local mask and the ``(rows, cols)`` slices of the box."""
+    x, y, w, h = (int(v) for v in stats[k, :4])
+    h_all, w_all = labels.shape
+    sl = (
+        slice(max(y - margin, 0), min(y + h + margin, h_all)),
+        slice(max(x - margin, 0), min(x + w + margin, w_all)),
+    )
+    return labels[sl] == k, sl
 
 
 def _distance(mask: np.ndarray, res: float) -> np.ndarray:
@@ -231,8 +280,8 @@ def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> T
         if k in border:
             continue
         area = stats[k, cv2.CC_STAT_AREA] * grid.res**2
-        comp = labels == k
-        big = area >= cfg.min_block_area and ctx.dist_road[comp].max() >= cfg.setback[1] + 4.0
+        comp, sl = _component(labels, stats, k)
+        big = area >= cfg.min_block_area and ctx.dist_road[sl][comp].max() >= cfg.setback[1] + 4.0
         (blocks if big else verges).append(k)
 
     center = np.array(
@@ -244,14 +293,20 @@ def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> T
     for k in blocks:
         if k in parks:
             continue
-        _build_block(ctx, labels == k, center)
-    outer = np.isin(labels, [b for b in border if b != 0])
+        _build_block(ctx, *_component(labels, stats, k), center)
+    is_outer = np.zeros(n_lab, bool)
+    is_outer[border] = True
+    is_outer[0] = False
+    outer = is_outer[labels]
     _build_band(ctx, outer)
     for k in parks:
-        trees += _make_park(ctx, labels == k, landmarks)
+        trees += _make_park(ctx, *_component(labels, stats, k, margin=4), landmarks)
     for k in verges:
-        comp = cv2.dilate((labels == k).astype(np.uint8), np.ones((3, 3), np.uint8)) & (road == 0)
-        ctx.areas.setdefault("grass", []).extend(_contour_polys(grid, comp, 0.7, 4.0))
+        comp, (rows, cols) = _component(labels, stats, k, margin=2)
+        sub, _ = grid.window(rows.start, rows.stop, cols.start, cols.stop)
+        comp = cv2.dilate(comp.astype(np.uint8), np.ones((3, 3), np.uint8))
+        comp &= road[rows, cols] == 0
+        ctx.areas.setdefault("grass", []).extend(_contour_polys(sub, comp, 0.7, 4.0))
     trees += _street_trees(ctx)
     trees += _outskirt_trees(ctx, outer)
     parked = list(town.parked) + _parked_cars(ctx)
@@ -287,10 +342,21 @@ def _choose_parks(ctx: _Ctx, blocks: list[int], stats) -> list[int]:
     return sorted(chosen + rest[: n - len(chosen)])
 
 
+@functools.lru_cache(maxsize=64)
+def _cdf(weights: tuple[float, ...]) -> np.ndarray:
+    w = np.asarray(weights, dtype=float)
+    cdf = (w / w.sum()).cumsum()
+    return cdf / cdf[-1]
+
+
+def _pick(rng: np.random.Generator, weights: tuple[float, ...]) -> int:
+    """``rng.choice(len(weights), p=normalised weights)``, the same draw, without its checks."""
+    return int(_cdf(tuple(weights)).searchsorted(rng.random(), side="right"))
+
+
 def _roof(rng: np.random.Generator, weights: tuple[float, ...]) -> tuple[int, int, int]:
     names = list(ROOF_PALETTES)
-    w = np.asarray(weights, dtype=float)
-    palette = ROOF_PALETTES[names[int(rng.choice(len(names), p=w / w.sum()))]]
+    palette = ROOF_PALETTES[names[_pick(rng, weights)]]
     base = np.asarray(palette[int(rng.integers(len(palette)))])
     return tuple(int(v) for v in np.clip(base + rng.integers(-8, 9, size=3), 0, 255))
 
@@ -301,25 +367,24 @@ def _district(ctx: _Ctx, centroid: np.ndarray, center: np.ndarray) -> str:
     p_down = max(0.0, 0.7 - 1.4 * r)
     p_low = min(0.7, 0.15 + r)
     p = np.array([p_down, max(1.0 - p_down - p_low, 0.1), p_low])
-    return ("downtown", "midrise", "lowrise")[int(ctx.rng.choice(3, p=p / p.sum()))]
+    return ("downtown", "midrise", "lowrise")[_pick(ctx.rng, tuple(p.tolist()))]
 
 
-def _place(ctx: _Ctx, corners: np.ndarray, region: np.ndarray, style: str, interior: bool) -> bool:
+def _place(ctx: _Ctx, corners: np.ndarray, region: _Window, style: str, interior: bool) -> bool:
     """Put a building on ``corners`` (a rectangle) clipped to ``region``; False if it fails."""
     grid, cfg, rng = ctx.grid, ctx.cfg, ctx.rng
     px = grid.to_px(corners)
-    c0, r0 = np.floor(px.min(axis=0)).astype(int) - 1
-    c1, r1 = np.ceil(px.max(axis=0)).astype(int) + 2
-    c0, r0 = max(c0, 0), max(r0, 0)
-    c1, r1 = min(c1, grid.w), min(r1, grid.h)
+    cols, rows = px[:, 0].tolist(), px[:, 1].tolist()
+    c0, r0 = max(math.floor(min(cols)) - 1, 0), max(math.floor(min(rows)) - 1, 0)
+    c1, r1 = min(math.ceil(max(cols)) + 2, grid.w), min(math.ceil(max(rows)) + 2, grid.h)
     if c1 - c0 < 2 or r1 - r0 < 2:
         return True
     rect = np.zeros((r1 - r0, c1 - c0), np.uint8)
     pts = np.round((px - [c0, r0]) * 8).astype(np.int32)
     cv2.fillPoly(rect, [pts], 1, lineType=cv2.LINE_8, shift=3)
-    allowed = region[r0:r1, c0:c1] & (ctx.occupied[r0:r1, c0:c1] == 0)
+    allowed = region.get(r0, r1, c0, c1) & (ctx.occupied[r0:r1, c0:c1] == 0)
     inter = rect & allowed
-    n_rect, n_inter = int(rect.sum()), int(inter.sum())
+    n_rect, n_inter = cv2.countNonZero(rect), cv2.countNonZero(inter)
     if n_inter * grid.res**2 < cfg.min_footprint:
         return True  # nothing worth building here: not a failure
     if n_inter == n_rect:
@@ -345,7 +410,7 @@ def _place(ctx: _Ctx, corners: np.ndarray, region: np.ndarray, style: str, inter
         ctx.areas.setdefault("grass", []).append(footprint)
         return True
     (lo, hi), weights = DISTRICTS[style]
-    height = float(np.clip(round(rng.uniform(lo, hi) * 2) / 2, cfg.height[0], cfg.height[1]))
+    height = min(max(round(rng.uniform(lo, hi) * 2) / 2, cfg.height[0]), cfg.height[1])
     if interior:
         height = max(cfg.height[0], round(height * 0.6 * 2) / 2)
     roof = _roof(rng, weights if rng.random() > 0.06 else (0, 0, 0, 0, 1))
@@ -359,12 +424,15 @@ def _area(p: np.ndarray) -> float:
     return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
 
-def _build_block(ctx: _Ctx, comp: np.ndarray, center: np.ndarray) -> None:
-    """Cut one enclosed block into lots by recursive splitting and build on them."""
+def _build_block(ctx: _Ctx, comp: np.ndarray, box: tuple, center: np.ndarray) -> None:
+    """Cut one enclosed block (``comp`` in its bounding ``box``) into lots by recursive
+    splitting and build on them."""
     cfg, rng, grid = ctx.cfg, ctx.rng, ctx.grid
     setback = rng.uniform(*cfg.setback)
-    region = (comp & (ctx.dist_road > setback)).astype(np.uint8)
-    rows, cols = np.nonzero(region)
+    local = (comp & (ctx.dist_road[box] > setback)).astype(np.uint8)
+    region = _Window(local, box[0].start, box[1].start)
+    rows, cols = np.nonzero(local)
+    rows, cols = rows + region.r0, cols + region.c0
     if len(rows) < 4:
         return
     pts = grid.to_world(np.column_stack([cols, rows]))
@@ -402,7 +470,7 @@ def _build_block(ctx: _Ctx, comp: np.ndarray, center: np.ndarray) -> None:
             int(np.clip(round(mid[1]), 0, grid.h - 1)),
             int(np.clip(round(mid[0]), 0, grid.w - 1)),
         )
-        interior = ctx.dist_road[r, c] > setback + 0.75 * cfg.lot_side[1] and region[r, c]
+        interior = ctx.dist_road[r, c] > setback + 0.75 * cfg.lot_side[1] and region.at(r, c)
         if not _place(ctx, corners, region, style, bool(interior)):
             # the clipped lot is not convex: split it and try the halves
             stack.append((u0, u1, v0, v1, depth + 1, True))
@@ -423,7 +491,7 @@ def _build_band(ctx: _Ctx, outer: np.ndarray) -> None:
         near = ctx.dist_road[p[:, 1], p[:, 0]] <= setback + 2 * grid.res
         for run in _cyclic_runs(near):
             if len(run) >= 10:
-                _frontage_lots(ctx, _smooth(grid.to_world(p[run]), 5), base, region)
+                _frontage_lots(ctx, _smooth(grid.to_world(p[run]), 5), base, _Window(region))
 
 
 def _cyclic_runs(flags: np.ndarray) -> list[np.ndarray]:
@@ -447,7 +515,7 @@ def _smooth(line: np.ndarray, k: int) -> np.ndarray:
     )
 
 
-def _frontage_lots(ctx: _Ctx, line: np.ndarray, base: np.ndarray, region: np.ndarray) -> None:
+def _frontage_lots(ctx: _Ctx, line: np.ndarray, base: np.ndarray, region: _Window) -> None:
     """Rectangular lots fronting ``line`` (the building line), reaching into ``base``."""
     cfg, rng, grid = ctx.cfg, ctx.rng, ctx.grid
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
@@ -498,10 +566,48 @@ def _poisson(
     return cand[np.sort(np.array(keep, dtype=int))]
 
 
-def _make_park(ctx: _Ctx, comp: np.ndarray, landmarks: list[Landmark]) -> list[Tree]:
-    cfg, rng, grid = ctx.cfg, ctx.rng, ctx.grid
+def _scatter(rng: np.random.Generator, mask: np.ndarray, spacing_px: float) -> np.ndarray:
+    """Cells (row, col) of ``mask`` scattered at least ``spacing_px`` apart (blue noise).
+
+    One random cell per square of side ``spacing_px`` (kept where ``mask`` holds, so the
+    density follows the mask's cover); the squares are taken in four interleaved
+    classes, each point of a class dropped if a point of an earlier class is closer
+    than the spacing. Linear in the number of squares: large areas cost no sort.
+    """
+    h, w = mask.shape
+    side = max(float(spacing_px), 1.0)
+    ni, nj = int(math.ceil(h / side)), int(math.ceil(w / side))
+    if ni == 0 or nj == 0:
+        return np.zeros((0, 2), int)
+    ii, jj = np.meshgrid(np.arange(ni), np.arange(nj), indexing="ij")
+    r = ((ii + rng.random(ii.shape)) * side).astype(int).ravel()
+    c = ((jj + rng.random(jj.shape)) * side).astype(int).ravel()
+    cls = ((ii % 2) * 2 + (jj % 2)).ravel()
+    ok = (r < h) & (c < w)
+    ok[ok] = mask[r[ok], c[ok]]
+    r, c, cls = r[ok], c[ok], cls[ok]
+    kept = np.zeros(len(r), bool)
+    for k in rng.permutation(4):
+        sel = np.nonzero(cls == k)[0]
+        if kept.any() and len(sel):
+            done = np.nonzero(kept)[0]
+            a, _ = pairs_within(
+                np.column_stack([r[sel], c[sel]]).astype(float),
+                np.column_stack([r[done], c[done]]).astype(float),
+                side,
+            )
+            sel = np.delete(sel, np.unique(a))
+        kept[sel] = True
+    order = np.lexsort((c[kept], r[kept]))
+    return np.column_stack([r[kept], c[kept]])[order]
+
+
+def _make_park(ctx: _Ctx, comp: np.ndarray, box: tuple, landmarks: list[Landmark]) -> list[Tree]:
+    """A park on block ``comp`` (in its bounding ``box``, grown to hold the dilation)."""
+    cfg, rng = ctx.cfg, ctx.rng
+    grid, _ = ctx.grid.window(box[0].start, box[0].stop, box[1].start, box[1].stop)
     park = cv2.dilate(comp.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=3)
-    park &= ctx.road == 0
+    park &= ctx.road[box] == 0
     ctx.areas.setdefault("grass", []).extend(_contour_polys(grid, park, 0.7, 20.0))
     inner = _distance(park, grid.res)
     # the plaza: the most central of the points deepest inside the park
@@ -537,8 +643,7 @@ def _make_park(ctx: _Ctx, comp: np.ndarray, landmarks: list[Landmark]) -> list[T
         grid.fill([path, _circle(px, py, rp + 1.5)], keep_out)
         landmarks.append(Landmark("plaza", float(px), float(py), f"the fountain in {name}"))
     ok = (inner >= 2.5) & (keep_out == 0)
-    cand = np.column_stack(np.nonzero(ok))
-    chosen = _poisson(rng, cand, 7.0 / grid.res, park.shape)
+    chosen = _scatter(rng, ok, 7.0 / grid.res)
     return [_tree(rng, grid, rc, cfg, None) for rc in chosen]
 
 
@@ -586,8 +691,7 @@ def _outskirt_trees(ctx: _Ctx, outer: np.ndarray) -> list[Tree]:
     ok &= _distance(ctx.occupied == 0, grid.res) > 3.0
     ok[:e] = ok[-e:] = False
     ok[:, :e] = ok[:, -e:] = False
-    cand = np.column_stack(np.nonzero(ok))
-    chosen = _poisson(ctx.rng, cand, 1.2 * cfg.tree_spacing / grid.res, ok.shape)
+    chosen = _scatter(ctx.rng, ok, 1.2 * cfg.tree_spacing / grid.res)
     keep = ctx.rng.random(len(chosen)) < 0.5
     return [_tree(ctx.rng, grid, rc, cfg, None) for rc in chosen[keep]]
 

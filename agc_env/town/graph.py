@@ -20,6 +20,7 @@ from agc_env.town.model import LaneCenterline, RoadGraph
 NODE_SPACING = 2.0  # m between nodes along a centreline
 JOIN_RADIUS = 1.2  # m: lane ends this close to another lane's node are connected
 SIDE_SLACK = 0.4  # m of tolerance on the centre distance of neighbouring lanes
+DENSE_PAIRS = 250_000  # lane pairs with fewer node pairs are compared all against all
 
 
 def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
@@ -33,7 +34,7 @@ def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
 
 
-def _pairs_within(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+def pairs_within(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i, j) with ``|a[i] - b[j]| <= r``, via a uniform grid on ``b``."""
     if len(a) == 0 or len(b) == 0:
         return np.zeros(0, int), np.zeros(0, int)
@@ -74,7 +75,7 @@ def nearest_nodes(graph: RoadGraph, points) -> np.ndarray:
         todo = np.nonzero(~np.isfinite(best))[0]
         if not len(todo):
             break
-        i, j = _pairs_within(pts[todo], nodes, r)
+        i, j = pairs_within(pts[todo], nodes, r)
         d = np.hypot(*(pts[todo][i] - nodes[j]).T)
         order = np.lexsort((j, d, i))  # per point, nearest first (ties: lowest index)
         i, j, d = i[order], j[order], d[order]
@@ -107,7 +108,7 @@ def build_road_graph(
 
     # lane ends to nearby nodes of other lanes
     ends = np.unique(np.concatenate([offsets[:-1], offsets[1:] - 1]))
-    i, j = _pairs_within(nodes[ends], nodes, join_radius)
+    i, j = pairs_within(nodes[ends], nodes, join_radius)
     i = ends[i]
     other = lane_of[i] != lane_of[j]
     ei.append(i[other])
@@ -123,21 +124,32 @@ def build_road_graph(
                 lateral = (centerlines[a].width + centerlines[b].width) / 2 + SIDE_SLACK
                 pa = nodes[offsets[a] : offsets[a + 1]]
                 pb = nodes[offsets[b] : offsets[b + 1]]
-                d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
-                # only where the lanes run side by side (closest approach ~ lateral)
-                if d.min() > lateral:
-                    continue
                 reach = math.hypot(lateral, 2 * spacing)
-                near_a = d.min(axis=1) <= lateral
-                ia, ib = np.nonzero((d <= reach) & near_a[:, None])
-                ei.append(offsets[a] + ia)
-                ej.append(offsets[b] + ib)
+                if len(pa) * len(pb) <= DENSE_PAIRS:  # small: all pairs beat the hashing
+                    dd = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+                    ia, ib = np.nonzero(dd <= reach)
+                else:
+                    ia, ib = pairs_within(pa, pb, reach)
+                d = np.hypot(*(pa[ia] - pb[ib]).T)
+                # only where the lanes run side by side (closest approach ~ lateral)
+                closest = np.full(len(pa), np.inf)
+                np.minimum.at(closest, ia, d)
+                near_a = closest <= lateral
+                if not near_a.any():
+                    continue
+                keep = near_a[ia]
+                order = np.lexsort((ib[keep], ia[keep]))
+                ei.append(offsets[a] + ia[keep][order])
+                ej.append(offsets[b] + ib[keep][order])
 
     i, j = np.concatenate(ei), np.concatenate(ej)
     lo, hi = np.minimum(i, j), np.maximum(i, j)
-    pairs = np.unique(np.column_stack([lo, hi])[lo != hi], axis=0)
-    lengths = np.hypot(*(nodes[pairs[:, 0]] - nodes[pairs[:, 1]]).T)
-    edges = [(int(a), int(b), float(w)) for (a, b), w in zip(pairs, lengths, strict=True)]
+    keep = lo != hi
+    n = np.int64(len(nodes))
+    key = np.unique(lo[keep].astype(np.int64) * n + hi[keep])  # sorted by (lo, hi)
+    a, b = key // n, key % n
+    lengths = np.hypot(*(nodes[a] - nodes[b]).T)
+    edges = list(zip(a.tolist(), b.tolist(), lengths.tolist(), strict=True))
     return RoadGraph(nodes=nodes, edges=edges)
 
 

@@ -67,6 +67,12 @@ def rasterize_polygons(polygons, x0: float, y1: float, res: float, shape) -> np.
     return out.reshape(h, w)
 
 
+def _public_state(obj) -> dict:
+    """An object's ``__dict__`` without its cached private queries (``_name`` entries):
+    what a pickled town keeps (the caches are rebuilt on first use)."""
+    return {k: v for k, v in obj.__dict__.items() if not k.startswith("_")}
+
+
 @dataclass(frozen=True)
 class Building:
     """A building: footprint polygon (CCW, metres) extruded to ``height`` metres."""
@@ -229,6 +235,9 @@ class RoadGraph:
     nodes: np.ndarray
     edges: list[tuple[int, int, float]]
 
+    def __getstate__(self) -> dict:
+        return _public_state(self)
+
     def nearest_node(self, xy) -> int:
         d = np.linalg.norm(self.nodes - np.asarray(xy, dtype=float)[:2], axis=1)
         return int(np.argmin(d))
@@ -274,6 +283,9 @@ class Town:
     report: LoadReport | None = None
 
     MASK_RESOLUTION = 0.25  # metres per cell of the cached surface masks
+
+    def __getstate__(self) -> dict:
+        return _public_state(self)
 
     # -- cached rasters of the surfaces, for fast point queries ---------------------------
 

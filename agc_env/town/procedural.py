@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agc_env.town.city import BORDER_MARGIN, CityConfig, describe_junctions, dress_town
-from agc_env.town.graph import build_road_graph
+from agc_env.town.graph import build_road_graph, pairs_within
 from agc_env.town.model import LaneCenterline, LoadReport, Marking, Town
 from agc_env.town.opendrive import ccw, convex_hull, strip_polygons
 
@@ -489,10 +489,18 @@ def _link(centerlines: list[LaneCenterline]) -> list[LaneCenterline]:
 
     starts = np.array([ends(c)[0] for c in centerlines])
     stops = np.array([ends(c)[1] for c in centerlines])
+    # stop i meets start j within 0.5 m: j succeeds i (and i precedes j)
+    i_idx, j_idx = pairs_within(stops, starts, 0.5)
+    order = np.lexsort((j_idx, i_idx))
+    succ_of: dict[int, list[int]] = {}
+    pred_of: dict[int, list[int]] = {}
+    for i, j in zip(i_idx[order].tolist(), j_idx[order].tolist(), strict=True):
+        succ_of.setdefault(i, []).append(j)
+    for i, j in sorted(zip(j_idx.tolist(), i_idx.tolist(), strict=True)):
+        pred_of.setdefault(i, []).append(j)
     out = []
     for i, c in enumerate(centerlines):
-        succ = np.nonzero(np.hypot(*(starts - stops[i]).T) < 0.5)[0]
-        pred = np.nonzero(np.hypot(*(stops - starts[i]).T) < 0.5)[0]
+        succ, pred = succ_of.get(i, []), pred_of.get(i, [])
         out.append(
             LaneCenterline(
                 id=c.id,

@@ -130,3 +130,66 @@ def test_a_map_that_drops_nothing_loads_without_warning(tmp_path, recwarn):
     town = load_town(path)
     assert town.report.lanes_dropped == {} and town.report.warnings == []
     assert not [w for w in recwarn if issubclass(w.category, TownLoadWarning)]
+
+
+def _fresh_process_caches():
+    from agc_env.town import loader
+
+    loader._from_file.cache_clear()
+    loader._procedural.cache_clear()
+
+
+def test_towns_are_built_once_per_machine_through_the_disk_cache(tmp_path, monkeypatch):
+    from agc_env.town import loader
+
+    monkeypatch.setenv("AGC_VLN_CACHE", str(tmp_path / "cache"))
+    path = tmp_path / "two.xodr"
+    roads = _ROAD.format(rid=1, y=0, outer="sidewalk") + _ROAD.format(rid=2, y=60, outer="shoulder")
+    path.write_text(f"<OpenDRIVE>{roads}</OpenDRIVE>")
+    _fresh_process_caches()
+    first = load_town(path)
+    assert list((tmp_path / "cache" / "towns").glob("*.pkl"))
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("built again instead of read from the disk cache")
+
+    monkeypatch.setattr(loader, "dress_town", no_build)
+    _fresh_process_caches()  # as a new bench worker would start
+    again = load_town(path)
+    assert again is not first and again.source == first.source
+    assert [b.height for b in again.buildings] == [b.height for b in first.buildings]
+    assert again.is_drivable(10.0, -1.75) and again.report == first.report
+    # the same map at another path is the same entry; another dressing seed is not
+    copy = tmp_path / "elsewhere.xodr"
+    copy.write_bytes(path.read_bytes())
+    assert load_town(copy).source == str(copy.resolve())
+    with pytest.raises(AssertionError, match="built again"):
+        load_town(path, seed=1)
+
+
+def test_an_unreadable_cache_entry_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("AGC_VLN_CACHE", str(tmp_path))
+    _fresh_process_caches()
+    town = load_town("procedural:5:2x2")
+    (entry,) = (tmp_path / "towns").glob("*.pkl")
+    entry.write_bytes(b"\x80\x05garbage")
+    _fresh_process_caches()
+    with pytest.warns(TownLoadWarning, match="unreadable town cache entry"):
+        again = load_town("procedural:5:2x2")
+    assert len(again.buildings) == len(town.buildings)
+    assert entry.read_bytes()[:2] != b"\x80\x05g"  # rewritten
+
+
+def test_disk_cache_off(tmp_path, monkeypatch):
+    monkeypatch.setenv("AGC_VLN_CACHE", "off")
+    _fresh_process_caches()
+    assert load_town("procedural:5:2x2").name == "procedural-5"
+    assert not list(tmp_path.iterdir())
+
+
+def test_procedural_size_spec():
+    small = load_town("procedural:4:2x2")
+    assert small is load_town("procedural:4:2X2")
+    assert small.report.driving_area < load_town("procedural:4").report.driving_area
+    with pytest.raises(TownLoadError, match="COLSxROWS"):
+        load_town("procedural:4:0x2")
