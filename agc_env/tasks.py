@@ -565,6 +565,10 @@ def _draw(idx: _TownIndex, rng, knobs: TaskKnobs, placements: list[str], failure
     town = idx.town
     sx, sy, syaw = idx.starts[int(rng.integers(len(idx.starts)))]
     start = (float(sx), float(sy), float(wrap_angle(syaw)))
+    occupancy = Occupancy(town)
+    ugv = make_vehicle((sx, sy), syaw, (4.8, 2.0, 1.6), "white", "car", "ugv")
+    if not occupancy.is_free(ugv, 1.0):  # parked dressing in the way of the start
+        return fail("start blocked")
     color = str(rng.choice(list(TRUCK_COLORS)))
     kind_name = str(rng.choice(list(TRUCK_KINDS)))
     length, width, height = TRUCK_KINDS[kind_name]
@@ -583,7 +587,6 @@ def _draw(idx: _TownIndex, rng, knobs: TaskKnobs, placements: list[str], failure
     cand = np.nonzero(ok)[0]
     if not len(cand):
         return fail("road/straight distance")
-    occupancy = Occupancy(town)
     uav_start = (sx, sy, float(knobs.uav_altitude), 0.0)
     target = None
     for j in rng.permutation(cand)[:24]:

@@ -16,6 +16,10 @@ RGB = tuple[int, int, int]
 # -- ground ------------------------------------------------------------------------------
 GROUND: RGB = (92, 96, 76)  # bare earth / scrub outside everything else
 GRASS: RGB = (84, 128, 58)
+FIELD: RGB = (104, 138, 52)  # a green crop
+FIELD_DRY: RGB = (178, 158, 92)  # a ripe one
+FOREST: RGB = (44, 78, 38)  # the floor under a wood's canopy
+TRACK: RGB = (132, 116, 88)  # farm tracks and yards: bare, trodden earth
 PLAZA: RGB = (176, 168, 150)
 PARKING: RGB = (88, 89, 92)
 WATER: RGB = (62, 108, 142)
@@ -29,6 +33,10 @@ GUTTER: RGB = (56, 57, 60)
 SURFACE_COLORS: dict[str, RGB] = {
     "ground": GROUND,
     "grass": GRASS,
+    "field": FIELD,
+    "field_dry": FIELD_DRY,
+    "forest": FOREST,
+    "track": TRACK,
     "plaza": PLAZA,
     "parking": PARKING,
     "water": WATER,

@@ -1,10 +1,10 @@
 """The static top-down raster of a town's ground, built once per (town, resolution).
 
-Ground only: background earth, ``town.areas`` (grass, plaza, parking), lane surfaces by
-type with a little texture, curbs, painted markings, zebra crosswalks and the static cast
-shadows of buildings, trees and parked vehicles. Buildings, trees and vehicles
-themselves are 3D and drawn per view by the cameras. A pyramid of 2x coarser copies
-lets high-altitude and far-field views sample without aliasing.
+Ground only: background earth, ``town.areas`` (grass, fields, woods, farm tracks, plaza,
+parking), lane surfaces by type with a little texture, curbs, painted markings, zebra
+crosswalks and the static cast shadows of buildings, trees and parked vehicles.
+Buildings, trees and vehicles themselves are 3D and drawn per view by the cameras. A
+pyramid of 2x coarser copies lets high-altitude and far-field views sample without aliasing.
 
 Pixel convention: pixel ``(col, row)`` covers ``[col, col+1) x [row, row+1)`` in
 continuous raster coordinates; ``(0, 0)`` is the corner at ``origin = (x_min, y_max)``.
@@ -34,6 +34,10 @@ CACHE_SIZE = 6
 _CLASSES = (
     "ground",
     "grass",
+    "field",
+    "field_dry",
+    "forest",
+    "track",
     "parking",
     "plaza",
     "water",
@@ -202,6 +206,9 @@ def _textures(tile: int = 512) -> dict[str, np.ndarray]:
     mid = lowpass(3.0, 2)
     idx = np.arange(tile)
 
+    def rows(period: int) -> np.ndarray:  # crop rows (fields)
+        return np.repeat((((idx % period) < period // 2) * 2.0 - 1.0)[:, None], tile, axis=1)
+
     def grid(period: int, offset: int = 0) -> np.ndarray:
         lines = ((idx + offset) % period) == 0
         return (lines[:, None] | lines[None, :]).astype(np.float32)
@@ -212,6 +219,10 @@ def _textures(tile: int = 512) -> dict[str, np.ndarray]:
         "plaza": 3 * low + 3 * fine - 14 * grid(16),
         "water": 6 * low + 3 * mid + 1.5 * fine,
         "grass": 9 * low + 7 * mid + 5 * fine,
+        "field": 8 * low + 4 * fine + 9 * rows(5),
+        "field_dry": 7 * low + 4 * fine + 8 * rows(4),
+        "forest": 10 * low + 9 * mid + 6 * fine,
+        "track": 6 * low + 4 * mid + 4 * fine,
         "driving": 3.5 * low + 2 * mid + 3.5 * fine,
         "shoulder": 3 * low + 4 * fine,
         "sidewalk": 2 * low + 2.5 * fine - 10 * grid(8, 3),
@@ -249,7 +260,7 @@ def _build(town: Town, res: float) -> TownRaster:
     labels = np.zeros((h, w), np.uint8)
     # areas: known kinds in this order (a plaza and its fountain inside a park), other
     # kinds are drawn as paving
-    known = ("grass", "parking", "plaza", "water")
+    known = ("grass", "field", "field_dry", "forest", "track", "parking", "plaza", "water")
     layers = [(k, town.areas.get(k, [])) for k in known]
     layers += [("plaza", v) for k, v in sorted(town.areas.items()) if k not in known]
     # lanes: driving last, so that the shoulders and medians of junction connectors

@@ -1,13 +1,17 @@
-"""Scene dressing: buildings, trees, parks, parked cars and landmarks for a road network.
+"""Scene dressing: buildings, trees, parks, farmland, parked cars and landmarks.
 
-CARLA's OpenDRIVE maps (and procedural road networks) carry no buildings. The city
-blocks are the holes the roads leave: the road surfaces are rasterised, the enclosed
-components of the rest become blocks, each cut into lots by recursive splitting in the
-block's own frame and built up after a setback from the sidewalk. Beyond the outermost
-roads a band of lots follows the road edge. One or two blocks become parks (grass,
-trees, a plaza with a fountain); trees line sidewalks and medians; a few cars park on
-shoulders. Everything follows ``seed``; building footprints are convex and never touch
-a road surface.
+CARLA's OpenDRIVE maps (and procedural road networks) carry no buildings. The blocks
+are the holes the roads leave: the road surfaces are rasterised and the enclosed
+components of the rest become blocks. How each is dressed follows its land use
+(:mod:`agc_env.town.landuse`): city blocks are cut into lots by recursive splitting in
+the block's own frame and built up after a setback from the sidewalk, one or two become
+parks (grass, trees, a plaza with a fountain); suburban blocks get houses along their
+streets and gardens behind; farmland gets fields, meadows, woods, farm tracks and
+farmsteads. Outside the outermost roads, the city's fringe gets a band of lots fronting
+the road (a few of them car parks) and trees beyond; the rest is farmland. Trees line
+sidewalks and medians; cars park at the kerb of streets (:mod:`agc_env.town.parking`)
+and in the car parks. Everything follows ``seed``; building footprints are convex and
+never touch a road surface.
 """
 
 from __future__ import annotations
@@ -16,12 +20,20 @@ import dataclasses
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from agc_env.town.graph import pairs_within
+from agc_env.town.landuse import (
+    LandUseConfig,
+    RoadSide,
+    block_zone,
+    farm_sites,
+    farmland,
+    fringe_mask,
+    on_highway,
+)
 from agc_env.town.model import (
     LANE_TYPES,
     Building,
@@ -29,7 +41,22 @@ from agc_env.town.model import (
     Town,
     Tree,
     Vehicle,
-    rasterize_polygons,
+)
+from agc_env.town.parking import KERB_SPACING, parking_slots
+from agc_env.town.planning import (
+    Grid,
+    Window,
+    ccw,
+    centroid,
+    circle,
+    component,
+    contour_polys,
+    cyclic_runs,
+    distance,
+    poisson,
+    scatter,
+    signed_area,
+    smooth,
 )
 
 BORDER_MARGIN = 40.0
@@ -54,7 +81,13 @@ class CityConfig:
     tree_spacing: float = 9.0  # minimum distance between street trees
     tree_radius: tuple[float, float] = (2.0, 3.5)
     tree_height: tuple[float, float] = (5.0, 10.0)
-    n_parked: int = 10
+    n_parked: int | None = None  # parked cars at most (None: one per parked_spacing of kerb)
+    parked_spacing: float = 60.0  # m of kerb per parked car
+    parking_lot_prob: float = 0.08  # a frontage lot of the city fringe becomes a car park
+    house_frontage: tuple[float, float] = (12.0, 18.0)  # suburban houses along the street
+    house_depth: tuple[float, float] = (9.0, 13.0)
+    garden_gap: tuple[float, float] = (5.0, 12.0)
+    land: LandUseConfig = field(default_factory=LandUseConfig)
 
 
 ROOF_PALETTES: dict[str, list[tuple[int, int, int]]] = {
@@ -63,6 +96,7 @@ ROOF_PALETTES: dict[str, list[tuple[int, int, int]]] = {
     "slate": [(58, 66, 78), (72, 80, 92), (50, 56, 64)],
     "beige": [(212, 196, 164), (198, 182, 148), (224, 210, 182)],
     "green": [(98, 138, 82), (84, 124, 72)],
+    "barn": [(142, 52, 42), (118, 44, 38), (96, 98, 100)],
 }
 WALL_COLORS = [
     (222, 214, 200),
@@ -77,7 +111,12 @@ DISTRICTS: dict[str, tuple[tuple[float, float], tuple[float, ...]]] = {
     "downtown": ((16.0, 36.0), (0.45, 0.0, 0.35, 0.1, 0.1)),
     "midrise": ((10.0, 24.0), (0.35, 0.2, 0.2, 0.15, 0.1)),
     "lowrise": ((8.0, 14.0), (0.15, 0.45, 0.1, 0.25, 0.05)),
+    "house": ((6.0, 9.0), (0.1, 0.5, 0.2, 0.2, 0.0)),
+    "farm": ((6.0, 8.5), (0.05, 0.55, 0.15, 0.25, 0.0)),
+    "barn": ((6.5, 9.0), (0.0, 0.0, 0.0, 0.0, 0.0, 1.0)),
 }
+RURAL_STYLES = ("house", "farm", "barn")
+
 CAR_COLORS: dict[str, tuple[int, int, int]] = {
     "white": (235, 235, 232),
     "black": (28, 28, 32),
@@ -91,127 +130,6 @@ CAR_COLORS: dict[str, tuple[int, int, int]] = {
 
 
 # -- raster helpers -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _Grid:
-    """A raster over the town: cell (row r, col c) covers x in [x0 + c res, ...)."""
-
-    x0: float
-    y1: float
-    res: float
-    w: int
-    h: int
-
-    @classmethod
-    def cover(cls, bounds: tuple[float, float, float, float], res: float) -> _Grid:
-        x0, y0, x1, y1 = bounds
-        return cls(x0, y1, res, int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res)))
-
-    def to_px(self, xy: np.ndarray) -> np.ndarray:
-        """Continuous pixel coordinates (col, row) with pixel centres at integers."""
-        xy = np.asarray(xy, dtype=float)
-        return np.column_stack(
-            [(xy[:, 0] - self.x0) / self.res - 0.5, (self.y1 - xy[:, 1]) / self.res - 0.5]
-        )
-
-    def to_world(self, px: np.ndarray) -> np.ndarray:
-        px = np.asarray(px, dtype=float).reshape(-1, 2)
-        return np.column_stack(
-            [self.x0 + (px[:, 0] + 0.5) * self.res, self.y1 - (px[:, 1] + 0.5) * self.res]
-        )
-
-    def window(self, r0: int, r1: int, c0: int, c1: int) -> tuple[_Grid, tuple[slice, slice]]:
-        """The sub-grid of rows ``r0:r1`` and columns ``c0:c1`` (clipped to this grid) and
-        the slices that cut it from this grid's arrays."""
-        r0, c0 = max(int(r0), 0), max(int(c0), 0)
-        r1, c1 = min(int(r1), self.h), min(int(c1), self.w)
-        sub = _Grid(self.x0 + c0 * self.res, self.y1 - r0 * self.res, self.res, c1 - c0, r1 - r0)
-        return sub, (slice(r0, r1), slice(c0, c1))
-
-    def fill(self, polys: Sequence[np.ndarray], mask: np.ndarray | None = None) -> np.ndarray:
-        """Cells whose centre lies in any of ``polys``, OR-ed into ``mask`` if given."""
-        m = rasterize_polygons(polys, self.x0, self.y1, self.res, (self.h, self.w))
-        if mask is None:
-            return m.astype(np.uint8)
-        mask |= m
-        return mask
-
-
-@dataclass(frozen=True)
-class _Window:
-    """A grid-sized mask that is zero outside a window: ``data`` at rows ``r0:``, columns
-    ``c0:`` (blocks are small next to the town: their masks live in their bounding box)."""
-
-    data: np.ndarray
-    r0: int = 0
-    c0: int = 0
-
-    def get(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
-        """The mask's ``[r0:r1, c0:c1]`` (grid coordinates)."""
-        out = np.zeros((r1 - r0, c1 - c0), self.data.dtype)
-        h, w = self.data.shape
-        a0, a1 = max(r0, self.r0), min(r1, self.r0 + h)
-        b0, b1 = max(c0, self.c0), min(c1, self.c0 + w)
-        if a1 > a0 and b1 > b0:
-            out[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] = self.data[
-                a0 - self.r0 : a1 - self.r0, b0 - self.c0 : b1 - self.c0
-            ]
-        return out
-
-    def at(self, r: int, c: int) -> bool:
-        h, w = self.data.shape
-        r, c = r - self.r0, c - self.c0
-        return bool(0 <= r < h and 0 <= c < w and self.data[r, c])
-
-
-def _component(labels: np.ndarray, stats, k: int, margin: int = 0) -> tuple[np.ndarray, tuple]:
-    """Component ``k`` of ``labels`` cut to its bounding box grown by ``margin`` cells:
-    the local mask and the ``(rows, cols)`` slices of the box."""
-    x, y, w, h = (int(v) for v in stats[k, :4])
-    h_all, w_all = labels.shape
-    sl = (
-        slice(max(y - margin, 0), min(y + h + margin, h_all)),
-        slice(max(x - margin, 0), min(x + w + margin, w_all)),
-    )
-    return labels[sl] == k, sl
-
-
-def _distance(mask: np.ndarray, res: float) -> np.ndarray:
-    """Metres from each cell of ``mask`` to the nearest cell outside it."""
-    return cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5) * res
-
-
-def _contour_polys(grid: _Grid, mask: np.ndarray, eps_px: float, min_area: float) -> list:
-    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    out = []
-    for c in contours:
-        if cv2.contourArea(c) * grid.res**2 < min_area:
-            continue
-        c = cv2.approxPolyDP(c, eps_px, True).reshape(-1, 2)
-        if len(c) >= 3:
-            out.append(_ccw(grid.to_world(c)))
-    return out
-
-
-def _ccw(p: np.ndarray) -> np.ndarray:
-    return p[::-1].copy() if _area(p) < 0 else p
-
-
-def _circle(x: float, y: float, r: float, n: int = 20) -> np.ndarray:
-    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    return np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])
-
-
-def _centroid(p: np.ndarray) -> np.ndarray:
-    """The area centroid of a simple polygon (the vertex mean if it is degenerate)."""
-    x, y = p[:, 0], p[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cross = x * yn - xn * y
-    a = cross.sum() / 2
-    if abs(a) < 1e-9:
-        return p.mean(axis=0)
-    return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6 * a)
 
 
 # -- landmarks ------------------------------------------------------------------------------
@@ -229,7 +147,7 @@ def describe_junctions(polygons: Sequence[np.ndarray], arms: Sequence[int]) -> l
     out = []
     for poly, n in zip(polygons, arms, strict=True):
         if n >= 3:
-            c = _centroid(np.asarray(poly, dtype=float))
+            c = centroid(np.asarray(poly, dtype=float))
             name = _ARMS.get(n, f"{n}-way junction")
             out.append(Landmark("junction", float(c[0]), float(c[1]), f"the {name}"))
     return out
@@ -243,12 +161,13 @@ class _Ctx:
     town: Town
     cfg: CityConfig
     rng: np.random.Generator
-    grid: _Grid
+    grid: Grid
     road: np.ndarray  # any road surface, junction or crosswalk
     dist_road: np.ndarray  # m to the nearest road cell
     occupied: np.ndarray  # building cells so far
     buildings: list[Building]
     areas: dict[str, list[np.ndarray]]
+    city_buildings: list[int] = field(default_factory=list)  # not houses, farms or barns
 
 
 def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> Town:
@@ -258,7 +177,7 @@ def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> T
     """
     cfg = config or CityConfig()
     rng = np.random.default_rng(seed)
-    grid = _Grid.cover(town.bounds, cfg.resolution)
+    grid = Grid.cover(town.bounds, cfg.resolution)
     surfaces = [p for kind in LANE_TYPES for p in town.lanes.get(kind, [])]
     road = grid.fill([*surfaces, *town.junctions, *town.crosswalks])
     ctx = _Ctx(
@@ -267,7 +186,7 @@ def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> T
         rng=rng,
         grid=grid,
         road=road,
-        dist_road=_distance(road == 0, grid.res),
+        dist_road=distance(road == 0, grid.res),
         occupied=np.zeros_like(road),
         buildings=[],
         areas={k: [np.asarray(p) for p in v] for k, v in town.areas.items()},
@@ -280,40 +199,54 @@ def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> T
         if k in border:
             continue
         area = stats[k, cv2.CC_STAT_AREA] * grid.res**2
-        comp, sl = _component(labels, stats, k)
+        comp, sl = component(labels, stats, k)
         big = area >= cfg.min_block_area and ctx.dist_road[sl][comp].max() >= cfg.setback[1] + 4.0
         (blocks if big else verges).append(k)
 
     center = np.array(
         [(town.bounds[0] + town.bounds[2]) / 2, (town.bounds[1] + town.bounds[3]) / 2]
     )
-    parks = _choose_parks(ctx, blocks, stats)
+    zone = {k: block_zone(stats[k, cv2.CC_STAT_AREA] * grid.res**2, cfg.land) for k in blocks}
+    city = [k for k in blocks if zone[k] == "city"]
+    parks = _choose_parks(ctx, city, stats)
     landmarks = list(town.landmarks)
     trees: list[Tree] = list(town.trees)
+    for k in city:
+        if k not in parks:
+            _build_block(ctx, *component(labels, stats, k), center)
     for k in blocks:
-        if k in parks:
-            continue
-        _build_block(ctx, *_component(labels, stats, k), center)
+        if zone[k] == "suburb":
+            trees += _build_suburb(ctx, *component(labels, stats, k))
     is_outer = np.zeros(n_lab, bool)
     is_outer[border] = True
     is_outer[0] = False
     outer = is_outer[labels]
-    _build_band(ctx, outer)
+    # the city's fringe: outer land near city blocks or beside streets with sidewalks
+    is_city = np.zeros(n_lab, bool)
+    is_city[city] = True
+    walk = grid.fill(town.lanes.get("sidewalk", []))
+    near_city = fringe_mask(is_city[labels] | (walk > 0), grid.res, cfg.land.fringe)
+    frontage = _build_band(ctx, outer & near_city)
     for k in parks:
-        trees += _make_park(ctx, *_component(labels, stats, k, margin=4), landmarks)
+        trees += _make_park(ctx, *component(labels, stats, k, margin=4), landmarks)
     for k in verges:
-        comp, (rows, cols) = _component(labels, stats, k, margin=2)
+        comp, (rows, cols) = component(labels, stats, k, margin=2)
         sub, _ = grid.window(rows.start, rows.stop, cols.start, cols.stop)
         comp = cv2.dilate(comp.astype(np.uint8), np.ones((3, 3), np.uint8))
         comp &= road[rows, cols] == 0
-        ctx.areas.setdefault("grass", []).extend(_contour_polys(sub, comp, 0.7, 4.0))
+        ctx.areas.setdefault("grass", []).extend(contour_polys(sub, comp, 0.7, 4.0))
+    is_farm = np.zeros(n_lab, bool)
+    is_farm[[k for k in blocks if zone[k] == "farmland"]] = True
+    farm_region = (is_farm[labels] | (outer & ~near_city)) & ~frontage & (ctx.occupied == 0)
+    if farm_region.any():
+        trees += _build_farmland(ctx, farm_region, landmarks)
     trees += _street_trees(ctx)
-    trees += _outskirt_trees(ctx, outer)
-    parked = list(town.parked) + _parked_cars(ctx)
+    trees += _outskirt_trees(ctx, outer & near_city)
+    parked = list(town.parked) + _parked_cars(ctx, trees, landmarks)
     landmarks += _boulevards(ctx, trees)
-    if ctx.buildings:
-        # the tallest building is raised to the top of the range: a unique tower
-        i = max(range(len(ctx.buildings)), key=lambda j: ctx.buildings[j].height)
+    if ctx.city_buildings:
+        # the tallest city building is raised to the top of the range: a unique tower
+        i = max(ctx.city_buildings, key=lambda j: ctx.buildings[j].height)
         tower = dataclasses.replace(ctx.buildings[i], height=float(cfg.height[1]))
         ctx.buildings[i] = tower
         c = tower.centroid
@@ -370,15 +303,17 @@ def _district(ctx: _Ctx, centroid: np.ndarray, center: np.ndarray) -> str:
     return ("downtown", "midrise", "lowrise")[_pick(ctx.rng, tuple(p.tolist()))]
 
 
-def _place(ctx: _Ctx, corners: np.ndarray, region: _Window, style: str, interior: bool) -> bool:
-    """Put a building on ``corners`` (a rectangle) clipped to ``region``; False if it fails."""
-    grid, cfg, rng = ctx.grid, ctx.cfg, ctx.rng
+def _claim(ctx: _Ctx, corners: np.ndarray, region: Window) -> tuple[bool, np.ndarray | None]:
+    """Claim the cells of ``corners`` (a rectangle) clipped to ``region`` for a building
+    or a yard: ``(ok, footprint)``; footprint None if too little is left (not a failure),
+    ok False if the clipped lot is not convex enough to build on."""
+    grid, cfg = ctx.grid, ctx.cfg
     px = grid.to_px(corners)
     cols, rows = px[:, 0].tolist(), px[:, 1].tolist()
     c0, r0 = max(math.floor(min(cols)) - 1, 0), max(math.floor(min(rows)) - 1, 0)
     c1, r1 = min(math.ceil(max(cols)) + 2, grid.w), min(math.ceil(max(rows)) + 2, grid.h)
     if c1 - c0 < 2 or r1 - r0 < 2:
-        return True
+        return True, None
     rect = np.zeros((r1 - r0, c1 - c0), np.uint8)
     pts = np.round((px - [c0, r0]) * 8).astype(np.int32)
     cv2.fillPoly(rect, [pts], 1, lineType=cv2.LINE_8, shift=3)
@@ -386,42 +321,49 @@ def _place(ctx: _Ctx, corners: np.ndarray, region: _Window, style: str, interior
     inter = rect & allowed
     n_rect, n_inter = cv2.countNonZero(rect), cv2.countNonZero(inter)
     if n_inter * grid.res**2 < cfg.min_footprint:
-        return True  # nothing worth building here: not a failure
+        return True, None  # nothing worth building here: not a failure
     if n_inter == n_rect:
-        footprint = _ccw(corners)
+        footprint = ccw(corners)
         mask = rect
     else:
         contours, _ = cv2.findContours(inter, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         hull = cv2.convexHull(max(contours, key=cv2.contourArea))
         hull = cv2.approxPolyDP(hull, 0.5, True).reshape(-1, 2)
         if len(hull) < 3:
-            return True
+            return True, None
         mask = np.zeros_like(rect)
         cv2.fillPoly(mask, [hull.astype(np.int32)], 1)
         # the hull may leave the lot's region, but never come near a road or a building
         hard = (ctx.dist_road[r0:r1, c0:c1] <= cfg.setback[0]) | (ctx.occupied[r0:r1, c0:c1] > 0)
         if (mask.astype(bool) & hard).any():
-            return False
-        footprint = _ccw(grid.to_world(hull + [c0, r0]))
-        if abs(_area(footprint)) < cfg.min_footprint:
-            return True
+            return False, None
+        footprint = ccw(grid.to_world(hull + [c0, r0]))
+        if abs(signed_area(footprint)) < cfg.min_footprint:
+            return True, None
     ctx.occupied[r0:r1, c0:c1] |= mask
+    return True, footprint
+
+
+def _place(ctx: _Ctx, corners: np.ndarray, region: Window, style: str, interior: bool) -> bool:
+    """Put a building on ``corners`` (a rectangle) clipped to ``region``; False if it fails."""
+    cfg, rng = ctx.cfg, ctx.rng
+    ok, footprint = _claim(ctx, corners, region)
+    if footprint is None:
+        return ok
     if interior and rng.random() < cfg.courtyard_prob:
         ctx.areas.setdefault("grass", []).append(footprint)
         return True
     (lo, hi), weights = DISTRICTS[style]
-    height = min(max(round(rng.uniform(lo, hi) * 2) / 2, cfg.height[0]), cfg.height[1])
+    floor = lo if style in RURAL_STYLES else cfg.height[0]  # houses and barns stay low
+    height = min(max(round(rng.uniform(lo, hi) * 2) / 2, floor), cfg.height[1])
     if interior:
         height = max(cfg.height[0], round(height * 0.6 * 2) / 2)
-    roof = _roof(rng, weights if rng.random() > 0.06 else (0, 0, 0, 0, 1))
+    roof = _roof(rng, weights if rng.random() > 0.06 or style == "barn" else (0, 0, 0, 0, 1))
     wall = WALL_COLORS[int(rng.integers(len(WALL_COLORS)))]
+    if style not in RURAL_STYLES:
+        ctx.city_buildings.append(len(ctx.buildings))
     ctx.buildings.append(Building(footprint, height, roof, wall))
     return True
-
-
-def _area(p: np.ndarray) -> float:
-    x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
 
 def _build_block(ctx: _Ctx, comp: np.ndarray, box: tuple, center: np.ndarray) -> None:
@@ -430,7 +372,7 @@ def _build_block(ctx: _Ctx, comp: np.ndarray, box: tuple, center: np.ndarray) ->
     cfg, rng, grid = ctx.cfg, ctx.rng, ctx.grid
     setback = rng.uniform(*cfg.setback)
     local = (comp & (ctx.dist_road[box] > setback)).astype(np.uint8)
-    region = _Window(local, box[0].start, box[1].start)
+    region = Window(local, box[0].start, box[1].start)
     rows, cols = np.nonzero(local)
     rows, cols = rows + region.r0, cols + region.c0
     if len(rows) < 4:
@@ -476,48 +418,50 @@ def _build_block(ctx: _Ctx, comp: np.ndarray, box: tuple, center: np.ndarray) ->
             stack.append((u0, u1, v0, v1, depth + 1, True))
 
 
-def _build_band(ctx: _Ctx, outer: np.ndarray) -> None:
-    """Lots along the road edge outside the outermost roads, fronting the road."""
+@dataclass(frozen=True)
+class _Frontage:
+    """Lots along a street: their frontage, depth and the gaps between them (m)."""
+
+    frontage: tuple[float, float]
+    depth: tuple[float, float]
+    gap: tuple[float, float]
+    styles: tuple[str, ...]
+    parking_prob: float = 0.0
+
+
+def _build_band(ctx: _Ctx, where: np.ndarray) -> np.ndarray:
+    """Lots along the road edge of the open land ``where``, fronting the road; returns
+    the band they stand in."""
     cfg, grid = ctx.cfg, ctx.grid
     setback = float(np.mean(cfg.setback))
-    base = (outer & (ctx.dist_road > setback)).astype(np.uint8)
+    base = (where & (ctx.dist_road > setback)).astype(np.uint8)
     region = base & (ctx.dist_road <= setback + cfg.band_depth[1])
     e = int(2.0 / grid.res)  # keep clear of the map border
     region[:e] = region[-e:] = 0
     region[:, :e] = region[:, -e:] = 0
+    spec = _Frontage(
+        cfg.band_frontage, cfg.band_depth, cfg.alley, ("lowrise", "midrise"), cfg.parking_lot_prob
+    )
+    _along_streets(ctx, base, setback, Window(region), spec)
+    return region.astype(bool)
+
+
+def _along_streets(ctx: _Ctx, base: np.ndarray, setback: float, region: Window, spec) -> None:
+    """Frontage lots along every stretch of ``base``'s outline that follows a road."""
+    grid = ctx.grid
     contours, _ = cv2.findContours(base, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     for cnt in contours:
-        p = cnt.reshape(-1, 2)
+        p = cnt.reshape(-1, 2) + [region.c0, region.r0]
         near = ctx.dist_road[p[:, 1], p[:, 0]] <= setback + 2 * grid.res
-        for run in _cyclic_runs(near):
+        for run in cyclic_runs(near):
             if len(run) >= 10:
-                _frontage_lots(ctx, _smooth(grid.to_world(p[run]), 5), base, _Window(region))
+                _frontage_lots(ctx, smooth(grid.to_world(p[run]), 5), region, spec)
 
 
-def _cyclic_runs(flags: np.ndarray) -> list[np.ndarray]:
-    """Index runs where ``flags`` holds, on a cyclic sequence (a closed contour)."""
-    if flags.all():
-        return [np.arange(len(flags))]
-    shift = int(np.argmin(flags))  # start the sequence at a False
-    f = np.roll(flags, -shift).astype(np.int8)
-    edges = np.diff(np.concatenate([[0], f, [0]]))
-    starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
-    return [(np.arange(a, b) + shift) % len(flags) for a, b in zip(starts, stops, strict=True)]
-
-
-def _smooth(line: np.ndarray, k: int) -> np.ndarray:
-    """A moving average over 2k + 1 points (removes the contour's pixel steps)."""
-    if len(line) <= 2 * k:
-        return line
-    kern = np.ones(2 * k + 1) / (2 * k + 1)
-    return np.column_stack(
-        [np.convolve(np.pad(line[:, i], k, mode="edge"), kern, "valid") for i in (0, 1)]
-    )
-
-
-def _frontage_lots(ctx: _Ctx, line: np.ndarray, base: np.ndarray, region: _Window) -> None:
-    """Rectangular lots fronting ``line`` (the building line), reaching into ``base``."""
-    cfg, rng, grid = ctx.cfg, ctx.rng, ctx.grid
+def _frontage_lots(ctx: _Ctx, line: np.ndarray, region: Window, spec: _Frontage) -> None:
+    """Rectangular lots fronting ``line`` (the building line), reaching into ``region``;
+    some become car parks."""
+    rng, grid = ctx.rng, ctx.grid
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
 
     def at(s: float) -> np.ndarray:
@@ -525,7 +469,7 @@ def _frontage_lots(ctx: _Ctx, line: np.ndarray, base: np.ndarray, region: _Windo
 
     s = rng.uniform(0.0, 3.0)
     while s < cum[-1]:
-        s_end = min(s + rng.uniform(*cfg.band_frontage), cum[-1])
+        s_end = min(s + rng.uniform(*spec.frontage), cum[-1])
         if s_end - s < 8.0:
             break
         a, b = at(s), at(s_end)
@@ -535,71 +479,86 @@ def _frontage_lots(ctx: _Ctx, line: np.ndarray, base: np.ndarray, region: _Windo
             n = np.array([-d[1], d[0]])
             probe = np.round(grid.to_px(((a + b) / 2 + 4.0 * n)[None])[0]).astype(int)
             c, r = probe
-            if not (0 <= r < grid.h and 0 <= c < grid.w and base[r, c]):
+            if not region.at(r, c):
                 n = -n  # the lot reaches away from the road
-            depth = rng.uniform(*cfg.band_depth)
+            depth = rng.uniform(*spec.depth)
             corners = np.array([a, b, b + depth * n, a + depth * n])
-            _place(ctx, corners, region, "lowrise" if rng.random() < 0.5 else "midrise", False)
-        s = s_end + rng.uniform(*cfg.alley)
+            if chord >= 16.0 and depth >= 14.0 and rng.random() < spec.parking_prob:
+                _, footprint = _claim(ctx, corners, region)
+                if footprint is not None:
+                    ctx.areas.setdefault("parking", []).append(footprint)
+            else:
+                style = spec.styles[int(rng.integers(len(spec.styles)))]
+                _place(ctx, corners, region, style, False)
+        s = s_end + rng.uniform(*spec.gap)
 
 
-def _poisson(
-    rng: np.random.Generator, cand: np.ndarray, spacing_px: float, shape, blocked=None
-) -> np.ndarray:
-    """Greedy Poisson-disk selection of candidate cells (row, col), in a seeded order."""
-    if len(cand) == 0:
-        return cand
-    taken = np.zeros(shape, np.uint8) if blocked is None else blocked.copy()
-    order = rng.permutation(len(cand))
-    # thin to one candidate per cell of half the spacing: the same spread, far fewer tries
-    cell = np.floor(cand[order] / max(spacing_px / 2, 1.0)).astype(np.int64)
-    _, first = np.unique(cell[:, 0] * 1_000_003 + cell[:, 1], return_index=True)
-    order = order[np.sort(first)]
-    keep = []
-    r = int(round(spacing_px))
-    for i in order:
-        y, x = cand[i]
-        if taken[y, x]:
-            continue
-        keep.append(i)
-        cv2.circle(taken, (int(x), int(y)), r, 1, -1)
-    return cand[np.sort(np.array(keep, dtype=int))]
+def _build_suburb(ctx: _Ctx, comp: np.ndarray, box: tuple) -> list[Tree]:
+    """A large block: houses along its streets, gardens and trees behind them."""
+    cfg, grid, rng = ctx.cfg, ctx.grid, ctx.rng
+    setback = float(cfg.setback[1]) + 1.0
+    local = (comp & (ctx.dist_road[box] > setback)).astype(np.uint8)
+    region = Window(local, box[0].start, box[1].start)
+    spec = _Frontage(cfg.house_frontage, cfg.house_depth, cfg.garden_gap, ("house",))
+    _along_streets(ctx, local, setback, region, spec)
+    sub, _ = grid.window(box[0].start, box[0].stop, box[1].start, box[1].stop)
+    garden = (local > 0) & (ctx.occupied[box] == 0)
+    ctx.areas.setdefault("grass", []).extend(contour_polys(sub, garden.astype(np.uint8), 1.0, 50.0))
+    chosen = scatter(
+        rng, garden & (distance(ctx.occupied[box] == 0, grid.res) > 3.0), 14.0 / grid.res
+    )
+    keep = rng.random(len(chosen)) < 0.6
+    return [_tree(rng, sub, rc, cfg, None) for rc in chosen[keep]]
 
 
-def _scatter(rng: np.random.Generator, mask: np.ndarray, spacing_px: float) -> np.ndarray:
-    """Cells (row, col) of ``mask`` scattered at least ``spacing_px`` apart (blue noise).
+def _build_farmland(ctx: _Ctx, region: np.ndarray, landmarks: list[Landmark]) -> list[Tree]:
+    """Fields, meadows, woods and farm tracks on ``region``; farmsteads along rural roads."""
+    cfg, grid, rng = ctx.cfg, ctx.grid, ctx.rng
+    trees: list[Tree] = []
+    window = Window(region.astype(np.uint8))
+    for site in farm_sites(rng, grid, region, ctx.dist_road, ctx.town, cfg.land):
+        trees += _farmstead(ctx, site, window, landmarks)
+    land = farmland(rng, grid, region & (ctx.occupied == 0), ctx.dist_road, ctx.town, cfg.land)
+    for kind, polys in land.areas.items():
+        ctx.areas.setdefault(kind, []).extend(polys)
+    landmarks += land.landmarks
+    return trees + land.trees
 
-    One random cell per square of side ``spacing_px`` (kept where ``mask`` holds, so the
-    density follows the mask's cover); the squares are taken in four interleaved
-    classes, each point of a class dropped if a point of an earlier class is closer
-    than the spacing. Linear in the number of squares: large areas cost no sort.
-    """
-    h, w = mask.shape
-    side = max(float(spacing_px), 1.0)
-    ni, nj = int(math.ceil(h / side)), int(math.ceil(w / side))
-    if ni == 0 or nj == 0:
-        return np.zeros((0, 2), int)
-    ii, jj = np.meshgrid(np.arange(ni), np.arange(nj), indexing="ij")
-    r = ((ii + rng.random(ii.shape)) * side).astype(int).ravel()
-    c = ((jj + rng.random(jj.shape)) * side).astype(int).ravel()
-    cls = ((ii % 2) * 2 + (jj % 2)).ravel()
-    ok = (r < h) & (c < w)
-    ok[ok] = mask[r[ok], c[ok]]
-    r, c, cls = r[ok], c[ok], cls[ok]
-    kept = np.zeros(len(r), bool)
-    for k in rng.permutation(4):
-        sel = np.nonzero(cls == k)[0]
-        if kept.any() and len(sel):
-            done = np.nonzero(kept)[0]
-            a, _ = pairs_within(
-                np.column_stack([r[sel], c[sel]]).astype(float),
-                np.column_stack([r[done], c[done]]).astype(float),
-                side,
-            )
-            sel = np.delete(sel, np.unique(a))
-        kept[sel] = True
-    order = np.lexsort((c[kept], r[kept]))
-    return np.column_stack([r[kept], c[kept]])[order]
+
+def _farmstead(ctx: _Ctx, site: RoadSide, region: Window, landmarks: list[Landmark]) -> list[Tree]:
+    """A farmhouse near the road, a barn behind it and a yard between, a few trees."""
+    rng = ctx.rng
+    out, along = np.array(site.out), np.array(site.along)
+    base = np.array([site.x, site.y])
+
+    def rect(offset: float, side: float, depth: float, width: float) -> np.ndarray:
+        a = base + out * offset + along * side
+        return np.array([a, a + along * width, a + along * width + out * depth, a + out * depth])
+
+    house = rect(rng.uniform(6.0, 12.0), rng.uniform(-6.0, 0.0), rng.uniform(8.0, 10.0), 11.0)
+    built = len(ctx.buildings)
+    _place(ctx, house, region, "farm", False)
+    if len(ctx.buildings) == built:
+        return []
+    yard = rect(18.0, -14.0, 16.0, 26.0)
+    ok, footprint = _claim(ctx, yard, region)
+    if footprint is not None:
+        ctx.areas.setdefault("track", []).append(footprint)  # the yard: bare, trodden earth
+    barn = rect(35.0, rng.uniform(-14.0, -4.0), rng.uniform(12.0, 16.0), rng.uniform(18.0, 24.0))
+    _place(ctx, barn, region, "barn", False)
+    c = ctx.buildings[-1].centroid
+    landmarks.append(Landmark("farm", float(c[0]), float(c[1]), "the farm"))
+    trees = []
+    for _ in range(int(rng.integers(2, 6))):
+        p = (
+            base
+            + out * rng.uniform(4.0, 50.0)
+            + along * rng.choice([-1, 1]) * rng.uniform(12.0, 24.0)
+        )
+        r, col = (int(v) for v in np.round(ctx.grid.to_px(p[None])[0][::-1]))
+        if region.at(r, col) and not ctx.occupied[r, col]:
+            trees.append(_tree(rng, ctx.grid, (r, col), ctx.cfg, None))
+    return trees
 
 
 def _make_park(ctx: _Ctx, comp: np.ndarray, box: tuple, landmarks: list[Landmark]) -> list[Tree]:
@@ -608,8 +567,8 @@ def _make_park(ctx: _Ctx, comp: np.ndarray, box: tuple, landmarks: list[Landmark
     grid, _ = ctx.grid.window(box[0].start, box[0].stop, box[1].start, box[1].stop)
     park = cv2.dilate(comp.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=3)
     park &= ctx.road[box] == 0
-    ctx.areas.setdefault("grass", []).extend(_contour_polys(grid, park, 0.7, 20.0))
-    inner = _distance(park, grid.res)
+    ctx.areas.setdefault("grass", []).extend(contour_polys(grid, park, 0.7, 20.0))
+    inner = distance(park, grid.res)
     # the plaza: the most central of the points deepest inside the park
     rows, cols = np.nonzero(inner >= 0.9 * inner.max())
     mid = np.argwhere(park).mean(axis=0)
@@ -621,9 +580,9 @@ def _make_park(ctx: _Ctx, comp: np.ndarray, box: tuple, landmarks: list[Landmark
     landmarks.append(Landmark("park", float(px), float(py), name))
     if inner[r, c] >= 8.0:
         rp = min(8.0, 0.45 * float(inner[r, c]))
-        plaza = _circle(px, py, rp, 24)
+        plaza = circle(px, py, rp, 24)
         ctx.areas.setdefault("plaza", []).append(plaza)
-        ctx.areas.setdefault("water", []).append(_circle(px, py, 0.35 * rp, 20))
+        ctx.areas.setdefault("water", []).append(circle(px, py, 0.35 * rp, 20))
         # a footpath along the park's long axis through the plaza
         rows, cols = np.nonzero(park)
         pts = grid.to_world(np.column_stack([cols, rows])).astype(np.float32)
@@ -639,15 +598,15 @@ def _make_park(ctx: _Ctx, comp: np.ndarray, box: tuple, landmarks: list[Landmark
             ]
         )
         pm = grid.fill([path]) & cv2.erode(park, np.ones((3, 3), np.uint8))
-        ctx.areas["plaza"].extend(_contour_polys(grid, pm, 0.5, 4.0))
-        grid.fill([path, _circle(px, py, rp + 1.5)], keep_out)
+        ctx.areas["plaza"].extend(contour_polys(grid, pm, 0.5, 4.0))
+        grid.fill([path, circle(px, py, rp + 1.5)], keep_out)
         landmarks.append(Landmark("plaza", float(px), float(py), f"the fountain in {name}"))
     ok = (inner >= 2.5) & (keep_out == 0)
-    chosen = _scatter(rng, ok, 7.0 / grid.res)
+    chosen = scatter(rng, ok, 7.0 / grid.res)
     return [_tree(rng, grid, rc, cfg, None) for rc in chosen]
 
 
-def _tree(rng, grid: _Grid, rc, cfg: CityConfig, max_radius: float | None) -> Tree:
+def _tree(rng, grid: Grid, rc, cfg: CityConfig, max_radius: float | None) -> Tree:
     x, y = grid.to_world(np.array([[rc[1], rc[0]]]))[0]
     radius = rng.uniform(*cfg.tree_radius)
     if max_radius is not None:
@@ -662,21 +621,21 @@ def _street_trees(ctx: _Ctx) -> list[Tree]:
     driving = grid.fill(town.lanes.get("driving", []))
     grid.fill(town.junctions, driving)
     grid.fill(town.crosswalks, driving)
-    clear = _distance(driving == 0, grid.res)
+    clear = distance(driving == 0, grid.res)
     hot = grid.fill(town.junctions)
     grid.fill(town.crosswalks, hot)
-    far_hot = _distance(hot == 0, grid.res) > 4.0
+    far_hot = distance(hot == 0, grid.res) > 4.0
     blocked = ctx.occupied.copy()
     trees = []
     for kind in ("sidewalk", "median"):
         surf = grid.fill(town.lanes.get(kind, []))
         if not surf.any():
             continue
-        d = _distance(surf, grid.res)
+        d = distance(surf, grid.res)
         ridge = d >= cv2.dilate(d, np.ones((3, 3), np.uint8)) - 1e-6
         ok = ridge & (d >= 1.0) & (clear >= 1.25) & far_hot & (ctx.occupied == 0)
         cand = np.column_stack(np.nonzero(ok))
-        chosen = _poisson(rng, cand, cfg.tree_spacing / grid.res, surf.shape, blocked)
+        chosen = poisson(rng, cand, cfg.tree_spacing / grid.res, surf.shape, blocked)
         for rc in chosen:
             cv2.circle(blocked, (int(rc[1]), int(rc[0])), int(cfg.tree_spacing / grid.res), 1, -1)
             trees.append(_tree(rng, grid, rc, cfg, float(d[rc[0], rc[1]]) + 1.0))
@@ -688,65 +647,49 @@ def _outskirt_trees(ctx: _Ctx, outer: np.ndarray) -> list[Tree]:
     cfg, grid = ctx.cfg, ctx.grid
     e = int(3.0 / grid.res)
     ok = outer & (ctx.dist_road > cfg.setback[1] + cfg.band_depth[1] + 3.0)
-    ok &= _distance(ctx.occupied == 0, grid.res) > 3.0
+    ok &= distance(ctx.occupied == 0, grid.res) > 3.0
     ok[:e] = ok[-e:] = False
     ok[:, :e] = ok[:, -e:] = False
-    chosen = _scatter(ctx.rng, ok, 1.2 * cfg.tree_spacing / grid.res)
+    chosen = scatter(ctx.rng, ok, 1.2 * cfg.tree_spacing / grid.res)
     keep = ctx.rng.random(len(chosen)) < 0.5
     return [_tree(ctx.rng, grid, rc, cfg, None) for rc in chosen[keep]]
 
 
-def _lane_segments(town: Town) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    a, b, direction = [], [], []
-    for lane in town.centerlines:
-        p = np.asarray(lane.points)
-        if len(p) >= 2:
-            a.append(p[:-1])
-            b.append(p[1:])
-            direction.append(np.full(len(p) - 1, lane.direction))
-    if not a:
-        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-    return np.concatenate(a), np.concatenate(b), np.concatenate(direction)
-
-
-def _parked_cars(ctx: _Ctx) -> list[Vehicle]:
-    """A few cars on shoulders wide enough for one, clear of junctions and driving lanes."""
-    cfg, rng, grid, town = ctx.cfg, ctx.rng, ctx.grid, ctx.town
-    if cfg.n_parked <= 0:
+def _parked_cars(ctx: _Ctx, trees: list[Tree], landmarks: list[Landmark]) -> list[Vehicle]:
+    """Cars at the kerb of streets (beside a sidewalk or on a shoulder wide enough, never
+    on highways), one per ``parked_spacing`` m of such kerb, and in car-park bays."""
+    cfg, rng = ctx.cfg, ctx.rng
+    if cfg.n_parked == 0:
         return []
-    shoulder = grid.fill(town.lanes.get("shoulder", []))
-    if not shoulder.any():
+    town = dataclasses.replace(ctx.town, areas=ctx.areas)  # with this dressing's car parks
+    slots = parking_slots(town)
+    if not len(slots):
         return []
-    d = _distance(shoulder, grid.res)
-    hot = grid.fill(town.junctions)
-    grid.fill(town.crosswalks, hot)
-    far_hot = _distance(hot == 0, grid.res) > 8.0
-    ridge = d >= cv2.dilate(d, np.ones((3, 3), np.uint8)) - 1e-6
-    cand = np.column_stack(np.nonzero(ridge & (d >= 0.95) & far_hot))
-    if len(cand) == 0:
-        return []
-    a, b, direction = _lane_segments(town)
-    if len(a) == 0:
-        return []
-    ab = b - a
-    lab2 = np.maximum((ab**2).sum(axis=1), 1e-9)
+    kerb = slots.kind == "kerb"
+    walk = town.on_surface(slots.edge - slots.inward * 0.75, "sidewalk")  # beyond the kerb
+    street = kerb & (walk | (slots.room >= 2.0)) & ~on_highway(town, slots.lane_xy)
+    lots = ~kerb
+    n_cars = int(street.sum() * KERB_SPACING / cfg.parked_spacing) + int(lots.sum() // 2)
+    if cfg.n_parked is not None:
+        n_cars = min(n_cars, cfg.n_parked)
     names = list(CAR_COLORS)
+    trunks = np.array([[t.x, t.y, t.trunk_radius] for t in trees]).reshape(-1, 3)
     cars: list[Vehicle] = []
-    for i in rng.permutation(len(cand)):
-        if len(cars) >= cfg.n_parked:
+    for i in rng.permutation(np.nonzero(street | lots)[0]):
+        if len(cars) >= n_cars:
             break
-        x, y = grid.to_world(cand[i][::-1][None])[0]
-        if any(math.hypot(x - c.x, y - c.y) < 12.0 for c in cars):
+        length = round(float(rng.uniform(4.0, 4.7)), 2)
+        x, y = slots.center(int(i), length, 1.8)
+        gap = 3.5 if lots[i] else 9.0
+        if any(math.hypot(x - c.x, y - c.y) < gap for c in cars):
             continue
-        t = np.clip(((np.array([x, y]) - a) * ab).sum(axis=1) / lab2, 0.0, 1.0)
-        k = int(np.argmin(np.hypot(*(a + ab * t[:, None] - [x, y]).T)))
-        yaw = math.atan2(ab[k, 1], ab[k, 0]) + (0.0 if direction[k] > 0 else math.pi)
+        yaw = float(slots.yaw[i]) + (math.pi if kerb[i] and rng.random() < 0.2 else 0.0)
         color = names[int(rng.integers(len(names)))]
         car = Vehicle(
             x=float(x),
             y=float(y),
             yaw=float((yaw + math.pi) % (2 * math.pi) - math.pi),
-            length=round(float(rng.uniform(4.0, 4.7)), 2),
+            length=length,
             width=1.8,
             height=round(float(rng.uniform(1.4, 1.65)), 2),
             color=CAR_COLORS[color],
@@ -754,13 +697,16 @@ def _parked_cars(ctx: _Ctx) -> list[Vehicle]:
             kind="car",
             id=f"parked-{len(cars)}",
         )
-        if _car_clear(ctx, car):
+        if _car_clear(ctx, car, trunks):
             cars.append(car)
+    for lot in ctx.areas.get("parking", []):
+        c = np.asarray(lot).mean(axis=0)
+        landmarks.append(Landmark("car park", float(c[0]), float(c[1]), "the car park"))
     return cars
 
 
-def _car_clear(ctx: _Ctx, car: Vehicle) -> bool:
-    """No sample of the car's footprint lies on a driving lane or a building."""
+def _car_clear(ctx: _Ctx, car: Vehicle, trunks: np.ndarray) -> bool:
+    """No sample of the car's footprint lies on a building or near a tree trunk."""
     c, s = math.cos(car.yaw), math.sin(car.yaw)
     u, v = np.meshgrid(
         np.linspace(-car.length / 2 + 0.1, car.length / 2 - 0.1, 9),
@@ -769,8 +715,11 @@ def _car_clear(ctx: _Ctx, car: Vehicle) -> bool:
     pts = np.column_stack(
         [car.x + u.ravel() * c - v.ravel() * s, car.y + u.ravel() * s + v.ravel() * c]
     )
-    if ctx.town.on_surface(pts, "driving").any():
-        return False
+    if len(trunks):
+        near = np.hypot(trunks[:, 0] - car.x, trunks[:, 1] - car.y) < car.length
+        for tx, ty, tr in trunks[near]:
+            if np.hypot(pts[:, 0] - tx, pts[:, 1] - ty).min() < tr + 0.6:
+                return False
     px = np.round(ctx.grid.to_px(pts)).astype(int)
     inside = (px[:, 0] >= 0) & (px[:, 0] < ctx.grid.w) & (px[:, 1] >= 0) & (px[:, 1] < ctx.grid.h)
     return bool(inside.all() and not ctx.occupied[px[:, 1], px[:, 0]].any())

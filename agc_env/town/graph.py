@@ -64,27 +64,37 @@ def pairs_within(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np
     return i[keep], j[keep]
 
 
-def nearest_nodes(graph: RoadGraph, points) -> np.ndarray:
-    """The index of the nearest node to each of ``points`` (N, 2), as
-    :meth:`RoadGraph.nearest_node` gives for one point."""
+def nearest_points(points, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each of ``points`` (N, 2), the index of the nearest of ``targets`` (M, 2) and
+    the distance to it (the lowest index among equals, as ``argmin``)."""
     pts = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
-    nodes = graph.nodes
+    targets = np.asarray(targets, dtype=float)
     out = np.zeros(len(pts), dtype=int)
     best = np.full(len(pts), np.inf)
-    for r in (4.0, 16.0):  # nodes are ~2 m apart: most points find theirs within 4 m
+    if not len(targets):
+        return out, best
+    for r in (4.0, 16.0, 64.0):  # most points find theirs nearby: search widening rings
         todo = np.nonzero(~np.isfinite(best))[0]
         if not len(todo):
             break
-        i, j = pairs_within(pts[todo], nodes, r)
-        d = np.hypot(*(pts[todo][i] - nodes[j]).T)
+        i, j = pairs_within(pts[todo], targets, r)
+        d = np.hypot(*(pts[todo][i] - targets[j]).T)
         order = np.lexsort((j, d, i))  # per point, nearest first (ties: lowest index)
         i, j, d = i[order], j[order], d[order]
         first = np.concatenate([[True], i[1:] != i[:-1]]) if len(i) else np.zeros(0, bool)
         out[todo[i[first]]] = j[first]
         best[todo[i[first]]] = d[first]
     for k in np.nonzero(~np.isfinite(best))[0]:
-        out[k] = graph.nearest_node(pts[k])
-    return out
+        d = np.hypot(*(targets - pts[k]).T)
+        out[k] = int(np.argmin(d))
+        best[k] = float(d[out[k]])
+    return out, best
+
+
+def nearest_nodes(graph: RoadGraph, points) -> np.ndarray:
+    """The index of the nearest node to each of ``points`` (N, 2), as
+    :meth:`RoadGraph.nearest_node` gives for one point."""
+    return nearest_points(points, graph.nodes)[0]
 
 
 def build_road_graph(

@@ -27,6 +27,7 @@ import numpy as np
 from agc_env.town.city import BORDER_MARGIN, describe_junctions
 from agc_env.town.graph import build_road_graph
 from agc_env.town.model import LaneCenterline, LoadReport, Marking, Town
+from agc_env.town.planning import ccw, signed_area
 
 LANE_TYPE_MAP: dict[str, str] = {
     **dict.fromkeys(
@@ -450,20 +451,10 @@ def strip_polygons(inner: np.ndarray, outer: np.ndarray) -> list[np.ndarray]:
     for a in range(0, max(n - 1, 1), CHUNK - 1):
         b = min(a + CHUNK, n)
         p = np.concatenate([inner[a:b], outer[a:b][::-1]])
-        if _signed_area(p) < 0:
+        if signed_area(p) < 0:
             p = p[::-1]
         polys.append(np.ascontiguousarray(p))
     return polys
-
-
-def _signed_area(p: np.ndarray) -> float:
-    x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
-
-
-def ccw(p: np.ndarray) -> np.ndarray:
-    """``p`` ordered counter-clockwise."""
-    return p[::-1].copy() if _signed_area(p) < 0 else p
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:

@@ -5,8 +5,8 @@ shoulder), found by probing outward from the outermost lane of each road: a vehi
 parked there stands with its side ``KERB_GAP`` from the kerb, facing the lane's travel
 direction; on a wide shoulder it stands on the shoulder, else partly in the lane. Lot
 bays line the side of each ``town.areas["parking"]`` polygon nearest a road, nose
-towards the lane. Slots keep clear of junctions and crosswalks. Both the town's parked
-dressing and the task generator (:mod:`agc_env.tasks`) draw from these slots.
+towards the lane. Kerb slots keep clear of junctions, all slots of crosswalks. Both the
+town's parked dressing and the task generator (:mod:`agc_env.tasks`) draw from them.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ PROBE_STEP = 0.25
 MIN_LANE_WIDTH = 2.5  # narrower lanes (tapers) get no slots
 NEXT_LANE = 1.5  # m of driving surface beyond a lane's edge that is another lane
 BAY_WIDTH = 3.2  # m, lot bays
-LOT_ACCESS = 12.0  # m: a lot side this close to a driving lane faces the road
+LOT_ACCESS = 24.0  # m: a lot side this close to a lane centre faces the road
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,7 +82,8 @@ def _build(town: Town) -> ParkingSlots:
     if not parts:
         return ParkingSlots(*_empty())
     edge, inward, yaw, kind, lane_xy, room = (np.concatenate(col) for col in zip(*parts))
-    keep = _clear_of(lane_xy, town.junctions, JUNCTION_CLEARANCE)
+    # kerb slots keep clear of junctions (lot bays are off the road: only of crosswalks)
+    keep = (kind == "lot") | _clear_of(lane_xy, town.junctions, JUNCTION_CLEARANCE)
     keep &= _clear_of(edge, town.crosswalks, CROSSWALK_CLEARANCE)
     return ParkingSlots(edge[keep], inward[keep], yaw[keep], kind[keep], lane_xy[keep], room[keep])
 

@@ -21,7 +21,8 @@ import numpy as np
 from agc_env.town.city import BORDER_MARGIN, CityConfig, describe_junctions, dress_town
 from agc_env.town.graph import build_road_graph, pairs_within
 from agc_env.town.model import LaneCenterline, LoadReport, Marking, Town
-from agc_env.town.opendrive import ccw, convex_hull, strip_polygons
+from agc_env.town.opendrive import convex_hull, strip_polygons
+from agc_env.town.planning import ccw
 
 
 @dataclass(frozen=True)

@@ -94,12 +94,13 @@ def test_hard_tasks_are_far_out_of_view_with_confusers_and_cover(t10, hard):
 def test_targets_park_at_the_kerb_facing_along_the_lane(t10, medium):
     from agc_env.scenario import lane_heading_at
 
-    for s in medium:
+    at_kerb = [s for s in medium if s.properties["placement"] in ("kerb", "shoulder")]
+    assert at_kerb
+    for s in at_kerb:
         t = s.target
         heading, off = lane_heading_at(t10, t.x, t.y)
         assert 0.5 < off < 4.5  # beside a lane centre, not on it
         assert abs(math.sin(t.yaw - heading)) < 0.2  # along the lane
-        assert s.properties["placement"] in ("kerb", "shoulder")
 
 
 def test_knob_overrides_and_in_view(t10):
@@ -124,8 +125,9 @@ def test_impossible_or_invalid_knobs_are_clear_errors(t10):
         make_suite(t10, n=1, seed=0, road_distance=[40, 60], straight_distance=[200, 210])
     with pytest.raises(SuiteError, match="longer than the whole road network"):
         make_suite(t10, n=1, seed=0, road_distance=[50_000, 60_000], straight_distance=None)
+    bare = generate_town(1, size=(2, 2), config=ProceduralTownConfig(dress=False))
     with pytest.raises(SuiteError, match="no parking of kind"):
-        make_suite(t10, n=1, placement=["lot"])
+        make_suite(bare, n=1, placement=["lot"])
     with pytest.raises(TaskError, match="unknown task knobs"):
         knobs_for("easy", road_distnce=[1, 2])
     with pytest.raises(TaskError, match="same_color"):
@@ -202,3 +204,23 @@ def test_shipped_suites_load_and_their_vehicles_stand_clear():
             generator = json.loads(shipped[name].read_text())["generator"]
             if "knobs" in generator:
                 _check_knobs(town, [s], TaskKnobs.from_dict(generator["knobs"]))
+
+
+def test_targets_can_park_in_a_car_park_facing_the_lane(t10):
+    from agc_env.town.parking import parking_slots
+
+    (s,) = make_suite(t10, n=1, seed=3, placement=["lot"], straight_distance=None)
+    assert s.properties["placement"] == "lot"
+    slots = parking_slots(t10)
+    lots = np.nonzero(slots.kind == "lot")[0]
+    k = lots[np.argmin(np.hypot(*(slots.edge[lots] - [s.target.x, s.target.y]).T))]
+    facing = np.array([math.cos(s.target.yaw), math.sin(s.target.yaw)])
+    assert facing @ -slots.inward[k] > 0.99  # nose towards the lane
+    assert "car park" in s.instruction
+
+
+def test_starts_keep_clear_of_parked_cars():
+    town = load_town("town01")
+    for s in make_suite(town, n=3, seed=8):
+        for car in town.parked:
+            assert math.hypot(car.x - s.ugv_start[0], car.y - s.ugv_start[1]) > 3.0

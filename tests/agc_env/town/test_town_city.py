@@ -43,7 +43,7 @@ def _area(p):
 def test_town10hd_is_dressed(town):
     assert len(town.buildings) >= 60
     assert len(town.trees) >= 100
-    assert 1 <= len(town.parked) <= 10
+    assert 10 <= len(town.parked) <= 40  # about one per 60 m of kerb
     assert town.areas["grass"] and town.areas["plaza"]
     heights = np.array([b.height for b in town.buildings])
     assert heights.min() >= 8.0 and heights.max() <= 40.0
