@@ -457,7 +457,10 @@ def _start_samples(town: Town) -> np.ndarray:
     if not out:
         return np.zeros((0, 3))
     starts = np.concatenate(out)
-    return starts[_clear_of(starts[:, :2], town.junctions, JUNCTION_CLEARANCE / 2)]
+    keep = _clear_of(starts[:, :2], town.junctions, JUNCTION_CLEARANCE / 2)
+    if town.decks:  # the UGV starts on the ground, clear of bridges
+        keep &= _clear_of(starts[:, :2], [d.polygon for d in town.decks], 10.0)
+    return starts[keep]
 
 
 def _count(rng: np.random.Generator, r: tuple[int, int]) -> int:

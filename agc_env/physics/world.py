@@ -9,7 +9,9 @@ Static shapes (all on the space's static body, friction 1, elasticity 0; polygon
 - trees: trunk circles of ``trunk_radius``;
 - vehicles (``town.parked`` and ``extra_vehicles``): boxes; kind ``"target"`` for the
   vehicle whose ``id == "target"``, else ``"vehicle"``;
-- the map border: thick segments just outside ``town.bounds``.
+- the map border: thick segments just outside ``town.bounds``;
+- in towns with bridges, railings along raised roads, and each car and obstacle on its
+  road level (:mod:`agc_env.physics.levels`): cars on a bridge and below it never meet.
 
 Each :meth:`PhysicsWorld.step` advances ``dt`` in equal substeps of at most
 :data:`MAX_SUBSTEP` seconds (4 at the default 0.05 s), so a car at its 12 m/s top
@@ -30,6 +32,7 @@ from pymunk.autogeometry import convex_decomposition
 
 from agc_env.config import ConfigError
 from agc_env.physics.car import COLLISION_KINDS, Car, CarParams
+from agc_env.physics.levels import RoadLevels
 from agc_env.town.model import Town, Vehicle
 
 try:  # chipmunk's step itself, for substeps where pymunk's wrapper has nothing to do
@@ -131,6 +134,11 @@ class PhysicsWorld:
         self._car_of: dict[pymunk.Shape, Car] = {}
         self._n_obstacles = 0
         self._add_static(town, extra_vehicles)
+        self.levels = RoadLevels.of(town)
+        if self.levels is not None:
+            for shapes, _ in self.levels.railings(space.static_body):
+                self._register(shapes, "border")
+            self.levels.assign(self._obstacle)
         for ctype in KIND_TYPES.values():
             space.on_collision(
                 CAR_TYPE, ctype, begin=self._begin_static, separate=self._separate_static
@@ -189,6 +197,8 @@ class PhysicsWorld:
         """Put a car at rest at ``(x, y)`` heading ``yaw`` (radians, CCW from +x);
         ``params`` defaults to ``CarParams()``."""
         car = Car(self.space, x, y, yaw, params or CarParams(), CAR_TYPE)
+        if self.levels is not None:
+            self.levels.place(car)
         self.cars.append(car)
         self._car_of[car._shape] = car
         return car
@@ -221,6 +231,8 @@ class PhysicsWorld:
                     car._read()
         for car in cars:
             car._end_step()
+        if self.levels is not None:
+            self.levels.update(cars)
         self._steps += 1
         self.time = self._steps * self.dt
 

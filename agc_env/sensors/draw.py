@@ -33,7 +33,7 @@ import numpy as np
 
 from agc_env.sensors import palette
 from agc_env.sensors.raster import town_key
-from agc_env.town.model import Building, Town, Vehicle
+from agc_env.town.model import Building, Deck, Town, Vehicle
 
 SHIFT = 4  # sub-pixel bits for cv2 drawing
 _SCALE = 1 << SHIFT
@@ -285,6 +285,17 @@ def building_parts(b: Building) -> list[Part]:
     parts = [Part(fp, fp, 0.0, h, wall, roof, outline=rim, decals=decals)]
     parts.extend(_roof_units(fp, h, roof, r))
     return parts
+
+
+DECK_THICKNESS = 0.9  # m, a bridge deck's slab
+
+
+def deck_parts(d: Deck) -> list[Part]:
+    """A piece of bridge deck: a slab of concrete topped with its road surface."""
+    fp = _ccw(np.asarray(d.polygon, float))
+    top = palette.SURFACE_COLORS.get(d.kind, palette.DRIVING)
+    side = np.asarray(palette.CURB, float)
+    return [Part(fp, fp, d.z - DECK_THICKNESS, d.z, side, top)]
 
 
 def _window_grid(fp: np.ndarray, h: float, color, wall, r: float) -> list:
@@ -813,6 +824,7 @@ class Scene:
                 return hit
         groups = [building_parts(b) for b in town.buildings]
         groups += [vehicle_parts(v) for v in town.parked]
+        groups += [deck_parts(d) for d in town.decks]
         scene = cls(compile_parts(groups), Trees.of(town))
         with cls._lock:
             cls._cache[key] = scene

@@ -438,6 +438,7 @@ def _darken_shadows(image: np.ndarray, town: Town, px, res: float) -> None:
         polys.extend(_extruded_shadow(np.asarray(b.footprint, float), b.height))
     for v in town.parked:
         polys.extend(_extruded_shadow(v.corners(), v.height * 0.85))
+    polys.extend(d.polygon + palette.shadow_offset(d.z) for d in town.decks)  # bridges
     _fill_each(mask, [px(p) for p in polys], 255, cv2.LINE_AA)
     for t in town.trees:
         c = np.array([t.x, t.y]) + palette.shadow_offset(t.height - t.radius)

@@ -179,6 +179,7 @@ def dress_town(town: Town, seed: int = 0, config: CityConfig | None = None) -> T
     rng = np.random.default_rng(seed)
     grid = Grid.cover(town.bounds, cfg.resolution)
     surfaces = [p for kind in LANE_TYPES for p in town.lanes.get(kind, [])]
+    surfaces += [d.polygon for d in town.decks]  # nothing is built under a bridge
     road = grid.fill([*surfaces, *town.junctions, *town.crosswalks])
     ctx = _Ctx(
         town=town,

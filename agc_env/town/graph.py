@@ -1,10 +1,11 @@
 """The road graph: an undirected graph over points sampled along driving-lane centrelines.
 
 Nodes are spaced ~2 m along each centreline; consecutive nodes are joined. A lane end
-is joined to every node of another lane within ``join_radius`` (lane-to-lane and
-junction connections, merges). Nodes of neighbouring parallel lanes of one road are
-joined sideways, including diagonally, so a lane change costs little more than its
-length. :func:`shortest_path` runs A* over it.
+is joined to every node of another lane within ``join_radius`` and ``LEVEL_STEP`` in
+height (lane-to-lane and junction connections, merges; never from a bridge to the road
+below). Nodes of neighbouring parallel lanes of one road are joined sideways, including
+diagonally, so a lane change costs little more than its length. :func:`shortest_path`
+runs A* over it.
 """
 
 from __future__ import annotations
@@ -20,18 +21,25 @@ from agc_env.town.model import LaneCenterline, RoadGraph
 NODE_SPACING = 2.0  # m between nodes along a centreline
 JOIN_RADIUS = 1.2  # m: lane ends this close to another lane's node are connected
 SIDE_SLACK = 0.4  # m of tolerance on the centre distance of neighbouring lanes
+LEVEL_STEP = 1.0  # m: lane ends further apart in height are on different levels
 DENSE_PAIRS = 250_000  # lane pairs with fewer node pairs are compared all against all
 
 
-def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
-    """Points every ~``spacing`` m along a polyline, both ends included."""
+def resample_polyline(points: np.ndarray, spacing: float, values=None):
+    """Points every ~``spacing`` m along a polyline, both ends included; with ``values``
+    (one per point, e.g. heights) also those values interpolated at the new points."""
     seg = np.hypot(*np.diff(points, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     if cum[-1] <= 1e-9:
-        return points[:1]
-    n = max(int(np.ceil(cum[-1] / spacing)), 1)
-    s = np.linspace(0.0, cum[-1], n + 1)
-    return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
+        s = np.zeros(1)
+        out = points[:1]
+    else:
+        n = max(int(np.ceil(cum[-1] / spacing)), 1)
+        s = np.linspace(0.0, cum[-1], n + 1)
+        out = np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
+    if values is None:
+        return out
+    return out, np.interp(s, cum, np.asarray(values, dtype=float))
 
 
 def pairs_within(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -103,12 +111,19 @@ def build_road_graph(
     join_radius: float = JOIN_RADIUS,
 ) -> RoadGraph:
     """The undirected :class:`RoadGraph` of ``centerlines`` (see the module docstring)."""
-    samples = [resample_polyline(np.asarray(c.points, dtype=float), spacing) for c in centerlines]
+    samples, heights = [], []
+    for c in centerlines:
+        pts = np.asarray(c.points, dtype=float)
+        z = c.z if c.z is not None else np.zeros(len(pts))
+        p, h = resample_polyline(pts, spacing, z)
+        samples.append(p)
+        heights.append(h)
     sizes = np.array([len(s) for s in samples], dtype=int)
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     if offsets[-1] == 0:
         return RoadGraph(np.zeros((0, 2)), [])
     nodes = np.concatenate(samples)
+    node_z = np.concatenate(heights)
     lane_of = np.repeat(np.arange(len(samples)), sizes)
 
     # along each lane
@@ -120,7 +135,8 @@ def build_road_graph(
     ends = np.unique(np.concatenate([offsets[:-1], offsets[1:] - 1]))
     i, j = pairs_within(nodes[ends], nodes, join_radius)
     i = ends[i]
-    other = lane_of[i] != lane_of[j]
+    # another lane, at the same level (roads crossing on a bridge are not joined)
+    other = (lane_of[i] != lane_of[j]) & (np.abs(node_z[i] - node_z[j]) <= LEVEL_STEP)
     ei.append(i[other])
     ej.append(j[other])
 
@@ -160,7 +176,7 @@ def build_road_graph(
     a, b = key // n, key % n
     lengths = np.hypot(*(nodes[a] - nodes[b]).T)
     edges = list(zip(a.tolist(), b.tolist(), lengths.tolist(), strict=True))
-    return RoadGraph(nodes=nodes, edges=edges)
+    return RoadGraph(nodes=nodes, edges=edges, z=node_z if node_z.any() else None)
 
 
 def _adjacency(graph: RoadGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -16,6 +16,10 @@ import numpy as np
 LANE_TYPES = ("driving", "shoulder", "sidewalk", "median")
 """Surface types a town's lane polygons are grouped by."""
 
+DECK_HEIGHT = 2.5
+"""Metres above the ground from which a road surface is a deck: a level of its own
+(a bridge or a raised ramp) that cars below pass under and cars on it cannot leave."""
+
 RGB = tuple[int, int, int]
 
 
@@ -139,11 +143,34 @@ class Marking:
 
 
 @dataclass(frozen=True)
+class Deck:
+    """A piece of road surface raised :data:`DECK_HEIGHT` or more above the ground:
+    ``polygon`` (N, 2) of surface type ``kind`` (see :data:`LANE_TYPES`), its top at
+    height ``z`` (m). Decks are not in :attr:`Town.lanes` (the ground's surfaces), but
+    :meth:`Town.on_surface` counts them."""
+
+    kind: str
+    polygon: np.ndarray
+    z: float
+
+
+@dataclass(frozen=True)
+class Railing:
+    """A barrier along the outer edge of a raised road: polyline ``points`` (N, 2) with
+    the road's height ``z`` (N,) at each point. Physics puts the stretches at deck height
+    on the deck's level and the lower ones (ramps) on the ground's."""
+
+    points: np.ndarray
+    z: np.ndarray
+
+
+@dataclass(frozen=True)
 class LaneCenterline:
     """The centreline of one driving lane as a polyline with its width.
 
     ``direction`` is +1 if traffic flows from ``points[0]`` to ``points[-1]``, -1 if the
-    other way. ``successors`` / ``predecessors`` hold the ids of connected lanes.
+    other way. ``successors`` / ``predecessors`` hold the ids of connected lanes. ``z``
+    (N,) is the lane's height at each point (None: on the ground).
     """
 
     id: str
@@ -154,6 +181,7 @@ class LaneCenterline:
     direction: int = 1
     successors: tuple[str, ...] = ()
     predecessors: tuple[str, ...] = ()
+    z: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -210,7 +238,7 @@ class LoadReport:
         """One line per fact, for logs and ``agc-vln suite``."""
         kept = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_kept.items())) or "none"
         dropped = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_dropped.items())) or "none"
-        lo, hi = self.elevation
+        lo, hi = (v + 0.0 for v in self.elevation)  # no "-0.0"
         return "\n".join(
             [
                 f"{self.source}: {self.roads} roads, {self.junctions} junctions",
@@ -229,11 +257,14 @@ class RoadGraph:
 
     ``nodes`` is ``(N, 2)``; ``edges`` is a list of ``(i, j, length)``. Cars in this
     simulator (as in CARLA-Air's path tracker) may drive against the lane direction, so
-    the graph is undirected; neighbouring lanes of one road are linked sideways.
+    the graph is undirected; neighbouring lanes of one road are linked sideways. ``z``
+    (N,) is each node's height (None: all on the ground): roads that cross at different
+    heights are not linked.
     """
 
     nodes: np.ndarray
     edges: list[tuple[int, int, float]]
+    z: np.ndarray | None = None
 
     def __getstate__(self) -> dict:
         return _public_state(self)
@@ -259,8 +290,12 @@ class Town:
         markings: painted lines.
         buildings, trees, parked: static dressing.
         landmarks: named places for instructions.
-        areas: other ground surfaces by kind: ``"grass"`` (parks, verges), ``"plaza"``
-            (paved squares), ``"parking"`` (lots); drawn under the dressing.
+        areas: other ground surfaces by kind: ``"grass"`` (parks, verges, meadows),
+            ``"plaza"`` (paved squares), ``"parking"`` (car parks), ``"field"``,
+            ``"field_dry"``, ``"forest"`` (the ground of a wood), ``"track"`` (farm
+            tracks and yards), ``"water"``; drawn under the dressing.
+        decks: raised road surfaces (:class:`Deck`), a level above the ground.
+        railings: barriers along the edges of raised roads (:class:`Railing`).
         bounds: ``(x_min, y_min, x_max, y_max)`` of the whole map, border included.
         source: the path or generator spec it was built from.
         report: what the import kept and dropped (:class:`LoadReport`), if known.
@@ -281,6 +316,8 @@ class Town:
     bounds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     source: str = ""
     report: LoadReport | None = None
+    decks: list[Deck] = field(default_factory=list)
+    railings: list[Railing] = field(default_factory=list)
 
     MASK_RESOLUTION = 0.25  # metres per cell of the cached surface masks
 
@@ -296,7 +333,8 @@ class Town:
         return x0, y1, int(np.ceil((x1 - x0) / res)) + 1, int(np.ceil((y1 - y0) / res)) + 1
 
     def surface_mask(self, lane_type: str) -> np.ndarray:
-        """A boolean grid of ``lane_type`` surface at :attr:`MASK_RESOLUTION` m/cell.
+        """A boolean grid of ``lane_type`` surface (ground and decks) at
+        :attr:`MASK_RESOLUTION` m/cell; ``"deck"`` gives every deck of any type.
 
         Row 0 is the northern edge (``y = bounds[3]``), column 0 the western edge. Built
         on first use per type.
@@ -304,9 +342,10 @@ class Town:
         masks = self.__dict__.setdefault("_surface_masks", {})
         if lane_type not in masks:
             x0, y1, w, h = self._mask_transform
-            masks[lane_type] = rasterize_polygons(
-                self.lanes.get(lane_type, []), x0, y1, self.MASK_RESOLUTION, (h, w)
-            )
+            polys = [d.polygon for d in self.decks if lane_type in ("deck", d.kind)]
+            if lane_type != "deck":
+                polys += list(self.lanes.get(lane_type, []))
+            masks[lane_type] = rasterize_polygons(polys, x0, y1, self.MASK_RESOLUTION, (h, w))
         return masks[lane_type]
 
     def world_to_mask(self, xy) -> tuple[np.ndarray, np.ndarray]:

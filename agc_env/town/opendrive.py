@@ -1,11 +1,16 @@
 """Import an OpenDRIVE (``.xodr``) road network as an undressed :class:`~agc_env.town.Town`.
 
 OpenDRIVE's inertial frame (x east, y north) is the simulator's world frame: nothing is
-flipped. Elevation and superelevation are ignored (flat ground). Supported: plan-view
-``line``, ``arc``, ``spiral``, ``poly3`` and ``paramPoly3`` (``arcLength`` and
-``normalized``), ``laneOffset``, lane sections, piecewise width polynomials, left/right
-lanes, lane and road links, junction connecting roads, ``roadMark`` lines and crosswalk
-objects. Reference lines are sampled every ~1 m, more densely where they curve.
+flipped. Road elevation is imported (superelevation is not): a road's surfaces more than
+:data:`~agc_env.town.model.DECK_HEIGHT` up become :class:`~agc_env.town.model.Deck`
+pieces (a level of their own: bridges, raised ramps), raised roads get railings along
+their outer edges, centrelines and the road graph carry heights (roads crossing at
+different heights are not joined), and markings stop where a road rises onto a deck.
+Supported: plan-view ``line``, ``arc``, ``spiral``, ``poly3`` and ``paramPoly3``
+(``arcLength`` and ``normalized``), ``laneOffset``, lane sections, piecewise width
+polynomials, left/right lanes, lane and road links, junction connecting roads,
+``elevation``, ``roadMark`` lines and crosswalk objects. Reference lines are sampled
+every ~1 m, more densely where they curve.
 
 The result has road surfaces, centrelines, markings, crosswalks, junction hulls, junction
 landmarks, the road graph and bounds with room for the building band; buildings and
@@ -26,7 +31,17 @@ import numpy as np
 
 from agc_env.town.city import BORDER_MARGIN, describe_junctions
 from agc_env.town.graph import build_road_graph
-from agc_env.town.model import LaneCenterline, LoadReport, Marking, Town
+from agc_env.town.model import (
+    DECK_HEIGHT,
+    Deck,
+    Landmark,
+    LaneCenterline,
+    LoadReport,
+    Marking,
+    Railing,
+    Town,
+    rasterize_polygons,
+)
 from agc_env.town.planning import ccw, signed_area
 
 LANE_TYPE_MAP: dict[str, str] = {
@@ -88,6 +103,8 @@ MIN_STEP = 0.25  # m, the densest sampling on tight curves
 ANGLE_STEP = 0.05  # rad of heading change allowed between samples
 CHUNK = 24  # samples per lane polygon, so long curved lanes stay simple polygons
 MIN_CENTERLINE_WIDTH = 1.0  # m; narrower driving lanes (tapers) get no centreline
+RAIL_HEIGHT = 0.8  # m: roads this high get railings along their outer edges
+RAISED_CHUNK = 6  # samples per surface piece of a raised road (each on one level)
 
 
 class OpenDriveError(ValueError):
@@ -245,6 +262,7 @@ class _Road:
     predecessor: _Link | None
     successor: _Link | None
     objects: list[ET.Element] = field(default_factory=list)
+    elevation: _Cubics | None = None
 
     @property
     def in_junction(self) -> bool:
@@ -360,9 +378,16 @@ def _parse_road(r: ET.Element) -> _Road:
             predecessor=_parse_link(r.find("link/predecessor")),
             successor=_parse_link(r.find("link/successor")),
             objects=[o for o in r.findall("objects/object")],
+            elevation=_elevation(r),
         )
     except ValueError as exc:  # bad numbers as well as OpenDriveError
         raise OpenDriveError(f"road {rid}: {exc}") from exc
+
+
+def _elevation(r: ET.Element) -> _Cubics | None:
+    """The road's elevation profile, or None if it is flat at height 0."""
+    profile = _Cubics.parse(r.findall("elevationProfile/elevation"), "s")
+    return profile if np.abs(profile.coeffs).max() > 1e-9 else None
 
 
 def _parse_junctions(root: ET.Element) -> dict[str, list[_Connection]]:
@@ -397,6 +422,7 @@ class _Sampled:
     y: np.ndarray
     hdg: np.ndarray
     offset: np.ndarray
+    z: np.ndarray  # elevation of the reference line
 
     def lateral(self, sl: slice, t: np.ndarray) -> np.ndarray:
         """Points at lateral offsets ``t`` (left positive) from the reference line."""
@@ -424,6 +450,8 @@ def _sample_road(road: _Road) -> _Sampled:
         n = max(int(np.ceil(g.length / step)), 1)
         pieces.append(g.s + np.linspace(0.0, g.length, n + 1)[:-1])
     breaks = [road.offset.starts, [road.length]]
+    if road.elevation is not None:
+        breaks.append(road.elevation.starts)
     for sec in road.sections:
         breaks.append([sec.s])
         for lane in (*sec.left, *sec.right):
@@ -441,20 +469,29 @@ def _sample_road(road: _Road) -> _Sampled:
         m = gi == i
         if m.any():
             x[m], y[m], h[m] = g.evaluate(s[m] - g.s)
-    return _Sampled(s, x, y, h, road.offset(s))
+    z = road.elevation(s) if road.elevation is not None else np.zeros_like(s)
+    return _Sampled(s, x, y, h, road.offset(s), z)
+
+
+def strip_pieces(
+    inner: np.ndarray, outer: np.ndarray, chunk: int = CHUNK
+) -> list[tuple[np.ndarray, int, int]]:
+    """The strip between two boundary polylines as CCW polygons of at most ``chunk``
+    samples, each with the sample range ``[a, b)`` it covers."""
+    n = len(inner)
+    pieces = []
+    for a in range(0, max(n - 1, 1), chunk - 1):
+        b = min(a + chunk, n)
+        p = np.concatenate([inner[a:b], outer[a:b][::-1]])
+        if signed_area(p) < 0:
+            p = p[::-1]
+        pieces.append((np.ascontiguousarray(p), a, b))
+    return pieces
 
 
 def strip_polygons(inner: np.ndarray, outer: np.ndarray) -> list[np.ndarray]:
     """The strip between two boundary polylines as CCW polygons of at most CHUNK samples."""
-    n = len(inner)
-    polys = []
-    for a in range(0, max(n - 1, 1), CHUNK - 1):
-        b = min(a + CHUNK, n)
-        p = np.concatenate([inner[a:b], outer[a:b][::-1]])
-        if signed_area(p) < 0:
-            p = p[::-1]
-        polys.append(np.ascontiguousarray(p))
-    return polys
+    return [p for p, _, _ in strip_pieces(inner, outer)]
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
@@ -475,6 +512,8 @@ class _Built:
     markings: list[Marking] = field(default_factory=list)
     crosswalks: list[np.ndarray] = field(default_factory=list)
     junction_points: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    decks: list[Deck] = field(default_factory=list)
+    railings: list[Railing] = field(default_factory=list)
     kept: Counter = field(default_factory=Counter)  # source lane type -> lanes
     dropped: Counter = field(default_factory=Counter)
     dropped_area: float = 0.0
@@ -491,10 +530,13 @@ def _build_road(road: _Road, smp: _Sampled, out: _Built) -> None:
         sl = slice(i0, i1)
         ds = smp.s[sl] - sec.s
         base = smp.offset[sl]
+        z = smp.z[sl]
+        raised = bool(z.max() >= RAIL_HEIGHT)
         if sec.center_marks and not road.in_junction:
-            _add_marks(out, sec.center_marks, ds, smp.lateral(sl, base))
+            _add_marks(out, sec.center_marks, ds, smp.lateral(sl, base), z)
         for side, lanes in ((1, sec.left), (-1, sec.right)):
             inner_t = base
+            outer_t = base
             for lane in lanes:
                 if lane.border is not None:  # outer limit as t from the reference line
                     outer_t = side * np.abs(lane.border(ds))
@@ -512,7 +554,7 @@ def _build_road(road: _Road, smp: _Sampled, out: _Built) -> None:
                 if kind is not None and width.max() > 0.01:
                     inner = smp.lateral(sl, inner_t)
                     outer = smp.lateral(sl, outer_t)
-                    out.lanes[kind].extend(strip_polygons(inner, outer))
+                    _add_surface(out, kind, inner, outer, z if raised else None)
                     if road.in_junction and kind == "driving":
                         out.junction_points.setdefault(road.junction, []).extend([inner, outer])
                 if kind == "driving" and width.max() >= MIN_CENTERLINE_WIDTH:
@@ -525,14 +567,42 @@ def _build_road(road: _Road, smp: _Sampled, out: _Built) -> None:
                         width=float(width.mean()),
                         junction=road.in_junction,
                         direction=1 if forward else -1,
+                        z=z.copy() if raised else None,
                     )
                 if lane.marks and not road.in_junction:
-                    _add_marks(out, lane.marks, ds, smp.lateral(sl, outer_t))
+                    _add_marks(out, lane.marks, ds, smp.lateral(sl, outer_t), z)
                 inner_t = outer_t
+            if raised and lanes and not road.in_junction:
+                _add_railings(out, smp.lateral(sl, outer_t), z)
 
 
-def _add_marks(out: _Built, marks, ds: np.ndarray, line: np.ndarray) -> None:
-    """Markings along ``line`` for roadMark records; equal neighbours become one line."""
+def _add_surface(out: _Built, kind: str, inner, outer, z: np.ndarray | None) -> None:
+    """A lane's strip: on the ground, or (raised roads) in short pieces each on the
+    ground or a deck by its mean height."""
+    if z is None:
+        out.lanes[kind].extend(strip_polygons(inner, outer))
+        return
+    for poly, a, b in strip_pieces(inner, outer, RAISED_CHUNK):
+        height = float(z[a:b].mean())
+        if height >= DECK_HEIGHT:
+            out.decks.append(Deck(kind, poly, height))
+        else:
+            out.lanes[kind].append(poly)
+
+
+def _add_railings(out: _Built, edge: np.ndarray, z: np.ndarray) -> None:
+    """Railings along ``edge`` wherever the road stands :data:`RAIL_HEIGHT` or more up."""
+    up = np.concatenate([[0], (z >= RAIL_HEIGHT).astype(np.int8), [0]])
+    starts, stops = np.nonzero(np.diff(up) == 1)[0], np.nonzero(np.diff(up) == -1)[0]
+    for a, b in zip(starts, stops, strict=True):
+        a, b = max(a - 1, 0), min(b + 1, len(z))
+        if b - a >= 2:
+            out.railings.append(Railing(edge[a:b].copy(), z[a:b].copy()))
+
+
+def _add_marks(out: _Built, marks, ds: np.ndarray, line: np.ndarray, z: np.ndarray) -> None:
+    """Markings along ``line`` for roadMark records; equal neighbours become one line.
+    Decks carry no paint (they are drawn as slabs): marks stop where the road rises."""
     runs: list[list] = []  # [start, end, style, colour, width]
     for i, (s_off, mtype, color, width) in enumerate(marks):
         s_end = marks[i + 1][0] if i + 1 < len(marks) else np.inf
@@ -544,10 +614,14 @@ def _add_marks(out: _Built, marks, ds: np.ndarray, line: np.ndarray) -> None:
             runs[-1][1] = s_end
         else:
             runs.append([s_off, s_end, style, color, width])
+    ground = z < DECK_HEIGHT
     for s_off, s_end, style, color, width in runs:
-        m = (ds >= s_off - 1e-6) & (ds <= s_end + 1e-6)
-        if m.sum() >= 2:
-            out.markings.append(Marking(np.ascontiguousarray(line[m]), style, color, float(width)))
+        m = (ds >= s_off - 1e-6) & (ds <= s_end + 1e-6) & ground
+        edges = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
+        for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0], strict=True):
+            if b - a >= 2:
+                pts = np.ascontiguousarray(line[a:b])
+                out.markings.append(Marking(pts, style, color, float(width)))
 
 
 def _crosswalk(smp: _Sampled, obj: ET.Element) -> np.ndarray | None:
@@ -704,10 +778,12 @@ def parse_opendrive(
         if not roads:
             raise OpenDriveError("no roads")
         built = _Built()
+        samples = []
         for road in roads.values():
             if road.length <= 0:
                 continue
             smp = _sample_road(road)
+            samples.append(smp)
             _build_road(road, smp, built)
             for obj in road.objects:
                 if (obj.get("type") or "").lower() == "crosswalk":
@@ -724,7 +800,9 @@ def parse_opendrive(
     for jid, pts in built.junction_points.items():
         junction_polys.append(convex_hull(np.concatenate(pts)))
         arms.append(len({c.incoming for c in junctions.get(jid, [])}))
-    all_pts = np.concatenate([p for polys in built.lanes.values() for p in polys])
+    all_pts = np.concatenate(
+        [p for polys in built.lanes.values() for p in polys] + [d.polygon for d in built.decks]
+    )
     lo, hi = all_pts.min(axis=0), all_pts.max(axis=0)
     town = Town(
         name=name or stem,
@@ -742,7 +820,12 @@ def parse_opendrive(
             float(hi[1] + margin),
         ),
         source=where,
+        decks=built.decks,
+        railings=built.railings,
     )
+    bridges = _bridges(town)
+    town.landmarks += bridges
+    heights = [float(z) for z in (*[s.z.min() for s in samples], *[s.z.max() for s in samples])]
     town.report = LoadReport(
         source=where,
         roads=len(roads),
@@ -752,5 +835,26 @@ def parse_opendrive(
         dropped_area=built.dropped_area,
         driving_area=town.surface_area("driving"),
         extent=(float(hi[0] - lo[0]), float(hi[1] - lo[1])),
+        elevation=(min(heights), max(heights)),
+        levels=2 if bridges else 1,
     )
     return town
+
+
+def _bridges(town: Town) -> list[Landmark]:
+    """A landmark where a deck passes over a ground road: "the bridge"."""
+    if not town.decks:
+        return []
+    x0, y1, w, h = town._mask_transform
+    res = town.MASK_RESOLUTION
+    ground = rasterize_polygons(town.lanes.get("driving", []), x0, y1, res, (h, w))
+    over = town.surface_mask("deck") & ground
+    if over.sum() * res**2 < 4.0:
+        return []
+    n, _, stats, centres = cv2.connectedComponentsWithStats(over.astype(np.uint8), connectivity=8)
+    out = []
+    for k in range(1, n):
+        if stats[k, cv2.CC_STAT_AREA] * res**2 >= 4.0:
+            cx, cy = centres[k]
+            out.append(Landmark("bridge", float(x0 + cx * res), float(y1 - cy * res), "the bridge"))
+    return out

@@ -85,6 +85,8 @@ def _build(town: Town) -> ParkingSlots:
     # kerb slots keep clear of junctions (lot bays are off the road: only of crosswalks)
     keep = (kind == "lot") | _clear_of(lane_xy, town.junctions, JUNCTION_CLEARANCE)
     keep &= _clear_of(edge, town.crosswalks, CROSSWALK_CLEARANCE)
+    if town.decks:  # vehicles stand on the ground: none on a bridge or under one
+        keep &= ~town.on_surface(lane_xy, "deck") & ~town.on_surface(edge, "deck")
     return ParkingSlots(edge[keep], inward[keep], yaw[keep], kind[keep], lane_xy[keep], room[keep])
 
 
