@@ -15,6 +15,7 @@ from typing import Any
 from agc_agents.bench.metrics import SUMMARY_KEYS
 
 LABEL = "published (paper)"
+SUITE = "town10hd"  # the published pairs: the only suite the paper's rows describe
 EPISODES = 100  # 50 Town10HD start/goal pairs x 2 runs
 SOURCE = "AGC-VLN paper / README 'Main results' table (ZSN2024/AGC-VLN)"
 
@@ -85,3 +86,8 @@ PUBLISHED_OTHER: dict[str, dict[str, Any]] = {
 def published_row(team: str) -> dict[str, Any] | None:
     """The published row for a method name (``make_team`` name), or None."""
     return PUBLISHED.get(team)
+
+
+def applies_to(suites) -> bool:
+    """Whether the paper's rows describe a run on ``suites`` (only :data:`SUITE`)."""
+    return set(suites) == {SUITE}

@@ -6,7 +6,8 @@
 (rates as fractions, means for the mean +- std columns, ``null`` where not applicable);
 ``details.json`` adds standard deviations, counts, per-agent SPL, errors, the failure
 attribution and the published rows. ``summary.md`` shows our row of each method beside
-the paper's row, labelled ``published (paper)``.
+the paper's row, labelled ``published (paper)``, for runs on the ``town10hd`` suite (the
+published pairs) only.
 """
 
 from __future__ import annotations
@@ -98,7 +99,9 @@ def attribution_markdown(table: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _csv_rows(summaries: dict[str, MethodSummary]) -> list[dict[str, Any]]:
+def _csv_rows(
+    summaries: dict[str, MethodSummary], with_published: bool = True
+) -> list[dict[str, Any]]:
     rows = []
     for name, s in summaries.items():
         row: dict[str, Any] = {"method": name, "source": "ours", "episodes": s.episodes}
@@ -109,7 +112,7 @@ def _csv_rows(summaries: dict[str, MethodSummary]) -> list[dict[str, Any]]:
             else:
                 row[k], row[f"{k}_std"] = v, None
         rows.append(row)
-        pub = published.published_row(s.team) if not s.variant else None
+        pub = published.published_row(s.team) if with_published and not s.variant else None
         if pub is not None:
             prow: dict[str, Any] = {
                 "method": name,
@@ -173,7 +176,8 @@ def build_report(
     summaries = summarize(records)
     attr = attribution_table(records)
     errors = [r for r in records if not r.ok]
-    table = markdown_table(summaries)
+    with_published = published.applies_to(r.suite for r in records)  # town10hd only
+    table = markdown_table(summaries, with_published)
     files: list[Path] = []
 
     summary_json = {m: s.summary_row() for m, s in summaries.items()}
@@ -197,7 +201,7 @@ def build_report(
     _write(p, json.dumps(jsonable(details), indent=2, allow_nan=False) + "\n")
     files.append(p)
 
-    rows = _csv_rows(summaries)
+    rows = _csv_rows(summaries, with_published)
     p = rd.path / "summary.csv"
     fields = ["method", "source", "episodes"] + [
         c for k, _ in TABLE_COLUMNS for c in (k, f"{k}_std")
@@ -236,9 +240,14 @@ def build_report(
         _config_line(config, records),
         "",
         "Rates in percent of episodes; NE, time and path lengths in metres / sim seconds as "
-        "mean±std (sample std). Rows labelled "
-        f"*{published.LABEL}* are the paper's numbers ({published.SOURCE}), not ours. "
-        "Definitions: docs/metrics.md.",
+        "mean±std (sample std). "
+        + (
+            f"Rows labelled *{published.LABEL}* are the paper's numbers ({published.SOURCE}) "
+            "on its Town10HD pairs, not ours. "
+            if with_published
+            else ""
+        )
+        + "Definitions: docs/metrics.md.",
         "",
         table,
         "",

@@ -133,3 +133,17 @@ def test_figures(run_dir, make_record, make_agent):
     fig = run_dir.path / "figures" / "ablation_altitude_agc-vln.png"
     assert fig in report.files and fig.stat().st_size > 5000
     assert "### agc-vln: altitude" in (run_dir.path / "summary.md").read_text()
+
+
+def test_published_rows_only_beside_the_published_suite(tmp_path, paper_like_records):
+    import dataclasses
+
+    rd = RunDir(tmp_path / "hard")
+    rd.open({"seed": 0, "methods": ["agc-vln"]})
+    with RecordWriter(rd.records_path) as w:
+        for r in paper_like_records:
+            w.write(dataclasses.replace(r, suite="town10hd-hard"))
+    build_report(rd.path, figures=False)
+    assert published.LABEL not in (rd.path / "summary.md").read_text()
+    with (rd.path / "summary.csv").open() as f:
+        assert {r["source"] for r in csv.DictReader(f)} == {"ours"}
