@@ -16,6 +16,15 @@ Each decision (every ``decision_interval`` sim seconds at the earliest):
 A failed or unparseable reply means: hover, try again at the next decision. Once the UAV
 has arrived (``info["success"]``) it stops asking and only keeps publishing maps, as the
 released code does.
+
+Search (beyond the paper; :attr:`UAVConfig.search`, default ``"none"``, the published
+behaviour): 3D-SPF asks to climb while the target is not visible and, at the ceiling,
+hovers. With ``"spiral"`` (a square spiral out from where the search starts) or
+``"lawnmower"`` (parallel lines through it, outward in turn), a "not visible" reply at
+the ceiling sends the drone to the next point of the sweep instead, about an image's
+width apart (:attr:`UAVConfig.search_spacing`), until a reply finds the target; the loop
+then goes on as published. The sweep never reads the goal coordinate; every decision
+still publishes its map, so the shared map covers more ground.
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ from agc_agents.vlm.types import VLMClient
 from agc_env.config import ConfigError, EnvConfig
 
 _ENV = EnvConfig()
+SEARCHES = ("none", "spiral", "lawnmower")
 
 
 @dataclass(frozen=True)
@@ -61,6 +71,12 @@ class UAVConfig:
         target_z: the target's height when the episode gives no goal coordinate.
         max_speed, max_vz: the env's action scale (its ``uav_max_speed``, ``uav_max_vz``),
             used when the reset info carries no ``action_scale``.
+        search: what to do when the target is not visible at the ceiling: ``"none"``
+            (hover, as published), ``"spiral"`` or ``"lawnmower"`` (see the module doc).
+        search_spacing: metres between sweep points and lines (None: 0.8 of the ground
+            the image's shorter side spans from where the sweep starts).
+        search_radius: the sweep stays within this many metres of where it started.
+        search_after: "not visible" replies at the ceiling before the sweep starts.
     """
 
     decision_interval: float = 3.0
@@ -80,10 +96,20 @@ class UAVConfig:
     target_z: float = 0.6
     max_speed: float = _ENV.uav_max_speed
     max_vz: float = _ENV.uav_max_vz
+    search: str = "none"
+    search_spacing: float | None = None
+    search_radius: float = 350.0
+    search_after: int = 1
 
     def __post_init__(self):
         if self.projection not in PROJECTIONS:
             raise ConfigError(f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
+        if self.search not in SEARCHES:
+            raise ConfigError(f"search must be one of {SEARCHES}, got {self.search!r}")
+        if self.search_spacing is not None and not self.search_spacing > 0:
+            raise ConfigError(f"search_spacing must be > 0 or None, got {self.search_spacing}")
+        if not self.search_radius > 0 or self.search_after < 1:
+            raise ConfigError("search_radius must be > 0 and search_after >= 1")
         for name in (
             "decision_interval",
             "k_p",
@@ -171,6 +197,8 @@ class ThreeDSPF:
         self._fly_budget = 0.0
         self._climb_budget = 0.0
         self._goal_world: np.ndarray | None = None
+        self._sweep: Sweep | None = None
+        self._misses = 0
         self.vlm.reset()
         self.decisions = 0
         self.localisations: list[_Localisation] = []
@@ -311,12 +339,35 @@ class ThreeDSPF:
             )
         )
         self._target_xy = world
+        sweep_to = self._search_step(t, pose, frame)
+        if sweep_to is not None:
+            self._target_xy = world = sweep_to
+            self._height_cmd = 0
         d = float(np.linalg.norm(world - pose[:2]))
         if d < self.config.min_move:
             self._enter("settle_after_fly", t)
         else:
             self._fly_budget = d / self.config.v_max * 2.0 + 5.0
             self._enter("fly", t)
+
+    def _search_step(self, t: float, pose: np.ndarray, frame: _Frame) -> np.ndarray | None:
+        """The next sweep point if the target is not visible at the ceiling (else None)."""
+        c = self.config
+        if c.search == "none" or not self.uses_height:
+            return None
+        if self._height_cmd is None or self._height_cmd <= 0:  # found: 3D-SPF takes over
+            self._misses = 0
+            return None
+        z = float(pose[2])
+        if z < c.ceiling:
+            return None  # the published climb goes on (it stops at or above the ceiling)
+        self._misses += 1
+        if self._misses < c.search_after:
+            return None
+        if self._sweep is None:
+            spacing = c.search_spacing or 0.8 * _short_side(frame, self._fov, z)
+            self._sweep = Sweep(c.search, pose[:2], spacing, c.search_radius, t)
+        return self._sweep.next()
 
     def _altitude_target(self, z: float, height_cmd: int) -> float:
         c = self.config
@@ -338,6 +389,73 @@ class ThreeDSPF:
             "vlm": self.vlm.log(),
             "localisations": [loc.record() for loc in self.localisations],
             "failures": list(self.failures),
+            "search": None if self._sweep is None else self._sweep.record(),
+        }
+
+
+def _short_side(frame: _Frame, fov_deg: float, altitude: float) -> float:
+    """Metres of ground the image's shorter side spans from ``altitude`` (pinhole)."""
+    h, w = frame.image.shape[:2]
+    return 2.0 * altitude * float(np.tan(np.radians(fov_deg) / 2)) * min(h, w) / max(h, w)
+
+
+class Sweep:
+    """The points of a search sweep around ``centre`` (world x, y), ``spacing`` m apart,
+    within ``radius`` m of it: a square spiral out from the centre (``"spiral"``), or
+    (``"lawnmower"``) the line along x through the centre eastward, whole lines north and
+    south of it in turn (boustrophedon), and the centre line's western half last."""
+
+    def __init__(self, kind: str, centre, spacing: float, radius: float, time: float):
+        self.kind = kind
+        self.centre = np.asarray(centre, dtype=float)[:2].copy()
+        self.spacing = float(spacing)
+        self.radius = float(radius)
+        self.started = float(time)
+        self.flown = 0
+        self._points = self._spiral() if kind == "spiral" else self._lawnmower()
+
+    def next(self) -> np.ndarray | None:
+        """The next point, or None once the sweep is done (the drone then hovers)."""
+        p = next(self._points, None)
+        if p is not None:
+            self.flown += 1
+        return p
+
+    def _spiral(self):
+        s, r = self.spacing, self.radius
+        p = self.centre.copy()
+        directions = ((1, 0), (0, 1), (-1, 0), (0, -1))
+        leg, k = 1, 0
+        while leg * s <= 2 * r + s:
+            for _ in range(2):
+                d = np.array(directions[k % 4], float)
+                for _ in range(leg):
+                    p = p + d * s
+                    if np.all(np.abs(p - self.centre) <= r + 1e-6):
+                        yield p.copy()
+                k += 1
+            leg += 1
+
+    def _lawnmower(self):
+        s, r = self.spacing, self.radius
+        n = int(r // s)
+        xs = np.arange(-n, n + 1) * s
+        for x in xs[n + 1 :]:
+            yield self.centre + np.array([x, 0.0])
+        rows = [k * sign for k in range(1, n + 1) for sign in (1, -1)]
+        for i, row in enumerate(rows):
+            for x in xs[::-1] if i % 2 == 0 else xs:
+                yield self.centre + np.array([x, row * s])
+        for x in xs[:n][::-1]:
+            yield self.centre + np.array([x, 0.0])
+
+    def record(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "centre": self.centre.tolist(),
+            "spacing": self.spacing,
+            "started": self.started,
+            "points_flown": self.flown,
         }
 
 

@@ -97,3 +97,69 @@ def test_uav_reads_the_env_action_scale_from_the_reset_info():
         observations, _, _, _, infos = env.step(team.act(observations, infos))
         speeds.append(float(np.hypot(*env.unwrapped.sim.drone.velocity[:2])))
     assert 3.0 < max(speeds) <= UAVConfig().v_max + 0.05
+
+
+# -- search beyond the paper -------------------------------------------------------------------
+
+
+def test_sweeps_stay_in_their_square_one_spacing_apart():
+    from agc_agents.uav import Sweep
+
+    for kind in ("spiral", "lawnmower"):
+        sweep = Sweep(kind, (10.0, -5.0), 100.0, 320.0, 0.0)
+        pts = []
+        while (p := sweep.next()) is not None:
+            pts.append(p)
+        pts = np.array(pts)
+        assert len(pts) == sweep.flown >= 20
+        assert np.abs(pts - [10.0, -5.0]).max() <= 320.0 + 1e-6
+        steps = np.hypot(*np.diff(pts, axis=0).T)
+        assert steps.min() == pytest.approx(100.0) and np.median(steps) == pytest.approx(100.0)
+        # the sweep covers its square: every 100 m grid point within 300 m is visited
+        grid = {(round(x / 100), round(y / 100)) for x, y in pts - [10.0, -5.0]}
+        assert len(grid - {(0, 0)}) == 7 * 7 - 1
+    spiral = Sweep("spiral", (0.0, 0.0), 50.0, 200.0, 0.0)
+    assert list(spiral.next()) == [50.0, 0.0] and list(spiral.next()) == [50.0, 50.0]
+
+
+class _Blind:
+    """A VLM that never sees the target: "point at the image centre, climb"."""
+
+    model = "blind"
+
+    def query(self, task, prompt, images):
+        from agc_agents.vlm.types import VLMReply
+
+        h, w = images[0].shape[:2]
+        return VLMReply(task=task, parsed={"point": [w / 2, h / 2], "height": 1}, raw="{}")
+
+
+@pytest.mark.parametrize("search", ["none", "spiral", "lawnmower"])
+def test_search_sweeps_when_the_target_is_not_found_after_the_climb(search):
+    env = agc_env.parallel_env(suite="town10hd", episode=3, seed=0, **{"time_budget": 150.0})
+    team = make_team("uav-3dspf", vlm=_Blind(), **{"uav.search": search})
+    observations, infos = env.reset(seed=0)
+    team.reset(infos)
+    xy = []
+    while env.agents:
+        observations, _, _, _, infos = env.step(team.act(observations, infos))
+        xy.append(env.unwrapped.sim.pose("uav")[:3])
+    xy = np.array(xy)
+    log = team.episode_log()["uav"]
+    top = xy[:, 2].max()
+    assert top >= 80.0  # the published climb first: it stops at or above the 80 m ceiling
+    moved = np.hypot(*(xy[:, :2] - xy[0, :2]).T).max()
+    if search == "none":
+        assert log["search"] is None and moved < 2.0  # hovers at the ceiling, as published
+    else:
+        assert log["search"]["kind"] == search and log["search"]["points_flown"] >= 3
+        assert moved > log["search"]["spacing"]
+        spacing = 0.8 * 2 * top * np.tan(np.radians(54)) * 0.75  # 0.8 of the short side
+        assert log["search"]["spacing"] == pytest.approx(spacing, rel=0.02)
+
+
+def test_search_names_are_checked():
+    from agc_env.config import ConfigError
+
+    with pytest.raises(ConfigError, match="search must be one of"):
+        UAVConfig(search="zigzag")
