@@ -91,7 +91,8 @@ def _add_run_options(p: argparse.ArgumentParser, default_methods: str) -> None:
     p.add_argument(
         "--suite",
         default="town10hd",
-        help="town10hd, procedural:SEED, an .xodr path or a suite .json",
+        help="a shipped suite (town10hd, town10hd-hard, ...; docs/suites.md), "
+        "procedural:SEED, an .xodr path or a suite .json",
     )
     p.add_argument(
         "--methods",

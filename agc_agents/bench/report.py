@@ -84,6 +84,35 @@ def markdown_table(summaries: dict[str, MethodSummary], with_published: bool = T
     return "\n".join(lines)
 
 
+ROAD_BINS = (0.0, 80.0, 150.0, 300.0, float("inf"))
+"""Road-distance bins (m) of the UGV's start to the goal, for success by distance."""
+
+
+def distance_bins_markdown(records: Sequence[EpisodeRecord]) -> str:
+    """SR_joint per method and road-distance bin (the UGV's shortest drivable path)."""
+    from agc_agents.bench.metrics import joint_success
+
+    names = [
+        f"{int(a)}-{int(b)} m" if b != float("inf") else f"{int(a)}+ m"
+        for a, b in zip(ROAD_BINS, ROAD_BINS[1:], strict=False)
+    ]
+    counts: dict[str, list[list[int]]] = {}
+    for r in records:
+        ugv = r.agents.get("ugv")
+        ref = ugv.shortest_path if ugv is not None else None
+        if not r.ok or ref is None:
+            continue
+        k = next(i for i, b in enumerate(ROAD_BINS[1:]) if ref < b)
+        row = counts.setdefault(r.method, [[0, 0] for _ in names])
+        row[k][0] += int(joint_success(r))
+        row[k][1] += 1
+    lines = ["| Method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for method, row in counts.items():
+        cells = [f"{100 * s / n:.0f}% ({s}/{n})" if n else DASH for s, n in row]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def attribution_markdown(table: dict[str, dict[str, Any]]) -> str:
     head = ["Method", "Jointly failed"] + [s.replace("_", " ") for s in STAGES] + ["Details"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -250,6 +279,10 @@ def build_report(
         + "Definitions: docs/metrics.md.",
         "",
         table,
+        "",
+        "## SR_joint by road distance (UGV start to goal, shortest drivable path)",
+        "",
+        distance_bins_markdown(records),
         "",
         "## Failure attribution (jointly failed episodes, first deviating stage)",
         "",

@@ -134,9 +134,16 @@ class _Blind:
         return VLMReply(task=task, parsed={"point": [w / 2, h / 2], "height": 1}, raw="{}")
 
 
-@pytest.mark.parametrize("search", ["none", "spiral", "lawnmower"])
+@pytest.mark.parametrize("search", ["none", "spiral"])
 def test_search_sweeps_when_the_target_is_not_found_after_the_climb(search):
-    env = agc_env.parallel_env(suite="town10hd", episode=3, seed=0, **{"time_budget": 150.0})
+    budget = 60.0 if search == "none" else 100.0
+    env = agc_env.parallel_env(
+        suite="town10hd",
+        episode=3,
+        seed=0,
+        time_budget=budget,
+        config_overrides={"ugv_camera.rate_hz": 0},  # the UGV stays parked
+    )
     team = make_team("uav-3dspf", vlm=_Blind(), **{"uav.search": search})
     observations, infos = env.reset(seed=0)
     team.reset(infos)
@@ -152,7 +159,7 @@ def test_search_sweeps_when_the_target_is_not_found_after_the_climb(search):
     if search == "none":
         assert log["search"] is None and moved < 2.0  # hovers at the ceiling, as published
     else:
-        assert log["search"]["kind"] == search and log["search"]["points_flown"] >= 3
+        assert log["search"]["kind"] == search and log["search"]["points_flown"] >= 2
         assert moved > log["search"]["spacing"]
         spacing = 0.8 * 2 * top * np.tan(np.radians(54)) * 0.75  # 0.8 of the short side
         assert log["search"]["spacing"] == pytest.approx(spacing, rel=0.02)

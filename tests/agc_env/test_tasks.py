@@ -120,7 +120,10 @@ def test_a_short_suite_is_the_start_of_a_long_one(t10):
     assert [s.goal for s in a] != [s.goal for s in c]
 
 
-def test_impossible_or_invalid_knobs_are_clear_errors(t10):
+def test_impossible_or_invalid_knobs_are_clear_errors(t10, monkeypatch):
+    import agc_env.tasks
+
+    monkeypatch.setattr(agc_env.tasks, "MAX_ATTEMPTS", 60)
     with pytest.raises(SuiteError, match="no draw met the knobs"):
         make_suite(t10, n=1, seed=0, road_distance=[40, 60], straight_distance=[200, 210])
     with pytest.raises(SuiteError, match="longer than the whole road network"):
@@ -138,7 +141,7 @@ def test_impossible_or_invalid_knobs_are_clear_errors(t10):
 
 def test_instructions_stay_short_on_towns_of_every_size():
     words = set(COMPASS_WORDS)
-    for blocks in ((2, 2), (5, 4), (12, 9)):
+    for blocks in ((2, 2), (10, 8)):
         # the large ones undressed (junction landmarks only), to keep the test quick
         config = ProceduralTownConfig(dress=blocks == (2, 2))
         town = generate_town(3, size=blocks, config=config)

@@ -147,3 +147,15 @@ def test_published_rows_only_beside_the_published_suite(tmp_path, paper_like_rec
     assert published.LABEL not in (rd.path / "summary.md").read_text()
     with (rd.path / "summary.csv").open() as f:
         assert {r["source"] for r in csv.DictReader(f)} == {"ours"}
+
+
+def test_success_by_road_distance_bin(make_record, make_agent):
+    from agc_agents.bench.report import distance_bins_markdown
+
+    records = [
+        make_record(episode=i, ugv=make_agent(ok, 40.0 if ok else None, 3.0, 90.0, 80.0, ref))
+        for i, (ok, ref) in enumerate([(True, 50.0), (False, 60.0), (True, 120.0), (True, 400.0)])
+    ]
+    table = distance_bins_markdown(records)
+    assert "| 0-80 m | 80-150 m | 150-300 m | 300+ m |" in table
+    assert "| agc-vln | 50% (1/2) | 100% (1/1) | — | 100% (1/1) |" in table

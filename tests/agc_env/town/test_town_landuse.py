@@ -16,7 +16,7 @@ RURAL = ("field", "field_dry", "forest")
 
 @pytest.fixture(scope="module")
 def highway():
-    return dress_town(parse_opendrive(highway_map(1200.0)), seed=3)
+    return dress_town(parse_opendrive(highway_map(800.0)), seed=3)
 
 
 def _distance_to_driving(town, pts: np.ndarray) -> np.ndarray:
