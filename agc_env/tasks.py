@@ -241,10 +241,22 @@ def canopy_cover(town: Town, v: Vehicle) -> float:
     return float(covered.mean())
 
 
+def _default_shadow_offset():
+    """Ground offset (x, y) of the shadow of a point ``h`` m up, under the default sun
+    (the cameras' fixed look)."""
+    try:
+        from agc_env.sensors.lighting import DEFAULT
+
+        return DEFAULT.shadow_offset
+    except ImportError:  # a sensors package without a lighting model: the palette's sun
+        from agc_env.sensors.palette import shadow_offset
+
+        return shadow_offset
+
+
 def shadow_cover(town: Town, v: Vehicle) -> float:
     """The fraction of ``v``'s roof in the shadow of a building under the default sun."""
-    from agc_env.sensors.palette import shadow_offset
-
+    shadow_offset = _default_shadow_offset()
     pts = roof_samples(v)
     covered = np.zeros(len(pts), bool)
     for b in town.buildings:
