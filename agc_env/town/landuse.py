@@ -122,7 +122,7 @@ def farmland(
                 out.landmarks.append(Landmark("wood", edge[0], edge[1], "the wood"))
         elif use == "grass" and rng.random() < 0.6:  # a meadow with a few lone trees
             lone = scatter(rng, mask, 40.0 / coarse.res)
-            out.trees += [_tree(rng, sub, rc, (4.0, 6.0), (7.0, 12.0)) for rc in lone]
+            out.trees += _trees(rng, sub, lone, (4.0, 6.0), (7.0, 12.0))
     return out
 
 
@@ -158,21 +158,23 @@ def _parcels(rng, inside: np.ndarray, spacing: float) -> list[tuple[np.ndarray, 
     return out
 
 
-def _tree(rng, grid: Grid, rc, radius, height) -> Tree:
-    jitter = rng.uniform(-0.4, 0.4, 2)
-    x, y = grid.to_world(np.array([[rc[1] + jitter[0], rc[0] + jitter[1]]]))[0]
-    return Tree(
-        float(x),
-        float(y),
-        round(float(rng.uniform(*radius)), 2),
-        round(float(rng.uniform(*height)), 2),
-        0.3,
-    )
+def _trees(rng, grid: Grid, cells: np.ndarray, radius, height) -> list[Tree]:
+    """Trees at ``cells`` (row, col) of ``grid``, jittered within their cells."""
+    if not len(cells):
+        return []
+    jitter = rng.uniform(-0.4, 0.4, (len(cells), 2))
+    xy = grid.to_world(cells[:, ::-1] + jitter)
+    r = np.round(rng.uniform(*radius, len(cells)), 2)
+    h = np.round(rng.uniform(*height, len(cells)), 2)
+    return [
+        Tree(x, y, rr, hh, 0.3)
+        for (x, y), rr, hh in zip(xy.tolist(), r.tolist(), h.tolist(), strict=True)
+    ]
 
 
 def _wood(rng, grid: Grid, mask: np.ndarray, spacing: float, cfg: LandUseConfig) -> list[Tree]:
     cells = scatter(rng, mask, spacing / grid.res)
-    return [_tree(rng, grid, rc, cfg.wood_tree_radius, cfg.wood_tree_height) for rc in cells]
+    return _trees(rng, grid, cells, cfg.wood_tree_radius, cfg.wood_tree_height)
 
 
 def _nearest_to_road(grid: Grid, mask: np.ndarray, road_m: np.ndarray):

@@ -845,10 +845,15 @@ def _bridges(town: Town) -> list[Landmark]:
     """A landmark where a deck passes over a ground road: "the bridge"."""
     if not town.decks:
         return []
-    x0, y1, w, h = town._mask_transform
+    decks = [d.polygon for d in town.decks]
+    pts = np.concatenate(decks)
     res = town.MASK_RESOLUTION
-    ground = rasterize_polygons(town.lanes.get("driving", []), x0, y1, res, (h, w))
-    over = town.surface_mask("deck") & ground
+    x0, y0 = pts.min(axis=0) - 1.0
+    x1, y1 = pts.max(axis=0) + 1.0
+    shape = (int(np.ceil((y1 - y0) / res)), int(np.ceil((x1 - x0) / res)))
+    # only the decks' bounding box: a long raised road must not cost the whole town
+    ground = rasterize_polygons(town.lanes.get("driving", []), x0, y1, res, shape)
+    over = rasterize_polygons(decks, x0, y1, res, shape) & ground
     if over.sum() * res**2 < 4.0:
         return []
     n, _, stats, centres = cv2.connectedComponentsWithStats(over.astype(np.uint8), connectivity=8)
@@ -856,5 +861,6 @@ def _bridges(town: Town) -> list[Landmark]:
     for k in range(1, n):
         if stats[k, cv2.CC_STAT_AREA] * res**2 >= 4.0:
             cx, cy = centres[k]
-            out.append(Landmark("bridge", float(x0 + cx * res), float(y1 - cy * res), "the bridge"))
+            x, y = x0 + (cx + 0.5) * res, y1 - (cy + 0.5) * res
+            out.append(Landmark("bridge", float(x), float(y), "the bridge"))
     return out
