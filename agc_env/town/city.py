@@ -619,6 +619,8 @@ def _tree(rng, grid: Grid, rc, cfg: CityConfig, max_radius: float | None) -> Tre
 def _street_trees(ctx: _Ctx) -> list[Tree]:
     """Trees along the middle of sidewalks and medians, off driving lanes."""
     cfg, rng, grid, town = ctx.cfg, ctx.rng, ctx.grid, ctx.town
+    if not (town.lanes.get("sidewalk") or town.lanes.get("median")):
+        return []  # a highway: nothing to line
     driving = grid.fill(town.lanes.get("driving", []))
     grid.fill(town.junctions, driving)
     grid.fill(town.crosswalks, driving)
@@ -648,6 +650,8 @@ def _outskirt_trees(ctx: _Ctx, outer: np.ndarray) -> list[Tree]:
     cfg, grid = ctx.cfg, ctx.grid
     e = int(3.0 / grid.res)
     ok = outer & (ctx.dist_road > cfg.setback[1] + cfg.band_depth[1] + 3.0)
+    if not ok.any():
+        return []
     ok &= distance(ctx.occupied == 0, grid.res) > 3.0
     ok[:e] = ok[-e:] = False
     ok[:, :e] = ok[:, -e:] = False

@@ -117,9 +117,14 @@ def coverage(mask: np.ndarray, factor: int) -> np.ndarray:
     cells of :meth:`Grid.coarsen`; blocks cut by the edge count the missing cells as 0)."""
     h, w = mask.shape
     hh, ww = -(-h // factor) * factor, -(-w // factor) * factor
-    padded = np.zeros((hh, ww), np.float32)
+    padded = np.zeros((hh, ww), np.uint8)
     padded[:h, :w] = mask
-    return padded.reshape(hh // factor, factor, ww // factor, factor).mean(axis=(1, 3))
+    if factor == 1:
+        return padded.astype(np.float32)
+    # block sums: each run of ``factor`` cells of a row, then ``factor`` rows
+    rows = cv2.reduce(padded.reshape(-1, factor), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32F)
+    sums = rows.reshape(hh // factor, factor, ww // factor).sum(axis=1)
+    return sums / float(factor * factor)
 
 
 def distance(mask: np.ndarray, res: float) -> np.ndarray:
