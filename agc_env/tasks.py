@@ -355,15 +355,22 @@ SECOND_LANDMARK_APART = 25.0  # m: a second landmark must be this far from the f
 AMBIGUITY_RANGE = 150.0  # m: a landmark is "the X" if no other X is this close to the target
 
 
-def place_landmarks(town: Town, x: float, y: float) -> list[tuple[Landmark, str]]:
+def place_landmarks(
+    town: Town, x: float, y: float, skip: tuple[str, ...] = ()
+) -> list[tuple[Landmark, str]]:
     """The one or two landmarks an instruction names for (x, y), with the names used.
 
     Only landmarks within :data:`LANDMARK_RANGE` count. The first is the nearest that is
     "the" one of its name within :data:`AMBIGUITY_RANGE` (else the nearest, as "a ...");
     a second, of another kind and at least :data:`SECOND_LANDMARK_APART` from the first,
-    is added when there is one.
+    is added when there is one. Landmarks of a kind in ``skip`` closer than
+    :data:`SECOND_LANDMARK_APART` are left out (the car park a truck stands in).
     """
-    dist = [(math.hypot(lm.x - x, lm.y - y), lm) for lm in town.landmarks]
+    dist = [
+        (d, lm)
+        for lm in town.landmarks
+        if not ((d := math.hypot(lm.x - x, lm.y - y)) < SECOND_LANDMARK_APART and lm.kind in skip)
+    ]
     near = sorted((item for item in dist if item[0] <= LANDMARK_RANGE), key=lambda i: i[0])
     if not near:
         return []
@@ -389,10 +396,10 @@ def place_landmarks(town: Town, x: float, y: float) -> list[tuple[Landmark, str]
     return out
 
 
-def describe_place(town: Town, x: float, y: float) -> str:
+def describe_place(town: Town, x: float, y: float, skip: tuple[str, ...] = ()) -> str:
     """Where (x, y) is, by :func:`place_landmarks` and one direction word, e.g.
     "about 25 m north of the T-junction, near the park" ("by the road" if none)."""
-    chosen = place_landmarks(town, x, y)
+    chosen = place_landmarks(town, x, y, skip)
     if not chosen:
         return "by the road"
     (first, name), *rest = chosen
@@ -418,7 +425,7 @@ def write_instruction(
         color=target.color_name,
         kind=kind_name,
         parked=_PARKED.get(placement, "parked"),
-        where=describe_place(town, target.x, target.y),
+        where=describe_place(town, target.x, target.y, ("car park",) if placement == "lot" else ()),
     )
 
 
