@@ -93,6 +93,8 @@ class TaskKnobs:
         placement: where the target may park: ``"kerb"`` (at the kerb or on a wide
             shoulder, along the lane) and/or ``"lot"`` (a bay of a parking lot, nose to
             the lane; only where the town has lots).
+        lot_share: with both placements allowed and car parks in the town, the share of
+            tasks whose target stands in a car park.
         in_view: the whole target inside the drone's first image (True), none of it
             (False), or either (None).
         same_color: how many other trucks have the target's colour (and another kind).
@@ -111,6 +113,7 @@ class TaskKnobs:
     road_distance: Range | None = None
     straight_distance: Range | None = None
     placement: tuple[str, ...] = PLACEMENTS
+    lot_share: float = 0.15
     in_view: bool | None = None
     same_color: tuple[int, int] = (0, 1)
     same_kind: tuple[int, int] = (0, 1)
@@ -137,6 +140,8 @@ class TaskKnobs:
             not self.occlusion or set(self.occlusion) - set(OCCLUSIONS)
         ):
             raise TaskError(f"occlusion: choose from {OCCLUSIONS} or None, got {self.occlusion!r}")
+        if not 0.0 <= self.lot_share <= 1.0:
+            raise TaskError(f"lot_share: a fraction in [0, 1], got {self.lot_share!r}")
         if self.in_view not in (None, True, False):
             raise TaskError(f"in_view: True, False or None, got {self.in_view!r}")
         for name, lo in (("uav_altitude", 5.0), ("time_budget", 1.0), ("success_radius", 0.5)):
@@ -604,7 +609,10 @@ def _draw(idx: _TownIndex, rng, knobs: TaskKnobs, placements: list[str], failure
         ok &= (road >= knobs.road_distance[0]) & (road <= knobs.road_distance[1])
     if knobs.straight_distance:
         ok &= (straight >= knobs.straight_distance[0]) & (straight <= knobs.straight_distance[1])
-    placement = placements[int(rng.integers(len(placements)))]
+    if len(placements) == 1:
+        placement = placements[int(rng.integers(1))]
+    else:
+        placement = "lot" if rng.random() < knobs.lot_share else "kerb"
     ok &= idx.slots.kind == placement
     cand = np.nonzero(ok)[0]
     if not len(cand):
