@@ -64,8 +64,6 @@ __all__ = [
     "write_instruction",
 ]
 
-DEFAULT_UAV_ALTITUDE = 60.0
-
 SUITE_FORMAT = "agc-vln-suite/2"
 
 

@@ -66,6 +66,7 @@ TRUCK_KINDS = {
     "cargo truck": (5.6, 2.35, 3.4),
 }
 
+GOAL_Z = 0.6  # the published goals' z in CARLA (the truck's spawn height)
 PLACEMENTS = ("kerb", "lot")
 OCCLUSIONS = ("none", "canopy", "shadow")
 LANDMARK_RANGE = 60.0  # m: instructions name landmarks this close to the target
@@ -561,9 +562,6 @@ def generate_tasks(
             )
         )
     return out
-
-
-GOAL_Z = 0.6  # the published goals' z in CARLA (the truck's spawn height)
 
 
 def _check_feasible(town: Town, knobs: TaskKnobs) -> None:
