@@ -18,8 +18,9 @@ import numpy as np
 
 from agc_env.config import ForwardCameraConfig
 from agc_env.sensors import palette
-from agc_env.sensors.downward import add_noise
-from agc_env.sensors.draw import FrameMemo, Scene, View, paint_scene
+from agc_env.sensors.batch import Scene
+from agc_env.sensors.camera import Camera
+from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
 from agc_env.town.model import Town, Vehicle
 
@@ -27,6 +28,7 @@ GROUND_RANGE = 110.0  # metres of ground drawn before the haze takes over
 FOG_START = 25.0
 FOG_FULL = 260.0  # objects are fully hazed (and culled) at this distance
 NEAR = 0.3
+UNDERSIDE_PX = 10.0  # vehicles narrower than this in the image are drawn without wheels
 
 
 def fog_factor(d):
@@ -35,19 +37,16 @@ def fog_factor(d):
     return 0.9 * np.sqrt(x)
 
 
-class ForwardCamera:
+class ForwardCamera(Camera):
     """The car's forward camera (see module docstring)."""
 
+    kind = "forward"
+
     def __init__(self, config: ForwardCameraConfig | None = None):
-        self.config = config if config is not None else ForwardCameraConfig()
-        self.width = int(self.config.width)
-        self.height = int(self.config.height)
-        self.fov = math.radians(self.config.fov_deg)
-        self.f = (self.width / 2) / math.tan(self.fov / 2)
+        super().__init__(config if config is not None else ForwardCameraConfig())
         self.mount_forward = float(self.config.mount_forward)
         self.mount_up = float(self.config.mount_up)
         self._sky_img: np.ndarray | None = None
-        self._memo = FrameMemo()
         self._ground: tuple | None = None  # row bands and per-row haze, built on first use
 
     # -- geometry ---------------------------------------------------------------------------
@@ -82,7 +81,19 @@ class ForwardCamera:
             details=False,
             trunks=True,
             min_decal_face_px=40.0,
+            underside_px=UNDERSIDE_PX,
+            lighting=self.lighting,
         )
+
+    def region(self, car_pose) -> np.ndarray:
+        """The ground the camera can see objects on: a wedge of its horizontal field of
+        view out to :data:`FOG_FULL` (convex, world (N, 2))."""
+        x, y, _ = self.position(car_pose)
+        yaw = float(car_pose[2])
+        half = min(self.fov / 2 + 0.1, math.radians(85))
+        angles = yaw + np.linspace(-half, half, 9)
+        arc = np.column_stack([np.cos(angles), np.sin(angles)]) * (FOG_FULL / math.cos(half / 8))
+        return np.vstack([[x, y], arc + (x, y)])
 
     def world_to_pixel(self, car_pose, points_xyz) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates (N, 2) of world points (N, 3) (or (N, 2) at z = 0), and a
@@ -155,15 +166,17 @@ class ForwardCamera:
         """
         x, y = float(car_pose[0]), float(car_pose[1])
         others = [v for v in vehicles if not _contains(v, x, y)]
+        raster = self._lit(raster)
         img = self._memo.get(raster, town, others, car_pose)
         if img is None:
             sky = self._sky()
             img = np.empty_like(sky)
             r_far = self._draw_ground(img, raster, car_pose)  # fills the rows from r_far
             img[:r_far] = sky[:r_far]
-            paint_scene(img, self.view(car_pose), Scene.for_town(town), others)
+            scene = Scene.for_town(town, self.lighting)
+            paint_scene(img, self.view(car_pose), scene, others, self.region(car_pose))
             self._memo.put(raster, town, others, car_pose, img)
-        return add_noise(img, self.config.noise_std, rng)
+        return self._finish(img, car_pose, rng)
 
     def _sky(self) -> np.ndarray:
         """Sky gradient above the horizon, haze below (built once per camera)."""
@@ -218,9 +231,15 @@ class ForwardCamera:
         r_far = bands[0][0]
         buf = np.empty((self.height - r_far, self.width, 4), np.uint8)
         for r0, r1, gsd in bands:
-            res, level = raster.level(gsd)
+            index = raster.pick(gsd)
+            res = raster.level_res(index)
             hm = self.ground_homography(raster, car_pose, res)
             shift = np.array([[1, 0, 0], [0, 1, r0], [0, 0, 1]], float)
+            corners = np.array([[0, 0, 1], [self.width, 0, 1], [0, r1 - r0, 1]], float)
+            corners = np.vstack([corners, [self.width, r1 - r0, 1]]) @ (hm @ shift).T
+            src = corners[:, :2] / corners[:, 2:]
+            (c0, s0), (c1, s1) = np.floor(src.min(axis=0)), np.ceil(src.max(axis=0))
+            _, level = raster.region(index, int(s0) - 1, int(s1) + 2, int(c0) - 1, int(c1) + 2)
             cv2.warpPerspective(
                 level,
                 hm @ shift,

@@ -9,7 +9,7 @@ import pytest
 
 from agc_env.config import DownwardCameraConfig
 from agc_env.sensors import DownwardCamera
-from agc_env.sensors.draw import Scene
+from agc_env.sensors.batch import Scene
 from agc_env.town.model import Vehicle
 
 MAGENTA = (255, 0, 255)  # no other object or surface in the town has this colour
@@ -175,3 +175,75 @@ def test_unchanged_view_reuses_the_frame_and_a_changed_one_redraws(town, raster)
     assert not np.array_equal(
         cam.render(raster, town, [truck(5.0, 2.0, 0.4)], (0.0, 0.0, 60.0, 0.6)), b
     )
+
+
+@pytest.mark.parametrize("altitude", [0.0, -0.5, 0.1])
+def test_drone_on_the_ground_renders_like_the_minimum_altitude(town, raster, altitude):
+    """Regression (a NaN crash in the shadow projection): at or below the camera's
+    minimum altitude every projection uses that altitude, vehicle shadows included."""
+    cam = DownwardCamera(DownwardCameraConfig(width=160, height=120))
+    vehicles = [truck(0.5, 0.3, 0.4), truck(-1.0, 0.5, 2.0)]
+    img = cam.render(raster, town, vehicles, (0.0, 0.0, altitude, 0.3))
+    floor = DownwardCamera(DownwardCameraConfig(width=160, height=120))
+    assert np.array_equal(img, floor.render(raster, town, vehicles, (0.0, 0.0, 0.2, 0.3)))
+
+
+@pytest.mark.slow
+def test_env_drone_descending_to_the_ground_keeps_rendering():
+    """The reported reproduction, at a small image size: episode 2, the UAV flying down
+    and sideways with its camera capturing every step, until it sits on the ground."""
+    import agc_env
+
+    env = agc_env.parallel_env(
+        episode=2,
+        config_overrides={
+            "uav_camera.rate_hz": 20,
+            "uav_camera.width": 64,
+            "uav_camera.height": 48,
+            "ugv_camera.rate_hz": 0,
+        },
+    )
+    env.reset(seed=0)
+    action = {"uav": np.array([0.3, 0.2, -1.0, 0.0], np.float32), "ugv": np.zeros(3, np.float32)}
+    landed = 0
+    for _ in range(400):
+        obs, *_ = env.step(action)
+        if env.sim.drone.position[2] <= 0.0:
+            landed += 1
+            if landed > 40:
+                break
+    assert landed > 40
+    assert obs["uav"]["image"].shape == (48, 64, 3) and obs["uav"]["image"].std() > 1
+
+
+@pytest.mark.parametrize("quarter", [0, 1, 2, 3])
+@pytest.mark.parametrize("altitude", [30.0, 60.0, 120.0])
+def test_axis_aligned_view_is_the_warp_as_a_crop_and_resize(raster, cam, quarter, altitude):
+    """At yaw k * 90 deg the ground is a crop and a resize of the turned raster: the
+    same samples as the general warp (cut at the offset that puts them where the warp
+    puts them), up to interpolation rounding."""
+    pose = (-40.3217, 12.0911, altitude, quarter * math.pi / 2)
+    index = raster.pick(cam.gsd(altitude))
+    fast = cam._aligned_ground(raster, index, pose)
+    assert fast is not None
+    warped = cam._warped_ground(raster, index, pose)
+    d = np.abs(fast.astype(int) - warped).max(axis=2)
+    assert (d > 2).mean() < 1e-3 and d.mean() < 0.5
+    assert cam._aligned_ground(raster, index, (*pose[:3], quarter * math.pi / 2 + 0.01)) is None
+
+
+def test_axis_aligned_view_past_the_town_edge_shows_bare_ground(raster, cam):
+    pose = (108.0, -30.0, 60.0, 0.0)  # the image's lower half is outside the town
+    index = raster.pick(cam.gsd(60.0))
+    fast = cam._aligned_ground(raster, index, pose)
+    warped = cam._warped_ground(raster, index, pose)
+    assert np.abs(fast.astype(int) - warped).max(axis=2).mean() < 0.5
+
+
+def test_parked_vehicles_passed_again_are_drawn_once(town, raster):
+    """The simulator hands the cameras the town's parked vehicles with the scenario's:
+    they are in the scene (and their shadows in the raster) already."""
+    pose = (-36.0, 6.0, 40.0, 0.2)
+    alone = DownwardCamera().render(raster, town, [], pose)
+    again = DownwardCamera().render(raster, town, list(town.parked), pose)
+    assert np.array_equal(alone, again)
