@@ -238,28 +238,28 @@ WORKER = """
     print(json.dumps({"begin_s": t1 - t0}))
 """
 
-LARGE = """
-    import json, os, time, resource
-    t0 = time.perf_counter()
-    import agc_env
-    from agc_env.town.procedural import generate_town
-    t1 = time.perf_counter()
-    town = generate_town(seed=1, size=(8, 8))
-    t2 = time.perf_counter()
-    from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
-    raster = TownRaster.for_town(town, 0.1)
-    down, fwd = DownwardCamera(), ForwardCamera()
-    x0, y0, x1, y1 = town.bounds
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    down.render(raster, town, [], (cx, cy, 60.0, 0.0))
-    fwd.render(raster, town, [], (cx, cy, 0.0))
-    t3 = time.perf_counter()
+TOWN = """
+    import json, os, time, warnings
+    warnings.simplefilter("ignore")  # the towns' load warnings
+    import agc_env, agc_env.town.procedural  # imports are not the town's cost
+    from agc_env.env import AirGroundEnv
+    from agc_env.scenario import make_suite
     def rss():
         for line in open("/proc/self/status"):
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024
+    c, w = time.process_time(), time.perf_counter()
+    town = agc_env.load_town(os.environ["ENV_SPEED_TOWN"])
+    load_cpu, load_wall = time.process_time() - c, time.perf_counter() - w
+    scenario = make_suite(town, n=1, seed=0, difficulty="easy")[0]
+    c, w = time.process_time(), time.perf_counter()
+    env = AirGroundEnv(scenario=scenario)
+    env.reset(seed=0)  # the raster tiles under both cameras, their first frames
+    raster = env.sim.raster
+    x0, y0, x1, y1 = town.bounds
     print(json.dumps({
-        "import_s": t1 - t0, "generate_s": t2 - t1, "first_frames_s": t3 - t2,
+        "load_cpu": load_cpu, "load_wall": load_wall,
+        "frame_cpu": time.process_time() - c, "frame_wall": time.perf_counter() - w,
         "driving_m2": town.surface_area("driving"), "extent_m": [x1 - x0, y1 - y0],
         "buildings": len(town.buildings), "trees": len(town.trees),
         "raster_full_mb": raster.shape[0] * raster.shape[1] * 4 * 4 / 3 / 2**20,
@@ -267,6 +267,47 @@ LARGE = """
         "rss_mb": rss(),
     }))
 """
+TOWNS = (  # (label, load_town spec): the shipped maps and a generated 100,000 m2 town
+    ("Town10HD", "town10hd"),
+    ("Town01", "town01"),
+    ("procedural 8x7 blocks", "procedural:11:8x7"),
+)
+
+
+def town_rows() -> list[tuple[str, str]]:
+    """Each town in a fresh process against a fresh disk cache, twice: *cold* builds and
+    stores the town and its raster tiles, *cached* is another process (a second bench
+    worker) reading them back. Times are CPU seconds of the process, wall in brackets."""
+    rows = []
+    for label, spec in TOWNS:
+        with tempfile.TemporaryDirectory() as cache_dir:
+            env = {"AGC_VLN_CACHE": cache_dir, "ENV_SPEED_TOWN": spec}
+            cold, warm = in_subprocess(TOWN, env), in_subprocess(TOWN, env)
+
+        def cpu(r, k):
+            return f"{r[k + '_cpu']:.2f} ({r[k + '_wall']:.1f})"
+
+        name = (
+            f"{label} ({cold['extent_m'][0]:.0f} x {cold['extent_m'][1]:.0f} m, "
+            f"{cold['driving_m2']:,.0f} m2 driving, {cold['buildings']} buildings, "
+            f"{cold['trees']} trees): load, cold / from the disk cache, CPU s (wall)"
+        )
+        rows.append((name + " (target <= 3 s)", f"{cpu(cold, 'load')} / {cpu(warm, 'load')}"))
+        rows.append(
+            (
+                "  new env + reset (both cameras' first frames): tiles built / read from disk",
+                f"{cpu(cold, 'frame')} / {cpu(warm, 'frame')}",
+            )
+        )
+        rows.append(
+            (
+                "  raster tiles in memory after reset (the whole pyramid would be)",
+                f"{warm['raster_built_mb']:.0f} MB ({warm['raster_full_mb']:.0f} MB)",
+            )
+        )
+        rss = f"{cold['rss_mb']:.0f} MB / {warm['rss_mb']:.0f} MB"
+        rows.append(("  resident memory of that process, cold / cached (target <= 400 MB)", rss))
+    return rows
 
 
 # -- the report -------------------------------------------------------------------------------
@@ -394,31 +435,7 @@ def main(argv=None) -> int:
             f"{min(begin):.2f} s (of 3: {', '.join(f'{b:.2f}' for b in begin)})",
         )
     )
-    with tempfile.TemporaryDirectory() as cache_dir:
-        cold = in_subprocess(LARGE, {"AGC_VLN_CACHE": cache_dir})
-        warm = in_subprocess(LARGE, {"AGC_VLN_CACHE": cache_dir})
-    rows.append(
-        (
-            f"procedural town ({cold['extent_m'][0]:.0f} x {cold['extent_m'][1]:.0f} m, "
-            f"{cold['driving_m2']:,.0f} m2 driving, {cold['buildings']} buildings, "
-            f"{cold['trees']} trees): generation",
-            f"{warm['generate_s']:.1f} s",
-        )
-    )
-    rows.append(
-        (
-            "  its first downward + forward frame: raster tiles built / read from disk",
-            f"{cold['first_frames_s']:.2f} s / {warm['first_frames_s']:.2f} s",
-        )
-    )
-    rows.append(
-        (
-            "  raster tiles in memory after those frames (the whole pyramid would be)",
-            f"{warm['raster_built_mb']:.0f} MB ({warm['raster_full_mb']:.0f} MB)",
-        )
-    )
-    rss = f"{warm['rss_mb']:.0f} MB"
-    rows.append(("  resident memory of that process (target <= 400 MB)", rss))
+    rows.extend(town_rows())
     name = "resident memory of the first Town10HD env (town, raster tiles, scene)"
     rows.append((name, f"{rss_one:.0f} MB"))
     loads.append(load())

@@ -23,13 +23,14 @@ from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
 from agc_agents.bench.remote import LimitedClient, preflight
 from agc_agents.bench.report import Report, build_report
 from agc_agents.bench.runner import EpisodeSpec, VLMSpec, derive_seed, run_episode
+from agc_agents.uav import SEARCHES
 from agc_agents.vlm.breaker import DEFAULT_THRESHOLD as DEFAULT_BREAKER_THRESHOLD
 from agc_agents.vlm.breaker import CircuitBreaker
 
 DEFAULT_METHODS = ("agc-vln", "uav-3dspf", "uav-spf", "ugv-fpv")
 ANNOTATION_LEVELS = ("none", "goal", "car_goal", "car_goal_line", "full")
 ALTITUDES = (30.0, 60.0, 90.0, 120.0)
-ABLATIONS = ("altitude", "annotation", "backbone")
+ABLATIONS = ("altitude", "annotation", "backbone", "search")
 DEFAULT_WALL_LIMIT_S = 1800.0
 """Default wall-time limit of one episode: far above a healthy one (seconds offline, a few
 minutes against a remote model), low enough that a stuck one cannot hold a batch."""
@@ -52,7 +53,9 @@ class Variant:
 
 def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Variant]:
     """The paper's sweeps: ``altitude`` (UAV start height, m: 30/60/90/120), ``annotation``
-    (the shared map's five levels), ``backbone`` (VLM model strings, ``values`` needed)."""
+    (the shared map's five levels), ``backbone`` (VLM model strings, ``values`` needed);
+    beyond the paper, ``search`` (the UAV's sweep when the target is not in view: none,
+    spiral, lawnmower)."""
     if axis == "altitude":
         vals = [float(v) for v in (values or ALTITUDES)]
         return [Variant("altitude", _num(v), env_options={"uav_altitude": v}) for v in vals]
@@ -62,6 +65,12 @@ def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Va
         if bad:
             raise ValueError(f"annotation levels are {ANNOTATION_LEVELS}, got {bad}")
         return [Variant("annotation", v, team_options={"annotation": v}) for v in vals]
+    if axis == "search":
+        vals = list(values or SEARCHES)
+        bad = [v for v in vals if v not in SEARCHES]
+        if bad:
+            raise ValueError(f"searches are {SEARCHES}, got {bad}")
+        return [Variant("search", v, team_options={"uav.search": v}) for v in vals]
     if axis == "backbone":
         if not values:
             raise ValueError("the backbone sweep needs model strings (--models a,b,...)")

@@ -404,6 +404,42 @@ def build_report(
     return Report(summaries, attr, table, files, errors, health, notes)
 
 
+def suites_markdown(records: Sequence[EpisodeRecord], notes: dict[str, str] | None = None) -> str:
+    """One section per suite of ``records`` (in order of first appearance; records of
+    several run directories may be mixed): the results table (the paper's rows beside
+    the ``town10hd`` suite's only), SR_joint by road distance and the failure
+    attribution. ``notes`` adds a line under a suite's heading (e.g. how long it took)."""
+    by_suite: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        by_suite.setdefault(r.suite, []).append(r)
+    md: list[str] = []
+    for suite, rs in by_suite.items():
+        runs, episodes = len({r.run for r in rs}), len({r.episode for r in rs})
+        errors = sum(not r.ok for r in rs)
+        line = f"{episodes} episode{'s' * (episodes != 1)} x {runs} run{'s' * (runs != 1)}"
+        line += f", {len(rs)} records"
+        line += f" ({errors} errors, not counted)." if errors else "."
+        if notes and notes.get(suite):
+            line += " " + notes[suite]
+        md += [
+            f"## Suite `{suite}`",
+            "",
+            line,
+            "",
+            markdown_table(summarize(rs), published.applies_to([suite])),
+            "",
+            "SR_joint by road distance (UGV start to goal, shortest drivable path):",
+            "",
+            distance_bins_markdown(rs),
+            "",
+            "Failure attribution (jointly failed episodes, first deviating stage):",
+            "",
+            attribution_markdown(attribution_table(rs)),
+            "",
+        ]
+    return "\n".join(md)
+
+
 def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
