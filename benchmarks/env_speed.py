@@ -272,41 +272,47 @@ TOWNS = (  # (label, load_town spec): the shipped maps and a generated 100,000 m
     ("Town01", "town01"),
     ("procedural 8x7 blocks", "procedural:11:8x7"),
 )
+HIGHWAY_M = 4400.0  # a synthetic highway .xodr of about 100,000 m2 of driving lanes
 
 
 def town_rows() -> list[tuple[str, str]]:
     """Each town in a fresh process against a fresh disk cache, twice: *cold* builds and
     stores the town and its raster tiles, *cached* is another process (a second bench
     worker) reading them back. Times are CPU seconds of the process, wall in brackets."""
+    from agc_env.town.xodr_writer import highway_map
+
+    def cpu(r, k):
+        return f"{r[k + '_cpu']:.2f} ({r[k + '_wall']:.1f})"
+
     rows = []
-    for label, spec in TOWNS:
-        with tempfile.TemporaryDirectory() as cache_dir:
-            env = {"AGC_VLN_CACHE": cache_dir, "ENV_SPEED_TOWN": spec}
+    with tempfile.TemporaryDirectory() as tmp:
+        highway = Path(tmp) / "Highway.xodr"
+        highway.write_text(highway_map(HIGHWAY_M))
+        for i, (label, spec) in enumerate((*TOWNS, (f"highway {HIGHWAY_M / 1e3:.1f} km", highway))):
+            env = {"AGC_VLN_CACHE": str(Path(tmp) / f"cache{i}"), "ENV_SPEED_TOWN": str(spec)}
             cold, warm = in_subprocess(TOWN, env), in_subprocess(TOWN, env)
-
-        def cpu(r, k):
-            return f"{r[k + '_cpu']:.2f} ({r[k + '_wall']:.1f})"
-
-        name = (
-            f"{label} ({cold['extent_m'][0]:.0f} x {cold['extent_m'][1]:.0f} m, "
-            f"{cold['driving_m2']:,.0f} m2 driving, {cold['buildings']} buildings, "
-            f"{cold['trees']} trees): load, cold / from the disk cache, CPU s (wall)"
-        )
-        rows.append((name + " (target <= 3 s)", f"{cpu(cold, 'load')} / {cpu(warm, 'load')}"))
-        rows.append(
-            (
-                "  new env + reset (both cameras' first frames): tiles built / read from disk",
-                f"{cpu(cold, 'frame')} / {cpu(warm, 'frame')}",
+            name = (
+                f"{label} ({cold['extent_m'][0]:.0f} x {cold['extent_m'][1]:.0f} m, "
+                f"{cold['driving_m2']:,.0f} m2 driving, {cold['buildings']} buildings, "
+                f"{cold['trees']} trees): load, cold / from the disk cache, CPU s (wall)"
             )
-        )
-        rows.append(
-            (
-                "  raster tiles in memory after reset (the whole pyramid would be)",
-                f"{warm['raster_built_mb']:.0f} MB ({warm['raster_full_mb']:.0f} MB)",
+            target = " (target <= 3 s)" if cold["driving_m2"] >= 90_000 else ""
+            rows.append((name + target, f"{cpu(cold, 'load')} / {cpu(warm, 'load')}"))
+            rows.append(
+                (
+                    "  new env + reset (both cameras' first frames): tiles built / read from disk",
+                    f"{cpu(cold, 'frame')} / {cpu(warm, 'frame')}",
+                )
             )
-        )
-        rss = f"{cold['rss_mb']:.0f} MB / {warm['rss_mb']:.0f} MB"
-        rows.append(("  resident memory of that process, cold / cached (target <= 400 MB)", rss))
+            rows.append(
+                (
+                    "  raster tiles in memory after reset (the whole pyramid would be)",
+                    f"{warm['raster_built_mb']:.0f} MB ({warm['raster_full_mb']:.0f} MB)",
+                )
+            )
+            rss = f"{cold['rss_mb']:.0f} MB / {warm['rss_mb']:.0f} MB"
+            name = "  resident memory of that process, cold / cached (target <= 400 MB)"
+            rows.append((name, rss))
     return rows
 
 

@@ -103,6 +103,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "suite-results")
     ap.add_argument("--docs", type=Path, default=ROOT / "docs" / "results.md")
     ap.add_argument("--report-only", action="store_true", help="no new episodes")
+    ap.add_argument(
+        "--commit", default=None, help="the run folders of this code commit (default: HEAD's)"
+    )
     args = ap.parse_args(argv)
 
     sys.path.insert(0, str(ROOT))
@@ -111,7 +114,7 @@ def main(argv=None) -> int:
     from agc_env.scenario import builtin_suites
 
     suites = args.suites.split(",") if args.suites else list(builtin_suites())
-    base = args.out / commit()
+    base = args.out / (args.commit or commit())
     dirs: list[Path] = []
     notes: dict[str, str] = {}
     for suite in suites:
@@ -119,17 +122,29 @@ def main(argv=None) -> int:
         timing = None if args.report_only else run_suite(suite, out, args)
         if timing is None and (out / "wall.json").is_file():
             timing = json.loads((out / "wall.json").read_text())
-        if timing is not None:
-            notes[suite] = (
-                f"Wall time of its two batches: {timing['wall_s'] / 60:.1f} min on "
-                f"{timing['cores']} cores (1-minute load average "
-                f"{timing['load'][0]} before, {timing['load'][1]} after; the machine may be "
-                "shared)."
+        said = []
+        if args.episodes or args.runs < 2:
+            runs = f"{args.runs} run{'s' * (args.runs != 1)}"
+            said.append(
+                f"**A quick pass** (episodes {args.episodes or 'all'}, {runs}), not the full "
+                "suite x 2 runs: `python benchmarks/suite_results.py` makes that."
             )
+        if timing is not None:
+            said.append(
+                f"Wall time of its two batches: {timing['wall_s'] / 60:.1f} min on "
+                f"{timing['cores']} cores (1-minute load average {timing['load'][0]} before, "
+                f"{timing['load'][1]} after; the machine may be shared)."
+            )
+        notes[suite] = " ".join(said)
         dirs += [d for d in (out / "methods", out / "search") if RunDir(d).records_path.is_file()]
-    shown = ["python", "benchmarks/suite_results.py"] + [
-        a for a in (argv if argv is not None else sys.argv[1:]) if a != "--report-only"
-    ]
+    given = list(argv if argv is not None else sys.argv[1:])
+    shown = ["python", "benchmarks/suite_results.py"]
+    while given:  # the command that made the runs: without the report's own options
+        a = given.pop(0)
+        if a in ("--commit", "--docs") and given:
+            given.pop(0)
+        elif a != "--report-only" and not a.startswith(("--commit=", "--docs=")):
+            shown.append(a)
     publish_suites(dirs, args.docs, " ".join(shown), notes)
     return 0
 

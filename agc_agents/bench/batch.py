@@ -51,6 +51,9 @@ class Variant:
         return f"@{self.axis}={self.value}"
 
 
+_CHOICES = {"annotation": (ANNOTATION_LEVELS, "annotation"), "search": (SEARCHES, "uav.search")}
+
+
 def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Variant]:
     """The paper's sweeps: ``altitude`` (UAV start height, m: 30/60/90/120), ``annotation``
     (the shared map's five levels), ``backbone`` (VLM model strings, ``values`` needed);
@@ -59,18 +62,13 @@ def ablation_variants(axis: str, values: Sequence[Any] | None = None) -> list[Va
     if axis == "altitude":
         vals = [float(v) for v in (values or ALTITUDES)]
         return [Variant("altitude", _num(v), env_options={"uav_altitude": v}) for v in vals]
-    if axis == "annotation":
-        vals = list(values or ANNOTATION_LEVELS)
-        bad = [v for v in vals if v not in ANNOTATION_LEVELS]
+    if axis in _CHOICES:  # a team option, one of a few values
+        choices, option = _CHOICES[axis]
+        vals = list(values or choices)
+        bad = [v for v in vals if v not in choices]
         if bad:
-            raise ValueError(f"annotation levels are {ANNOTATION_LEVELS}, got {bad}")
-        return [Variant("annotation", v, team_options={"annotation": v}) for v in vals]
-    if axis == "search":
-        vals = list(values or SEARCHES)
-        bad = [v for v in vals if v not in SEARCHES]
-        if bad:
-            raise ValueError(f"searches are {SEARCHES}, got {bad}")
-        return [Variant("search", v, team_options={"uav.search": v}) for v in vals]
+            raise ValueError(f"{axis} values are {choices}, got {bad}")
+        return [Variant(axis, v, team_options={option: v}) for v in vals]
     if axis == "backbone":
         if not values:
             raise ValueError("the backbone sweep needs model strings (--models a,b,...)")

@@ -112,6 +112,14 @@ def test_knob_overrides_and_in_view(t10):
         assert s.properties["difficulty"] == "easy+custom"
 
 
+@pytest.mark.parametrize("in_view", [True, False])
+def test_the_target_is_in_or_out_of_the_start_view_as_asked(t10, in_view):
+    # at 80-150 m by road a target may be either: the knob decides, the image agrees
+    knobs = knobs_for("medium", in_view=in_view)
+    scenarios = make_suite(t10, n=3, seed=3, knobs=knobs)
+    _check_knobs(t10, scenarios, knobs)
+
+
 def test_a_short_suite_is_the_start_of_a_long_one(t10):
     a = make_suite("town10hd", n=2, seed=5, difficulty="easy")
     b = make_suite("town10hd", n=3, seed=5, difficulty="easy")

@@ -214,6 +214,16 @@ def test_ablate_backbone_needs_models(tmp_path, capsys):
     assert "--models" in capsys.readouterr().err
 
 
+def test_ablate_search_sets_the_uav_sweep_and_refuses_unknown_ones(tmp_path, capsys):
+    from agc_agents.bench.batch import ablation_variants
+
+    (v,) = ablation_variants("search", ["spiral"])
+    assert v.suffix == "@search=spiral" and v.team_options == {"uav.search": "spiral"}
+    assert [v.value for v in ablation_variants("search")] == ["none", "spiral", "lawnmower"]
+    assert main(["ablate", "search", "--values", "zigzag", "--out", str(tmp_path / "s")]) == 2
+    assert "zigzag" in capsys.readouterr().err and not (tmp_path / "s").exists()
+
+
 def test_video_of_first_episode(tmp_path):
     imageio = pytest.importorskip("imageio.v2")
     out = tmp_path / "vid"

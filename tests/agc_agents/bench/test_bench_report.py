@@ -168,3 +168,30 @@ def test_success_by_road_distance_bin(make_record, make_agent):
     table = distance_bins_markdown(records)
     assert "| 0-80 m | 80-150 m | 150-300 m | 300+ m |" in table
     assert "| agc-vln | 50% (1/2) | 100% (1/1) | — | 100% (1/1) |" in table
+
+
+def test_a_report_of_several_run_folders_has_a_section_per_suite(tmp_path, paper_like_records):
+    import dataclasses
+
+    def run(name, suite, method, variant=None):
+        rd = RunDir(tmp_path / name)
+        rd.open({"seed": 0, "methods": [method]})
+        with RecordWriter(rd.records_path) as w:
+            for r in paper_like_records:
+                w.write(dataclasses.replace(r, suite=suite, method=method, variant=variant or {}))
+        return str(rd.path)
+
+    search = {"axis": "search", "value": "spiral"}
+    dirs = [
+        run("t10", "town10hd", "agc-vln"),
+        run("t10-search", "town10hd", "agc-vln@search=spiral", search),
+        run("hard", "town10hd-hard", "agc-vln"),
+    ]
+    doc = tmp_path / "docs" / "results.md"
+    assert main(["report", *dirs, "--no-figures", "--docs", str(doc)]) == 0
+    text = doc.read_text()
+    t10, hard = text.split("## Suite `town10hd`")[1].split("## Suite `town10hd-hard`")
+    assert "| agc-vln | 4 |" in t10 and "| agc-vln@search=spiral | 4 |" in t10
+    assert t10.count(published.LABEL) == 1  # AGC-VLN's row, not beside the variant
+    assert published.LABEL not in hard and "| agc-vln | 4 |" in hard
+    assert "80-150 m" in hard and "Jointly failed" in hard
