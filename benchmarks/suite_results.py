@@ -113,7 +113,8 @@ def main(argv=None) -> int:
     from agc_agents.cli import publish_suites
     from agc_env.scenario import builtin_suites
 
-    suites = args.suites.split(",") if args.suites else list(builtin_suites())
+    shipped = sorted(builtin_suites(), key=lambda name: (name != "town10hd", name))
+    suites = args.suites.split(",") if args.suites else shipped  # the published pairs first
     base = args.out / (args.commit or commit())
     dirs: list[Path] = []
     notes: dict[str, str] = {}
