@@ -582,14 +582,15 @@ def add_ablate(sub: Any) -> None:
     from agc_agents.bench.batch import ABLATIONS
 
     p = sub.add_parser(
-        "ablate", help="the paper's sweeps: altitude, annotation, backbone; and uav.search"
+        "ablate",
+        help="the paper's sweeps (altitude, annotation, backbone), appearance and uav.search",
     )
     p.add_argument("axis", choices=ABLATIONS)
     p.add_argument(
         "--values",
         default=None,
-        help="override the sweep's values (altitude: metres; annotation: levels; search: "
-        "none, spiral, lawnmower)",
+        help="override the sweep's values (altitude: metres; annotation, appearance: levels; "
+        "search: none, spiral, lawnmower)",
     )
     p.add_argument(
         "--models", default=None, help="backbone: comma-separated model strings (offline allowed)"

@@ -367,13 +367,40 @@ def main(argv=None) -> int:
     ap.add_argument("--pairs", type=int, default=25, help="frame/warp pairs per camera case")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument(
+        "--towns", action="store_true", help="only the towns' rows, as their own 'towns' section"
+    )
     args = ap.parse_args(argv)
 
     import agc_env
     from agc_env.sensors import TownRaster
 
+    if args.towns:
+        loads = [load()]
+        rows = town_rows()
+        body = "\n".join(
+            [
+                "## Towns (`python benchmarks/env_speed.py --towns`)",
+                "",
+                f"Machine: {machine()}; 1-minute load average {loads[0]} / {load()} before / "
+                "after. Each town in a fresh process, twice against one fresh disk cache: *cold* "
+                "builds and stores the town and its raster tiles, *cached* is another "
+                "process (a second bench worker) reading them. Times are CPU seconds of the "
+                "process, wall seconds in brackets (the shared machine's wall time mostly "
+                "measures the other jobs).",
+                "",
+                "| measure | value |",
+                "|---|---|",
+                *[f"| {k} | {v} |" for k, v in rows],
+            ]
+        )
+        print(body)
+        if not args.no_write:
+            write_section("towns", body)
+        return 0
     if args.check:
-        return check(agc_env.parallel_env().sim, args.pairs, args.update, args.baseline)
+        sim = agc_env.parallel_env(appearance="fixed").sim  # the renderer, no effects
+        return check(sim, args.pairs, args.update, args.baseline)
 
     rows: list[tuple[str, str]] = []
     loads = [load()]
@@ -390,7 +417,8 @@ def main(argv=None) -> int:
     rows.append(("Town10HD raster at 0.1 m/px, every tile built, no disk cache", f"{whole:.2f} s"))
 
     decision = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
+        appearance="fixed",
+        config_overrides={"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3},
     )
     decision.reset(seed=0)
     sim = decision.sim
@@ -406,7 +434,7 @@ def main(argv=None) -> int:
         )
 
     every = agc_env.parallel_env(
-        config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
+        appearance="fixed", config_overrides={"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
     )
     for label, uav in (("turning drone", UAV_ACTION), ("drone at yaw 0", UAV_STRAIGHT)):
         sps = steps_per_second(every, 600, uav)
@@ -440,6 +468,10 @@ def main(argv=None) -> int:
             )
         )
     loads.append(load())
+
+    from appearance_cost import write as write_appearance
+
+    write_appearance(args.pairs, not args.no_write)  # its own section: effects, lighting
 
     begin = [in_subprocess(WORKER)["begin_s"] for _ in range(3)]
     rows.append(

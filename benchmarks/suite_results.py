@@ -9,7 +9,7 @@ For each suite S (default: every suite shipped in ``agc_env/data/suites``) it ru
 git commit, so a run on new code never resumes one made by older code, and a rerun on the
 same code resumes where it stopped):
 
-- ``methods/``: ``agc-vln bench --suite S`` with the benchmark's methods (each method's
+- ``methods/``: ``agc-vln bench --suite S`` with the bench's default methods (each method's
   SR_UGV / SR_UAV / SR_joint / SPL / NE; AGC-VLN with ``uav.search`` none, the default);
 - ``search/``: ``agc-vln ablate search --values spiral --methods agc-vln --suite S``
   (AGC-VLN with the UAV's sweep, as ``agc-vln@search=spiral``);
@@ -71,7 +71,8 @@ def run_suite(suite: str, out: Path, args: argparse.Namespace) -> dict:
     common += ["--workers", str(args.workers)] if args.workers else []
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    agc_vln("bench", *common, "--methods", args.methods, "--out", str(out / "methods"))
+    methods = ["--methods", args.methods] if args.methods else []
+    agc_vln("bench", *common, *methods, "--out", str(out / "methods"))
     agc_vln(
         "ablate",
         "search",
@@ -97,7 +98,7 @@ def main(argv=None) -> int:
     ap.add_argument("--suites", default=None, help="comma-separated (default: every shipped one)")
     ap.add_argument("--episodes", default=None, help='indices, e.g. "0-9" (default: all)')
     ap.add_argument("--runs", type=int, default=2, help="runs per episode (default 2)")
-    ap.add_argument("--methods", default="agc-vln,uav-3dspf,uav-spf,ugv-fpv")
+    ap.add_argument("--methods", default=None, help="default: the bench's own methods")
     ap.add_argument("--search", default=SEARCH, help="uav.search sweep(s) of AGC-VLN's 2nd run")
     ap.add_argument("--workers", type=int, default=None, help="parallel episodes (default: cores)")
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "suite-results")

@@ -23,6 +23,7 @@ text and error message it returns (:func:`~agc_agents.vlm.redact.scrub`).
 from __future__ import annotations
 
 import base64
+import contextlib
 import contextvars
 import copy
 import os
@@ -186,7 +187,8 @@ class LiteLLMClient:
             ``"hosted_vllm/Qwen/Qwen2.5-VL-7B-Instruct"``, ``"ollama_chat/qwen2.5vl"``,
             ``"openai/agc-offline"`` (with the ``agc-vln serve`` api_base).
         api_base: the server URL, for self-hosted models.
-        temperature, max_tokens: sampling parameters.
+        temperature: sampling temperature.
+        max_tokens: the reply's token limit.
         timeout: seconds per attempt.
         retries: extra attempts after a transient failure (rate limit, timeout, 5xx,
             dropped or refused connection); 0 = one attempt only.
@@ -247,6 +249,7 @@ class LiteLLMClient:
             )
         self.mock_response = mock_response
         self._json_supported: bool | None = None
+        self._seed_supported: bool | None = None
 
     def with_budget(
         self,
@@ -272,6 +275,23 @@ class LiteLLMClient:
             "json_mode": self._use_json_mode(),
             **{k: v for k, v in sorted(self.extra.items()) if not is_secret_param(k)},
         }
+
+    def _supports_seed(self) -> bool:
+        """Whether litellm says the provider takes a ``seed`` (it refuses unknown params)."""
+        if self._seed_supported is None:
+            if self.mock_response is not None:
+                self._seed_supported = True
+            else:
+                try:
+                    lit = _import_litellm()
+                    prov, _, name = self.model.partition("/")
+                    if not name:
+                        prov, name = None, self.model
+                    params = lit.get_supported_openai_params(model=name, custom_llm_provider=prov)
+                    self._seed_supported = bool(params) and "seed" in params
+                except Exception:
+                    self._seed_supported = False
+        return self._seed_supported
 
     def _use_json_mode(self) -> bool:
         if self.json_mode is not None:
@@ -299,7 +319,9 @@ class LiteLLMClient:
             )
         return [{"role": "user", "content": content}]
 
-    def _completion(self, messages: list[dict[str, Any]], timeout: float) -> Any:
+    def _completion(
+        self, messages: list[dict[str, Any]], timeout: float, seed: int | None = None
+    ) -> Any:
         lit = _import_litellm()
         kwargs: dict[str, Any] = dict(
             model=self.model,
@@ -317,24 +339,30 @@ class LiteLLMClient:
                 kwargs["api_key"] = "no-key"  # a local server needs none; openai wants one
         if self._use_json_mode():
             kwargs["response_format"] = {"type": "json_object"}
+        if seed is not None and self._supports_seed():
+            kwargs["seed"] = int(seed)
         if self.mock_response is not None:
             kwargs["mock_response"] = self.mock_response
         return lit.completion(**kwargs)
 
     def _completion_within(
-        self, messages: list[dict[str, Any]], timeout: float, budget: float
+        self,
+        messages: list[dict[str, Any]],
+        timeout: float,
+        budget: float,
+        seed: int | None = None,
     ) -> Any:
         # httpx's timeout bounds each read, not the whole reply: a server trickling bytes
         # would outlast it. The attempt runs in a daemon thread that is abandoned (it ends
         # at the server's next silence) once the query's budget is spent.
         if self.mock_response is not None:
-            return self._completion(messages, timeout)
+            return self._completion(messages, timeout, seed)
         box: dict[str, Any] = {}
         ctx = contextvars.copy_context()
 
         def attempt() -> None:
             try:
-                box["resp"] = ctx.run(self._completion, messages, timeout)
+                box["resp"] = ctx.run(self._completion, messages, timeout, seed)
             except BaseException as e:  # handed to the caller below
                 box["exc"] = e
 
@@ -347,15 +375,20 @@ class LiteLLMClient:
             raise box["exc"]
         return box["resp"]
 
-    def query(self, task: str, prompt: str, images: list[np.ndarray]) -> VLMReply:
+    def query(
+        self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
+    ) -> VLMReply:
         """Ask the model; parse the reply. Never raises for model or network failures
-        (``ValueError`` only for an unknown task)."""
+        (``ValueError`` only for an unknown task).
+
+        ``seed`` is sent as the request's ``seed`` where the provider takes one (it
+        overrides a ``seed`` in ``extra``)."""
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; expected one of {TASKS}")
         reply = VLMReply(task=task, model=self.model)
         t0 = time.monotonic()
         try:
-            self._ask(reply, prompt, images, t0)
+            self._ask(reply, prompt, images, t0, seed)
         except Exception as e:  # a bug or a surprise from a dependency: still a reply
             reply.error = Malformed(f"unexpected {type(e).__name__} handling the reply: {e}")
         if reply.error is not None:
@@ -363,13 +396,24 @@ class LiteLLMClient:
         reply.latency_s = time.monotonic() - t0
         return reply
 
-    def _ask(self, reply: VLMReply, prompt: str, images: list[np.ndarray], t0: float) -> None:
+    def _ask(
+        self,
+        reply: VLMReply,
+        prompt: str,
+        images: list[np.ndarray],
+        t0: float,
+        seed: int | None = None,
+    ) -> None:
         try:
             messages = self.messages(prompt, images)
         except ValueError as e:
             reply.error = BadRequest(f"cannot encode the images: {e}")
             return
-        deadline = t0 + self.deadline_s
+        # litellm's first import (once per process) takes seconds, tens on a loaded
+        # machine: it is not the model's time, so the budget starts after it
+        with contextlib.suppress(ImportError):  # reported by the attempt below
+            _import_litellm()
+        deadline = max(t0, time.monotonic()) + self.deadline_s
         attempts, resp = 0, None
         while True:
             attempts += 1
@@ -378,7 +422,7 @@ class LiteLLMClient:
             # kept-alive connections); only a last, shortened attempt differs
             timeout = self.timeout if left >= self.timeout else max(left, 0.05)
             try:
-                resp = self._completion_within(messages, timeout, max(left, 0.05))
+                resp = self._completion_within(messages, timeout, max(left, 0.05), seed)
                 reply.error = None
                 break
             except _BudgetSpent:

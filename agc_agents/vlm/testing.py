@@ -191,7 +191,8 @@ class FaultServer(OfflineVLMServer):
         api_key: if set, requests without ``Authorization: Bearer <api_key>`` get 401.
         hang_s: how long ``hang`` holds a request (it ends early on :meth:`close`).
         trickle_s: the pause between the bytes ``trickle`` sends.
-        host, port: where to listen (port 0: a free port).
+        host: the address to listen on.
+        port: the port (0: a free port).
         **options: :class:`~agc_agents.vlm.server.OfflineVLMServer` arguments.
     """
 

@@ -1,7 +1,8 @@
 """Image-space effects: the post-processing stage after a camera has drawn its frame.
 
-A camera draws a *clean* frame (ground, shadows, objects, in its :class:`Lighting`),
-keeps it in its frame memo, and then passes a copy through its ``effects`` in order:
+A camera draws a *clean* frame (ground, shadows, objects, in its
+:class:`~agc_env.sensors.lighting.Lighting`), keeps it in its frame memo, and then
+passes a copy through its ``effects`` in order:
 each effect takes the image and a :class:`FrameContext` and returns an image of the same
 shape (it may work in place). Effects are where exposure, white balance, haze by
 altitude, rain on the lens, motion blur, vignetting, shot noise or JPEG artefacts
@@ -29,12 +30,17 @@ class FrameContext:
         focal_px: the camera's focal length in pixels.
         rng: the generator for random effects (None: the effect must be deterministic;
             :class:`SensorNoise` then uses a generator seeded 0).
+        time: the capture time, simulated seconds (clouds drift with it).
+        velocity: the camera's world velocity at capture ``(vx, vy, vz, yaw rate)``
+            (m/s, rad/s; motion blur), or None when unknown (no blur).
     """
 
     camera: str
     pose: tuple
     focal_px: float
     rng: np.random.Generator | None = None
+    time: float = 0.0
+    velocity: tuple | None = None
 
 
 class Effect(Protocol):
