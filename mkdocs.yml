@@ -20,6 +20,7 @@ nav:
   - Guides:
       - The environment: env.md
       - The protocol: protocol.md
+      - Suites, tasks and towns: suites.md
       - Metrics and the benchmark: metrics.md
       - VLM backends: vlm.md
       - Learning: learning.md
