@@ -51,11 +51,15 @@ def test_3dspf_decision_loop_timing_and_altitude_steps():
         i = int(np.searchsorted(traj[:, 0], loc["image_time"] - 1e-6))
         step = traj[i] - traj[i - 1] if i > 0 else np.zeros(6)
         assert np.linalg.norm(step[1:4]) / 0.05 < 0.3
-    # each height command "descend" moved the drone 10 m down, holding in between
+    # each height command "descend" moved the drone 10 m down (never below the floor
+    # above the target), holding in between
     altitudes = [loc["altitude"] for loc in locs]
     assert altitudes[0] == pytest.approx(60.0)
+    c = uav.config
     for a, b, loc in zip(altitudes, altitudes[1:], locs, strict=False):
-        assert a - b == pytest.approx(10.0 if loc["height_cmd"] == -1 else 0.0, abs=0.3)
+        down = loc["height_cmd"] == -1 and a - uav.target_z > c.descend_margin
+        want = a - max(a - c.altitude_step, uav.target_z + c.min_clearance) if down else 0.0
+        assert a - b == pytest.approx(want, abs=0.3)
     # decisions start at least decision_interval apart
     starts = [t for t, phase in uav.phase_log if phase == "settle"]
     assert np.all(np.diff(starts) >= 3.0 - 1e-9)
