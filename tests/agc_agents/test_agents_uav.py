@@ -131,7 +131,7 @@ class _Blind:
 
     model = "blind"
 
-    def query(self, task, prompt, images):
+    def query(self, task, prompt, images, seed=None):
         from agc_agents.vlm.types import VLMReply
 
         h, w = images[0].shape[:2]
