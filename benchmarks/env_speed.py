@@ -374,39 +374,82 @@ FIRST_ENV = """
     print(json.dumps({"env_mb": rss() - before, "rss_mb": rss()}))
 """
 
-LARGE = """
-    import json, os, time, resource
-    t0 = time.perf_counter()
-    import agc_env
-    from agc_env.town.procedural import generate_town
-    t1 = time.perf_counter()
-    town = generate_town(seed=1, size=(8, 8))
-    t2 = time.perf_counter()
-    from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
-    raster = TownRaster.for_town(town, 0.1)
-    down, fwd = DownwardCamera(), ForwardCamera()
-    x0, y0, x1, y1 = town.bounds
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    down.render(raster, town, [], (cx, cy, 60.0, 0.0))
-    fwd.render(raster, town, [], (cx, cy, 0.0))
-    t3 = time.perf_counter()
+TOWN = """
+    import json, os, time, warnings
+    warnings.simplefilter("ignore")  # the towns' load warnings
+    import agc_env, agc_env.town.procedural  # imports are not the town's cost
+    from agc_env.env import AirGroundEnv
+    from agc_env.scenario import make_suite
     def rss():
         for line in open("/proc/self/status"):
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024
+    c, w = time.process_time(), time.perf_counter()
+    town = agc_env.load_town(os.environ["ENV_SPEED_TOWN"])
+    load_cpu, load_wall = time.process_time() - c, time.perf_counter() - w
+    scenario = make_suite(town, n=1, seed=0, difficulty="easy")[0]
+    c, w = time.process_time(), time.perf_counter()
+    env = AirGroundEnv(scenario=scenario)
+    env.reset(seed=0)  # the raster tiles under both cameras, their first frames
+    raster = env.sim.raster
+    x0, y0, x1, y1 = town.bounds
     print(json.dumps({
-        "import_s": t1 - t0, "generate_s": t2 - t1, "first_frames_s": t3 - t2,
+        "load_cpu": load_cpu, "load_wall": load_wall,
+        "frame_cpu": time.process_time() - c, "frame_wall": time.perf_counter() - w,
         "driving_m2": town.surface_area("driving"), "extent_m": [x1 - x0, y1 - y0],
         "buildings": len(town.buildings), "trees": len(town.trees),
         "raster_full_mb": raster.shape[0] * raster.shape[1] * 4 * 4 / 3 / 2**20,
-        "raster_built_mb": (
-            (raster.built_bytes() + raster.ground.built_bytes()) / 2**20
-            if hasattr(raster, "built_bytes")  # (a raster built whole has no tiles)
-            else sum(a.nbytes for _, a in raster.levels) / 2**20
-        ),
+        "raster_built_mb": (raster.built_bytes() + raster.ground.built_bytes()) / 2**20,
         "rss_mb": rss(),
     }))
 """
+TOWNS = (  # (label, load_town spec): the shipped maps and a generated 100,000 m2 town
+    ("Town10HD", "town10hd"),
+    ("Town01", "town01"),
+    ("procedural 8x7 blocks", "procedural:11:8x7"),
+)
+HIGHWAY_M = 4400.0  # a synthetic highway .xodr of about 100,000 m2 of driving lanes
+
+
+def town_rows() -> list[tuple[str, str]]:
+    """Each town in a fresh process against a fresh disk cache, twice: *cold* builds and
+    stores the town and its raster tiles, *cached* is another process (a second bench
+    worker) reading them back. Times are CPU seconds of the process, wall in brackets."""
+    from agc_env.town.xodr_writer import highway_map
+
+    def cpu(r, k):
+        return f"{r[k + '_cpu']:.2f} ({r[k + '_wall']:.1f})"
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        highway = Path(tmp) / "Highway.xodr"
+        highway.write_text(highway_map(HIGHWAY_M))
+        for i, (label, spec) in enumerate((*TOWNS, (f"highway {HIGHWAY_M / 1e3:.1f} km", highway))):
+            env = {"AGC_VLN_CACHE": str(Path(tmp) / f"cache{i}"), "ENV_SPEED_TOWN": str(spec)}
+            cold, warm = in_subprocess(TOWN, env), in_subprocess(TOWN, env)
+            name = (
+                f"{label} ({cold['extent_m'][0]:.0f} x {cold['extent_m'][1]:.0f} m, "
+                f"{cold['driving_m2']:,.0f} m2 driving, {cold['buildings']} buildings, "
+                f"{cold['trees']} trees): load, cold / from the disk cache, CPU s (wall)"
+            )
+            target = " (target <= 3 s)" if cold["driving_m2"] >= 90_000 else ""
+            rows.append((name + target, f"{cpu(cold, 'load')} / {cpu(warm, 'load')}"))
+            rows.append(
+                (
+                    "  new env + reset (both cameras' first frames): tiles built / read from disk",
+                    f"{cpu(cold, 'frame')} / {cpu(warm, 'frame')}",
+                )
+            )
+            rows.append(
+                (
+                    "  raster tiles in memory after reset (the whole pyramid would be)",
+                    f"{warm['raster_built_mb']:.0f} MB ({warm['raster_full_mb']:.0f} MB)",
+                )
+            )
+            rss = f"{cold['rss_mb']:.0f} MB / {warm['rss_mb']:.0f} MB"
+            name = "  resident memory of that process, cold / cached (target <= 400 MB)"
+            rows.append((name, rss))
+    return rows
 
 
 # -- the report -------------------------------------------------------------------------------
@@ -461,11 +504,37 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--traffic", action="store_true", help="only the traffic case (its own section)"
     )
+    ap.add_argument(
+        "--towns", action="store_true", help="only the towns' rows, as their own 'towns' section"
+    )
     args = ap.parse_args(argv)
 
     import agc_env
     from agc_env.sensors import TownRaster
 
+    if args.towns:
+        loads = [load()]
+        rows = town_rows()
+        body = "\n".join(
+            [
+                "## Towns (`python benchmarks/env_speed.py --towns`)",
+                "",
+                f"Machine: {machine()}; 1-minute load average {loads[0]} / {load()} before / "
+                "after. Each town in a fresh process, twice against one fresh disk cache: *cold* "
+                "builds and stores the town and its raster tiles, *cached* is another "
+                "process (a second bench worker) reading them. Times are CPU seconds of the "
+                "process, wall seconds in brackets (the shared machine's wall time mostly "
+                "measures the other jobs).",
+                "",
+                "| measure | value |",
+                "|---|---|",
+                *[f"| {k} | {v} |" for k, v in rows],
+            ]
+        )
+        print(body)
+        if not args.no_write:
+            write_section("towns", body)
+        return 0
     if args.check:
         sim = agc_env.parallel_env(appearance="fixed").sim  # the renderer, no effects
         return check(sim, args.pairs, args.update, args.baseline)
@@ -598,31 +667,7 @@ def main(argv=None) -> int:
             ", ".join(f"{r['wall_s']:.2f} s" for r in warm),
         )
     )
-    with tempfile.TemporaryDirectory() as cache_dir:
-        cold = in_subprocess(LARGE, {"AGC_VLN_CACHE": cache_dir})
-        warm = in_subprocess(LARGE, {"AGC_VLN_CACHE": cache_dir})
-    rows.append(
-        (
-            f"procedural town ({cold['extent_m'][0]:.0f} x {cold['extent_m'][1]:.0f} m, "
-            f"{cold['driving_m2']:,.0f} m2 driving, {cold['buildings']} buildings, "
-            f"{cold['trees']} trees): generation",
-            f"{warm['generate_s']:.1f} s",
-        )
-    )
-    rows.append(
-        (
-            "  its first downward + forward frame: raster tiles built / read from disk",
-            f"{cold['first_frames_s']:.2f} s / {warm['first_frames_s']:.2f} s",
-        )
-    )
-    rows.append(
-        (
-            "  raster tiles in memory after those frames (the whole pyramid would be)",
-            f"{warm['raster_built_mb']:.0f} MB ({warm['raster_full_mb']:.0f} MB)",
-        )
-    )
-    rss = f"{warm['rss_mb']:.0f} MB"
-    rows.append(("  resident memory of that process (target <= 400 MB)", rss))
+    rows.extend(town_rows())
     first = in_subprocess(FIRST_ENV)
     name = "memory of one Town10HD env after 20 steps with both cameras (process resident)"
     rows.append((name, f"{first['env_mb']:.0f} MB ({first['rss_mb']:.0f} MB)"))

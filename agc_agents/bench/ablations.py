@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from agc_agents.bench.batch import DEFAULT_METHODS, Variant
+from agc_agents.uav import SEARCHES
 
 Label = str | int | float
 
@@ -179,6 +180,13 @@ register(
         "appearance",
         "the look: fixed, each factor alone at its typical strength, the varied mix",
         _appearance_levels(),
+    )
+)
+register(
+    Axis(
+        "search",
+        "beyond the paper: the UAV's sweep when the target is not in view after the climb",
+        tuple(Level(s, team={"uav.search": s}) for s in SEARCHES),
     )
 )
 register(

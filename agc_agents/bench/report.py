@@ -6,7 +6,8 @@
 (rates as fractions, means for the mean +- std columns, ``null`` where not applicable);
 ``details.json`` adds standard deviations, counts, per-agent SPL, errors, the failure
 attribution and the published rows. ``summary.md`` shows our row of each method beside
-the paper's row, labelled ``published (paper)``.
+the paper's row, labelled ``published (paper)``, for runs on the ``town10hd`` suite (the
+published pairs) only.
 """
 
 from __future__ import annotations
@@ -100,6 +101,35 @@ def markdown_table(
     return "\n".join(lines)
 
 
+ROAD_BINS = (0.0, 80.0, 150.0, 300.0, float("inf"))
+"""Road-distance bins (m) of the UGV's start to the goal, for success by distance."""
+
+
+def distance_bins_markdown(records: Sequence[EpisodeRecord]) -> str:
+    """SR_joint per method and road-distance bin (the UGV's shortest drivable path)."""
+    from agc_agents.bench.metrics import joint_success
+
+    names = [
+        f"{int(a)}-{int(b)} m" if b != float("inf") else f"{int(a)}+ m"
+        for a, b in zip(ROAD_BINS, ROAD_BINS[1:], strict=False)
+    ]
+    counts: dict[str, list[list[int]]] = {}
+    for r in records:
+        ugv = r.agents.get("ugv")
+        ref = ugv.shortest_path if ugv is not None else None
+        if not r.ok or ref is None:
+            continue
+        k = next(i for i, b in enumerate(ROAD_BINS[1:]) if ref < b)
+        row = counts.setdefault(r.method, [[0, 0] for _ in names])
+        row[k][0] += int(joint_success(r))
+        row[k][1] += 1
+    lines = ["| Method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for method, row in counts.items():
+        cells = [f"{100 * s / n:.0f}% ({s}/{n})" if n else DASH for s, n in row]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def row_bases(records: Sequence[EpisodeRecord]) -> dict[str, str]:
     """What each method's row rests on (:func:`agc_agents.bench.basis.row_basis` of its
     first ok record)."""
@@ -144,7 +174,9 @@ def attribution_markdown(table: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _csv_rows(summaries: dict[str, MethodSummary]) -> list[dict[str, Any]]:
+def _csv_rows(
+    summaries: dict[str, MethodSummary], with_published: bool = True
+) -> list[dict[str, Any]]:
     rows = []
     for name, s in summaries.items():
         row: dict[str, Any] = {"method": name, "source": "ours", "episodes": s.episodes}
@@ -155,7 +187,7 @@ def _csv_rows(summaries: dict[str, MethodSummary]) -> list[dict[str, Any]]:
             else:
                 row[k], row[f"{k}_std"] = v, None
         rows.append(row)
-        pub = published.published_row(s.team) if not s.variant else None
+        pub = published.published_row(s.team) if with_published and not s.variant else None
         if pub is not None:
             prow: dict[str, Any] = {
                 "method": name,
@@ -313,7 +345,8 @@ def build_report(
     attr = attribution_table(records)
     errors = [r for r in records if not r.ok]
     health = vlm_health(records)
-    table = markdown_table(summaries, bases=row_bases(records))
+    with_published = published.applies_to(r.suite for r in records)  # town10hd only
+    table = markdown_table(summaries, with_published, bases=row_bases(records))
     files: list[Path] = []
 
     summary_json = {m: s.summary_row() for m, s in summaries.items()}
@@ -341,7 +374,7 @@ def build_report(
     _write(p, json.dumps(jsonable(details), indent=2, allow_nan=False) + "\n")
     files.append(p)
 
-    rows = _csv_rows(summaries)
+    rows = _csv_rows(summaries, with_published)
     p = rd.path / "summary.csv"
     fields = ["method", "source", "episodes"] + [
         c for k, _ in TABLE_COLUMNS for c in (k, f"{k}_std")
@@ -393,12 +426,21 @@ def build_report(
         "",
         "Rates in percent of runs; NE, time and path lengths in metres / sim seconds as "
         "mean±std (means over all runs, sample std over the distinct draws). Runs "
-        "(episodes): runs counted and the distinct episodes they cover. Rows labelled "
-        f"*{published.LABEL}* are the paper's numbers ({published.SOURCE}), not ours. "
-        "Definitions: docs/metrics.md.",
+        "(episodes): runs counted and the distinct episodes they cover. "
+        + (
+            f"Rows labelled *{published.LABEL}* are the paper's numbers ({published.SOURCE}) "
+            "on its Town10HD pairs, not ours. "
+            if with_published
+            else ""
+        )
+        + "Definitions: docs/metrics.md.",
         "",
         table,
         *identical_runs_markdown(summaries),
+        "",
+        "## SR_joint by road distance (UGV start to goal, shortest drivable path)",
+        "",
+        distance_bins_markdown(records),
         "",
         "## Failure attribution (jointly failed episodes, first deviating stage)",
         "",
@@ -451,6 +493,42 @@ def build_report(
     _write(p, "\n".join(md) + "\n")
     files.insert(0, p)
     return Report(summaries, attr, table, files, errors, health, notes)
+
+
+def suites_markdown(records: Sequence[EpisodeRecord], notes: dict[str, str] | None = None) -> str:
+    """One section per suite of ``records`` (in order of first appearance; records of
+    several run directories may be mixed): the results table (the paper's rows beside
+    the ``town10hd`` suite's only), SR_joint by road distance and the failure
+    attribution. ``notes`` adds a line under a suite's heading (e.g. how long it took)."""
+    by_suite: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        by_suite.setdefault(r.suite, []).append(r)
+    md: list[str] = []
+    for suite, rs in by_suite.items():
+        runs, episodes = len({r.run for r in rs}), len({r.episode for r in rs})
+        errors = sum(not r.ok for r in rs)
+        line = f"{episodes} episode{'s' * (episodes != 1)} x {runs} run{'s' * (runs != 1)}"
+        line += f", {len(rs)} records"
+        line += f" ({errors} errors, not counted)." if errors else "."
+        if notes and notes.get(suite):
+            line += " " + notes[suite]
+        md += [
+            f"## Suite `{suite}`",
+            "",
+            line,
+            "",
+            markdown_table(summarize(rs), published.applies_to([suite]), row_bases(rs)),
+            "",
+            "SR_joint by road distance (UGV start to goal, shortest drivable path):",
+            "",
+            distance_bins_markdown(rs),
+            "",
+            "Failure attribution (jointly failed episodes, first deviating stage):",
+            "",
+            attribution_markdown(attribution_table(rs)),
+            "",
+        ]
+    return "\n".join(md)
 
 
 def _safe(name: str) -> str:

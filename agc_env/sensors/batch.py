@@ -26,7 +26,7 @@ import numpy as np
 from agc_env import cache
 from agc_env.sensors.content import code_fingerprint, town_key
 from agc_env.sensors.lighting import DEFAULT, Lighting
-from agc_env.sensors.models import Part, Trees, building_parts, vehicle_parts
+from agc_env.sensors.models import Part, Trees, building_parts, deck_parts, vehicle_parts
 from agc_env.town.model import Town, Vehicle
 
 
@@ -660,9 +660,9 @@ class Scene:
 
 
 def _compiled_town(town: Town) -> Batch:
-    """The town's buildings and parked vehicles compiled, read from the disk cache when
-    this code compiled them before (compiling Town10HD takes a few tenths of a second,
-    reading it a few milliseconds)."""
+    """The town's buildings, parked vehicles and bridge decks compiled, read from the disk
+    cache when this code compiled them before (compiling Town10HD takes a few tenths of a
+    second, reading it a few milliseconds)."""
     fp = code_fingerprint("models.py", "batch.py", "lighting.py", "palette.py")
     folder = cache.cache_dir("scene")
     path = folder / f"{cache.cache_key('scene', town_key(town), fp)}.npz" if folder else None
@@ -674,6 +674,7 @@ def _compiled_town(town: Town) -> Batch:
             pass  # damaged or from another layout: compiled again below
     groups = [building_parts(b) for b in town.buildings]
     groups += [vehicle_parts(v) for v in town.parked]
+    groups += [deck_parts(d) for d in town.decks]
     batch = compile_parts(groups)
     if path is not None:
         buf = io.BytesIO()

@@ -51,6 +51,8 @@ def _dressing(town: Town, h) -> None:
         _update(h, "b", float(b.height), b.roof_color, b.wall_color, np.asarray(b.footprint))
     trees = np.array([[t.x, t.y, t.radius, t.height, t.trunk_radius] for t in town.trees])
     _update(h, "trees", trees.reshape(-1, 5))
+    for d in town.decks:
+        _update(h, "d", d.kind, float(d.z), np.asarray(d.polygon))
     for v in town.parked:
         _update(h, "v", v.x, v.y, v.yaw, v.length, v.width, v.height, v.color, v.kind, v.id)
 

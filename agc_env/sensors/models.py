@@ -1,4 +1,4 @@
-"""Object geometry: the town's buildings, vehicles and trees as 3D shapes.
+"""Object geometry: the town's buildings, bridge decks, vehicles and trees as 3D shapes.
 
 Buildings, vehicles and their parts are *lofts* (:class:`Part`): a bottom polygon at
 ``z0`` joined to a top polygon (same vertex count) at ``z1`` by quad faces. Windows,
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agc_env.sensors import palette
-from agc_env.town.model import Building, Town, Vehicle
+from agc_env.town.model import Building, Deck, Town, Vehicle
 
 FLOOR = 3.4  # storey height of the window grid, m
 GROUND_FLOOR = 4.2
@@ -76,6 +76,17 @@ def building_parts(b: Building) -> list[Part]:
     parts = [Part(fp, fp, 0.0, h, wall, roof, outline=rim, decals=decals)]
     parts.extend(_roof_units(fp, h, roof, r))
     return parts
+
+
+DECK_THICKNESS = 0.9  # m, a bridge deck's slab
+
+
+def deck_parts(d: Deck) -> list[Part]:
+    """A piece of bridge deck: a slab of concrete topped with its road surface."""
+    fp = _ccw(np.asarray(d.polygon, float))
+    top = palette.SURFACE_COLORS.get(d.kind, palette.DRIVING)
+    side = np.asarray(palette.CURB, float)
+    return [Part(fp, fp, d.z - DECK_THICKNESS, d.z, side, top)]
 
 
 def _window_grid(fp: np.ndarray, h: float, color, wall, r: float) -> list:

@@ -2,10 +2,10 @@
 and the soft darkening of an image inside them.
 
 A prism (a building, a vehicle's box) casts the union of its footprint swept along the
-sun's ground offset; a tree crown casts a disc. The static ones (buildings, trees,
-parked vehicles) are rasterised into the ground layer per lighting
-(:meth:`agc_env.sensors.raster.TownRaster.with_lighting`); vehicles that move with the
-episode are darkened into each frame at output resolution.
+sun's ground offset; a bridge deck its outline shifted by its height; a tree crown casts a
+disc. The static ones (buildings, decks, trees, parked vehicles) are rasterised into the
+ground layer per lighting (:meth:`agc_env.sensors.raster.TownRaster.with_lighting`);
+vehicles that move with the episode are darkened into each frame at output resolution.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ def vehicle_shadow(v: Vehicle, lighting: Lighting = DEFAULT) -> list[np.ndarray]
 
 @dataclass
 class StaticShadows:
-    """The cast shadows of a town's buildings, parked vehicles and trees (world
-    coordinates): ``polygons`` filled solid, then ``discs`` ``(x, y, radius)`` (N, 3) of
+    """The cast shadows of a town's buildings, parked vehicles, bridge decks and trees
+    (world coordinates): ``polygons`` filled solid, then ``discs`` ``(x, y, radius)`` (N, 3) of
     the tree crowns' shadows, in this order."""
 
     polygons: list[np.ndarray]
@@ -58,6 +58,7 @@ class StaticShadows:
             polys.extend(prism_shadow(b.footprint, b.height, lighting))
         for v in town.parked:
             polys.extend(prism_shadow(v.corners(), v.height * PARKED_SHADOW_HEIGHT, lighting))
+        polys.extend(np.asarray(d.polygon, float) + lighting.shadow_offset(d.z) for d in town.decks)
         discs = [
             (*(np.array([t.x, t.y]) + lighting.shadow_offset(t.height - t.radius)), t.radius)
             for t in town.trees

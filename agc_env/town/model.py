@@ -16,6 +16,10 @@ import numpy as np
 LANE_TYPES = ("driving", "shoulder", "sidewalk", "median")
 """Surface types a town's lane polygons are grouped by."""
 
+DECK_HEIGHT = 2.5
+"""Metres above the ground from which a road surface is a deck: a level of its own
+(a bridge or a raised ramp) that cars below pass under and cars on it cannot leave."""
+
 RGB = tuple[int, int, int]
 
 
@@ -65,6 +69,12 @@ def rasterize_polygons(polygons, x0: float, y1: float, res: float, shape) -> np.
     out = np.zeros(h * w, bool)
     out[offsets + np.arange(int(length.sum()))] = True
     return out.reshape(h, w)
+
+
+def _public_state(obj) -> dict:
+    """An object's ``__dict__`` without its cached private queries (``_name`` entries):
+    what a pickled town keeps (the caches are rebuilt on first use)."""
+    return {k: v for k, v in obj.__dict__.items() if not k.startswith("_")}
 
 
 @dataclass(frozen=True)
@@ -133,11 +143,34 @@ class Marking:
 
 
 @dataclass(frozen=True)
+class Deck:
+    """A piece of road surface raised :data:`DECK_HEIGHT` or more above the ground:
+    ``polygon`` (N, 2) of surface type ``kind`` (see :data:`LANE_TYPES`), its top at
+    height ``z`` (m). Decks are not in :attr:`Town.lanes` (the ground's surfaces), but
+    :meth:`Town.on_surface` counts them."""
+
+    kind: str
+    polygon: np.ndarray
+    z: float
+
+
+@dataclass(frozen=True)
+class Railing:
+    """A barrier along the outer edge of a raised road: polyline ``points`` (N, 2) with
+    the road's height ``z`` (N,) at each point. Physics puts the stretches at deck height
+    on the deck's level and the lower ones (ramps) on the ground's."""
+
+    points: np.ndarray
+    z: np.ndarray
+
+
+@dataclass(frozen=True)
 class LaneCenterline:
     """The centreline of one driving lane as a polyline with its width.
 
     ``direction`` is +1 if traffic flows from ``points[0]`` to ``points[-1]``, -1 if the
-    other way. ``successors`` / ``predecessors`` hold the ids of connected lanes.
+    other way. ``successors`` / ``predecessors`` hold the ids of connected lanes. ``z``
+    (N,) is the lane's height at each point (None: on the ground).
     """
 
     id: str
@@ -148,6 +181,7 @@ class LaneCenterline:
     direction: int = 1
     successors: tuple[str, ...] = ()
     predecessors: tuple[str, ...] = ()
+    z: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -161,17 +195,79 @@ class Landmark:
     description: str
 
 
+@dataclass(frozen=True)
+class LoadReport:
+    """What a town import kept and dropped, for the user to check a map against.
+
+    Attributes:
+        source: the path or generator spec.
+        roads: roads in the map (OpenDRIVE ``<road>`` elements, or generated segments).
+        junctions: junctions in the map.
+        lanes_kept: lanes (one per lane section) by source lane type, that became a surface.
+        lanes_dropped: lanes with a non-zero width whose type has no surface here, by type.
+        dropped_area: their area in m2.
+        driving_area: area of the driving surface, m2.
+        extent: ``(width, height)`` of the road network's bounding box, metres.
+        elevation: ``(min, max)`` road elevation, metres.
+        levels: number of distinct road levels where roads cross (1 = no bridges).
+    """
+
+    source: str
+    roads: int
+    junctions: int
+    lanes_kept: dict[str, int]
+    lanes_dropped: dict[str, int]
+    dropped_area: float
+    driving_area: float
+    extent: tuple[float, float]
+    elevation: tuple[float, float] = (0.0, 0.0)
+    levels: int = 1
+
+    @property
+    def warnings(self) -> list[str]:
+        """Things a user should know about the import (empty if nothing was lost)."""
+        if not self.lanes_dropped:
+            return []
+        kinds = ", ".join(f"{n} {k!r}" for k, n in sorted(self.lanes_dropped.items()))
+        return [
+            f"{self.source}: dropped {sum(self.lanes_dropped.values())} lanes with no surface"
+            f" type here ({kinds}; {self.dropped_area:.0f} m2)"
+        ]
+
+    def summary(self) -> str:
+        """One line per fact, for logs and ``agc-vln suite``."""
+        kept = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_kept.items())) or "none"
+        dropped = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_dropped.items())) or "none"
+        lo, hi = (v + 0.0 for v in self.elevation)  # no "-0.0"
+        return "\n".join(
+            [
+                f"{self.source}: {self.roads} roads, {self.junctions} junctions",
+                f"  lanes kept: {kept}",
+                f"  lanes dropped: {dropped}",
+                f"  driving area {self.driving_area:.0f} m2,"
+                f" extent {self.extent[0]:.0f} x {self.extent[1]:.0f} m",
+                f"  elevation {lo:.1f}..{hi:.1f} m, {self.levels} road level(s)",
+            ]
+        )
+
+
 @dataclass(eq=False)
 class RoadGraph:
     """An undirected graph over sampled lane-centreline points.
 
     ``nodes`` is ``(N, 2)``; ``edges`` is a list of ``(i, j, length)``. Cars in this
     simulator (as in CARLA-Air's path tracker) may drive against the lane direction, so
-    the graph is undirected; neighbouring lanes of one road are linked sideways.
+    the graph is undirected; neighbouring lanes of one road are linked sideways. ``z``
+    (N,) is each node's height (None: all on the ground): roads that cross at different
+    heights are not linked.
     """
 
     nodes: np.ndarray
     edges: list[tuple[int, int, float]]
+    z: np.ndarray | None = None
+
+    def __getstate__(self) -> dict:
+        return _public_state(self)
 
     def nearest_node(self, xy) -> int:
         d = np.linalg.norm(self.nodes - np.asarray(xy, dtype=float)[:2], axis=1)
@@ -194,10 +290,15 @@ class Town:
         markings: painted lines.
         buildings, trees, parked: static dressing.
         landmarks: named places for instructions.
-        areas: other ground surfaces by kind: ``"grass"`` (parks, verges), ``"plaza"``
-            (paved squares), ``"parking"`` (lots); drawn under the dressing.
+        areas: other ground surfaces by kind: ``"grass"`` (parks, verges, meadows),
+            ``"plaza"`` (paved squares), ``"parking"`` (car parks), ``"field"``,
+            ``"field_dry"``, ``"forest"`` (the ground of a wood), ``"track"`` (farm
+            tracks and yards), ``"water"``; drawn under the dressing.
+        decks: raised road surfaces (:class:`Deck`), a level above the ground.
+        railings: barriers along the edges of raised roads (:class:`Railing`).
         bounds: ``(x_min, y_min, x_max, y_max)`` of the whole map, border included.
         source: the path or generator spec it was built from.
+        report: what the import kept and dropped (:class:`LoadReport`), if known.
     """
 
     name: str
@@ -214,8 +315,14 @@ class Town:
     areas: dict[str, list[np.ndarray]] = field(default_factory=dict)
     bounds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     source: str = ""
+    report: LoadReport | None = None
+    decks: list[Deck] = field(default_factory=list)
+    railings: list[Railing] = field(default_factory=list)
 
     MASK_RESOLUTION = 0.25  # metres per cell of the cached surface masks
+
+    def __getstate__(self) -> dict:
+        return _public_state(self)
 
     # -- cached rasters of the surfaces, for fast point queries ---------------------------
 
@@ -226,20 +333,20 @@ class Town:
         return x0, y1, int(np.ceil((x1 - x0) / res)) + 1, int(np.ceil((y1 - y0) / res)) + 1
 
     def surface_mask(self, lane_type: str) -> np.ndarray:
-        """A boolean grid of ``lane_type`` surface at :attr:`MASK_RESOLUTION` m/cell.
+        """A boolean grid of ``lane_type`` surface (ground and decks) at
+        :attr:`MASK_RESOLUTION` m/cell; ``"deck"`` gives every deck of any type.
 
-        Row 0 is the northern edge (``y = bounds[3]``), column 0 the western edge.
+        Row 0 is the northern edge (``y = bounds[3]``), column 0 the western edge. Built
+        on first use per type.
         """
-        return self._surface_masks[lane_type]
-
-    @functools.cached_property
-    def _surface_masks(self) -> dict[str, np.ndarray]:
-        x0, y1, w, h = self._mask_transform
-        res = self.MASK_RESOLUTION
-        return {
-            kind: rasterize_polygons(self.lanes.get(kind, []), x0, y1, res, (h, w))
-            for kind in LANE_TYPES
-        }
+        masks = self.__dict__.setdefault("_surface_masks", {})
+        if lane_type not in masks:
+            x0, y1, w, h = self._mask_transform
+            polys = [d.polygon for d in self.decks if lane_type in ("deck", d.kind)]
+            if lane_type != "deck":
+                polys += list(self.lanes.get(lane_type, []))
+            masks[lane_type] = rasterize_polygons(polys, x0, y1, self.MASK_RESOLUTION, (h, w))
+        return masks[lane_type]
 
     def world_to_mask(self, xy) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of the mask cells holding points ``xy`` (N, 2)."""

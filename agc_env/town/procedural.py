@@ -13,14 +13,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from agc_env.town.city import BORDER_MARGIN, CityConfig, describe_junctions, dress_town
-from agc_env.town.graph import build_road_graph
-from agc_env.town.model import LaneCenterline, Marking, Town
-from agc_env.town.opendrive import ccw, convex_hull, strip_polygons
+from agc_env.town.graph import build_road_graph, pairs_within
+from agc_env.town.model import LaneCenterline, LoadReport, Marking, Town
+from agc_env.town.opendrive import convex_hull, strip_polygons
+from agc_env.town.planning import ccw
 
 
 @dataclass(frozen=True)
@@ -270,6 +272,7 @@ class _Parts:
     markings: list[Marking] = field(default_factory=list)
     crosswalks: list[np.ndarray] = field(default_factory=list)
     arms: dict[int, list[_Arm]] = field(default_factory=dict)
+    kept: Counter = field(default_factory=Counter)  # lanes by surface type
 
 
 def generate_town(
@@ -323,9 +326,19 @@ def generate_town(
         junctions=junction_polys,
         crosswalks=parts.crosswalks,
         markings=parts.markings,
-        landmarks=describe_junctions(junction_polys, junction_arms, (lo + hi) / 2),
+        landmarks=describe_junctions(junction_polys, junction_arms),
         bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
         source=f"procedural:{seed}",
+    )
+    town.report = LoadReport(
+        source=town.source,
+        roads=len(edges),
+        junctions=len(junction_polys),
+        lanes_kept=dict(parts.kept),
+        lanes_dropped={},
+        dropped_area=0.0,
+        driving_area=town.surface_area("driving"),
+        extent=(float(hi[0] - lo[0] - 2 * cfg.margin), float(hi[1] - lo[1] - 2 * cfg.margin)),
     )
     if cfg.dress:
         town = dress_town(town, seed, cfg.city)
@@ -376,6 +389,7 @@ def _build_road(
         bands.append(("sidewalk", side * t, side * (t + prof.sidewalk)))
     for kind, t0, t1 in bands:
         parts.lanes[kind].extend(strip_polygons(lateral(t0), lateral(t1)))
+        parts.kept[kind] += 1
 
     # markings stop short of the crosswalks at junctions
     cum = _arclength(axis)
@@ -476,10 +490,18 @@ def _link(centerlines: list[LaneCenterline]) -> list[LaneCenterline]:
 
     starts = np.array([ends(c)[0] for c in centerlines])
     stops = np.array([ends(c)[1] for c in centerlines])
+    # stop i meets start j within 0.5 m: j succeeds i (and i precedes j)
+    i_idx, j_idx = pairs_within(stops, starts, 0.5)
+    order = np.lexsort((j_idx, i_idx))
+    succ_of: dict[int, list[int]] = {}
+    pred_of: dict[int, list[int]] = {}
+    for i, j in zip(i_idx[order].tolist(), j_idx[order].tolist(), strict=True):
+        succ_of.setdefault(i, []).append(j)
+    for i, j in sorted(zip(j_idx.tolist(), i_idx.tolist(), strict=True)):
+        pred_of.setdefault(i, []).append(j)
     out = []
     for i, c in enumerate(centerlines):
-        succ = np.nonzero(np.hypot(*(starts - stops[i]).T) < 0.5)[0]
-        pred = np.nonzero(np.hypot(*(stops - starts[i]).T) < 0.5)[0]
+        succ, pred = succ_of.get(i, []), pred_of.get(i, [])
         out.append(
             LaneCenterline(
                 id=c.id,

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from agc_env.town import Town, TownLoadError, load_town
+from agc_env.town import Town, TownLoadError, TownLoadWarning, load_town
+from agc_env.town.loader import packaged_path
 
-TOWN01 = Path(__file__).resolve().parents[4] / "shared" / "maps" / "carla_xodr" / "Town01.xodr"
+TOWN01 = packaged_path("Town01.xodr")
 
 
 def test_packaged_town10hd_by_any_case_is_one_cached_town():
@@ -34,8 +33,8 @@ def test_procedural_specs():
         load_town("procedural:x")
 
 
-@pytest.mark.skipif(not TOWN01.exists(), reason="Town01.xodr not available")
-def test_town01_from_a_path():
+def test_town01_by_name_and_from_a_path():
+    assert load_town("Town01").name == "Town01"
     town = load_town(str(TOWN01))
     assert town.name == "Town01" and town.source == str(TOWN01.resolve())
     assert len(town.junctions) == 12
@@ -65,9 +64,7 @@ def test_malformed_map_names_file_and_problem(tmp_path):
 
 
 def test_changed_file_is_reloaded(tmp_path):
-    src = TOWN01 if TOWN01.exists() else None
-    if src is None:
-        pytest.skip("Town01.xodr not available")
+    src = TOWN01
     path = tmp_path / "t.xodr"
     path.write_bytes(src.read_bytes())
     first = load_town(str(path))
@@ -75,3 +72,124 @@ def test_changed_file_is_reloaded(tmp_path):
     path.write_text("not xml")
     with pytest.raises(TownLoadError):
         load_town(str(path))
+
+
+def test_a_file_is_read_as_xml_never_as_the_path_it_holds(tmp_path):
+    pointer = tmp_path / "pointer.xodr"
+    pointer.write_text(str(TOWN01) + "\n")  # a valid map's path as the file's text
+    with pytest.raises(TownLoadError, match="pointer.xodr.*not an XML document"):
+        load_town(pointer)
+    zero = tmp_path / "zero.xodr"
+    zero.write_text("/dev/zero")
+    with pytest.raises(TownLoadError, match="zero.xodr.*not an XML document"):
+        load_town(zero)
+
+
+@pytest.mark.parametrize("content", [b"", b"  \n\t ", b"\x00\x01\x02binary", b"PK\x03\x04zip"])
+def test_empty_or_non_xml_files_name_the_file(tmp_path, content):
+    path = tmp_path / "bad map.xodr"
+    path.write_bytes(content)
+    with pytest.raises(TownLoadError, match="bad map.xodr: (the file is empty|not an XML)"):
+        load_town(path)
+
+
+def test_devices_and_folders_are_refused_without_reading(tmp_path):
+    for target in ("/dev/zero", tmp_path):
+        with pytest.raises(TownLoadError, match="not a regular file"):
+            load_town(target)
+
+
+_ROAD = (
+    '<road id="{rid}" junction="-1" length="40"><planView>'
+    '<geometry s="0" x="0" y="{y}" hdg="0" length="40"><line/></geometry></planView>'
+    '<lanes><laneSection s="0"><center><lane id="0" type="none"/></center><right>'
+    '<lane id="-1" type="driving"><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>'
+    '<lane id="-2" type="{outer}"><width sOffset="0" a="2" b="0" c="0" d="0"/></lane>'
+    "</right></laneSection></lanes></road>"
+)
+
+
+def test_load_report_counts_kept_and_dropped_lanes_and_warns(tmp_path):
+    path = tmp_path / "two_roads.xodr"
+    roads = _ROAD.format(rid=1, y=0, outer="none") + _ROAD.format(rid=2, y=30, outer="sidewalk")
+    path.write_text(f"<OpenDRIVE>{roads}</OpenDRIVE>")
+    with pytest.warns(TownLoadWarning, match=r"two_roads.xodr: dropped 1 lanes.*'none'.*80 m2"):
+        town = load_town(path)
+    report = town.report
+    assert report.roads == 2 and report.junctions == 0
+    assert report.lanes_kept == {"driving": 2, "sidewalk": 1}
+    assert report.lanes_dropped == {"none": 1}
+    assert report.dropped_area == pytest.approx(80.0)
+    assert report.driving_area == pytest.approx(2 * 40 * 3.5, rel=0.02)
+    assert "lanes dropped: none 1" in report.summary()
+
+
+def test_a_map_that_drops_nothing_loads_without_warning(tmp_path, recwarn):
+    path = tmp_path / "clean.xodr"
+    path.write_text(f"<OpenDRIVE>{_ROAD.format(rid=1, y=0, outer='shoulder')}</OpenDRIVE>")
+    town = load_town(path)
+    assert town.report.lanes_dropped == {} and town.report.warnings == []
+    assert not [w for w in recwarn if issubclass(w.category, TownLoadWarning)]
+
+
+def _fresh_process_caches():
+    from agc_env.town import loader
+
+    loader._from_file.cache_clear()
+    loader._procedural.cache_clear()
+
+
+def test_towns_are_built_once_per_machine_through_the_disk_cache(tmp_path, monkeypatch):
+    from agc_env.town import loader
+
+    monkeypatch.setenv("AGC_VLN_CACHE", str(tmp_path / "cache"))
+    path = tmp_path / "two.xodr"
+    roads = _ROAD.format(rid=1, y=0, outer="sidewalk") + _ROAD.format(rid=2, y=60, outer="shoulder")
+    path.write_text(f"<OpenDRIVE>{roads}</OpenDRIVE>")
+    _fresh_process_caches()
+    first = load_town(path)
+    assert list((tmp_path / "cache" / "towns").glob("*.pkl"))
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("built again instead of read from the disk cache")
+
+    monkeypatch.setattr(loader, "dress_town", no_build)
+    _fresh_process_caches()  # as a new bench worker would start
+    again = load_town(path)
+    assert again is not first and again.source == first.source
+    assert [b.height for b in again.buildings] == [b.height for b in first.buildings]
+    assert again.is_drivable(10.0, -1.75) and again.report == first.report
+    # the same map at another path is the same entry; another dressing seed is not
+    copy = tmp_path / "elsewhere.xodr"
+    copy.write_bytes(path.read_bytes())
+    assert load_town(copy).source == str(copy.resolve())
+    with pytest.raises(AssertionError, match="built again"):
+        load_town(path, seed=1)
+
+
+def test_an_unreadable_cache_entry_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("AGC_VLN_CACHE", str(tmp_path))
+    _fresh_process_caches()
+    town = load_town("procedural:5:2x2")
+    (entry,) = (tmp_path / "towns").glob("*.pkl")
+    entry.write_bytes(b"\x80\x05garbage")
+    _fresh_process_caches()
+    with pytest.warns(TownLoadWarning, match="unreadable town cache entry"):
+        again = load_town("procedural:5:2x2")
+    assert len(again.buildings) == len(town.buildings)
+    assert entry.read_bytes()[:2] != b"\x80\x05g"  # rewritten
+
+
+def test_disk_cache_off(tmp_path, monkeypatch):
+    monkeypatch.setenv("AGC_VLN_CACHE", "off")
+    _fresh_process_caches()
+    assert load_town("procedural:5:2x2").name == "procedural-5"
+    assert not list(tmp_path.iterdir())
+
+
+def test_procedural_size_spec():
+    small = load_town("procedural:4:2x2")
+    assert small is load_town("procedural:4:2X2")
+    assert small.report.driving_area < load_town("procedural:4").report.driving_area
+    with pytest.raises(TownLoadError, match="COLSxROWS"):
+        load_town("procedural:4:0x2")
