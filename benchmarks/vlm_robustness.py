@@ -132,6 +132,10 @@ class Factor:
     env_options: dict = field(default_factory=dict)
 
 
+BASE_LOOK = {"appearance": "fixed"}
+"""The look the image factors change: the env's ``fixed`` appearance (its first release's
+look); a factor's env options replace it (``varied``: the env's seeded appearance)."""
+
 FACTORS: dict[str, Factor] = {
     f.name: f
     for f in (
@@ -172,6 +176,9 @@ def mix_factor(p: float = 0.3) -> Factor:
 
 
 FACTORS["mix"] = mix_factor()
+FACTORS["varied"] = Factor(
+    "varied", "the env's seeded appearance (light, weather, sensor)", None, {"appearance": "varied"}
+)
 
 
 def env_factor(spec: str) -> Factor:
@@ -208,20 +215,19 @@ class Start:
 def starts(
     n: int, env_options: dict | None = None, suite: str = "town10hd", frames: str | None = None
 ) -> list[Start]:
-    """The first UAV frame of episodes ``0..n-1`` (reset seed 0). ``frames``: an ``.npz``
+    """The first UAV frame of episodes ``0..n-1``. ``frames``: an ``.npz``
     holding them from an earlier run with the same options (written if missing; the
     frames are the env's, so a cache may serve runs of two checkouts of the responder)."""
     import agc_env
 
-    env = agc_env.parallel_env(
-        suite=suite, episodes=0, seed=0, config_overrides=dict(env_options or {})
-    )
+    env_options = {**BASE_LOOK, **(env_options or {})}
+    env = agc_env.parallel_env(suite=suite, episodes=0, seed=0, config_overrides=env_options)
     cache = Path(frames) if frames else None
     stored = None
     if cache is not None and cache.exists():
         z = np.load(cache, allow_pickle=False)
         meta = json.loads(str(z["meta"]))
-        if meta == {"suite": suite, "env": env_options or {}} and len(z["images"]) >= n:
+        if meta == {"suite": suite, "env": env_options} and len(z["images"]) >= n:
             stored = z
     out = []
     for i in range(n):
@@ -244,7 +250,10 @@ def starts(
                 )
             )
             continue
-        obs, infos = env.reset(seed=0, options={"episode": i})
+        # the fixed look: reset seed 0 (the release's frames); an env factor: seed i, so
+        # that each episode gets its own draw of what the factor leaves to the seed
+        seed = 0 if env_options == BASE_LOOK else i
+        obs, infos = env.reset(seed=seed, options={"episode": i})
         sim = env.unwrapped.sim
         p = sim.position("uav")
         t = sim.scenario.target
@@ -265,7 +274,7 @@ def starts(
         cache.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(
             cache,
-            meta=json.dumps({"suite": suite, "env": env_options or {}}),
+            meta=json.dumps({"suite": suite, "env": env_options}),
             images=np.stack([s.image for s in out]),
             poses=np.array([s.pose for s in out]),
             names=np.array([s.target_name or "" for s in out]),
@@ -311,6 +320,7 @@ def evaluate(
     planners=("exact", "patch"),
     seed: int = 0,
     frames: str | None = None,
+    checkpoint: str | None = None,
 ) -> dict[str, list[dict]]:
     """Per factor, per episode: the scores of :func:`score`."""
     from agc_agents.vlm import OfflineVLM
@@ -346,6 +356,8 @@ def evaluate(
             if k != "episode" and isinstance(rows[0][k], bool)
         )
         print(f"{f.name}: {counts} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+        if checkpoint:  # a run stopped later keeps the factors it measured
+            Path(checkpoint).write_text(json.dumps({"label": "partial", "results": out}))
     return out
 
 
@@ -436,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         results, wall, load = saved["results"], saved.get("wall_s", 0.0), saved.get("load", 0.0)
         args.n = len(next(iter(results.values())))
     else:
-        results = evaluate(chosen, args.n, planners, frames=args.frames)
+        results = evaluate(chosen, args.n, planners, frames=args.frames, checkpoint=args.json)
         wall = time.perf_counter() - t0
     if args.json:
         label = args.label or _checkout()
