@@ -215,7 +215,7 @@ def test_ablate_backbone_needs_models(tmp_path, capsys):
 
 
 def test_ablate_search_sets_the_uav_sweep_and_refuses_unknown_ones(tmp_path, capsys):
-    from agc_agents.bench.batch import ablation_variants
+    from agc_agents.bench.ablations import ablation_variants
 
     (v,) = ablation_variants("search", ["spiral"])
     assert v.suffix == "@search=spiral" and v.team_options == {"uav.search": "spiral"}
