@@ -4,6 +4,10 @@
     python benchmarks/suite_results.py --episodes 0-9 --runs 1   # a quicker pass
     python benchmarks/suite_results.py --report-only             # the doc from the runs
 
+Suites can be run one invocation each (``--suites S`` with its own ``--episodes`` /
+``--runs``); ``--report-only`` then writes the doc from all of them, each section saying
+what its runs were.
+
 For each suite S (default: every suite shipped in ``agc_env/data/suites``) it runs, into
 ``OUT/<commit>/S/`` (``OUT`` default ``runs/suite-results``; ``<commit>`` is the code's
 git commit, so a run on new code never resumes one made by older code, and a rerun on the
@@ -88,6 +92,8 @@ def run_suite(suite: str, out: Path, args: argparse.Namespace) -> dict:
         "wall_s": time.perf_counter() - t0,
         "load": [round(load0, 1), round(os.getloadavg()[0], 1)],
         "cores": os.cpu_count(),
+        "episodes": args.episodes,
+        "runs": args.runs,
     }
     (out / "wall.json").write_text(json.dumps(timing) + "\n")
     return timing
@@ -125,10 +131,14 @@ def main(argv=None) -> int:
         if timing is None and (out / "wall.json").is_file():
             timing = json.loads((out / "wall.json").read_text())
         said = []
-        if args.episodes or args.runs < 2:
-            runs = f"{args.runs} run{'s' * (args.runs != 1)}"
+        # What this suite's runs were made with (a suite can be run alone, with its own
+        # --episodes / --runs, and the doc made later with --report-only).
+        episodes = (timing or {}).get("episodes", args.episodes)
+        n_runs = (timing or {}).get("runs", args.runs)
+        if episodes or n_runs < 2:
+            runs = f"{n_runs} run{'s' * (n_runs != 1)}"
             said.append(
-                f"**A quick pass** (episodes {args.episodes or 'all'}, {runs}), not the full "
+                f"**A quick pass** (episodes {episodes or 'all'}, {runs}), not the full "
                 "suite x 2 runs: `python benchmarks/suite_results.py` makes that."
             )
         if timing is not None:

@@ -26,7 +26,7 @@ import weakref
 
 import numpy as np
 
-from agc_env.town.graph import _pairs_within
+from agc_env.town.graph import pairs_within
 from agc_env.town.model import Town
 from agc_env.traffic.paths import PathSet
 
@@ -166,7 +166,7 @@ class LaneNetwork:
             owner.append(np.full(len(xy), k))
             arc.append(s)
         xy, owner, arc = np.concatenate(samples), np.concatenate(owner), np.concatenate(arc)
-        i, j = _pairs_within(xy, xy, CONFLICT_DISTANCE)
+        i, j = pairs_within(xy, xy, CONFLICT_DISTANCE)
         a, b = owner[i], owner[j]
         other = a != b
         a, b, s_a = a[other], b[other], arc[i[other]]
