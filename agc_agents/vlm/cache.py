@@ -44,6 +44,7 @@ from agc_agents.vlm.types import (
     VLMClient,
     VLMError,
     VLMReply,
+    inner_cache_params,
 )
 
 MODES = ("off", "rw", "replay")
@@ -178,8 +179,7 @@ class CachedClient:
             raise CacheError(str(self.path), f"{type(e).__name__}: {e}") from e
 
     def _params(self) -> dict[str, Any]:
-        fn = getattr(self.inner, "cache_params", None)
-        return dict(fn()) if callable(fn) else {}
+        return inner_cache_params(self.inner)
 
     def key(self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None) -> str:
         """The cache key this request maps to (a seedless request keys as before seeds)."""

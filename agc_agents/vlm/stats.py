@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from agc_agents.vlm.types import VLMClient, VLMReply
+from agc_agents.vlm.types import VLMClient, VLMReply, inner_cache_params
 
 
 def estimate_image_tokens(width: int, height: int) -> int:
@@ -177,8 +177,7 @@ class RecordingClient:
 
     def cache_params(self) -> dict[str, Any]:
         """The inner client's cache parameters (so a cache around this one keys alike)."""
-        fn = getattr(self.inner, "cache_params", None)
-        return dict(fn()) if callable(fn) else {}
+        return inner_cache_params(self.inner)
 
     def query(
         self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None

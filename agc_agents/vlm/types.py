@@ -258,3 +258,10 @@ class VLMClient(Protocol):
     def query(
         self, task: str, prompt: str, images: list[np.ndarray], seed: int | None = None
     ) -> VLMReply: ...
+
+
+def inner_cache_params(client: Any) -> dict[str, Any]:
+    """``client.cache_params()`` as a new dict, or ``{}`` for a client without them: what a
+    wrapper (cache, breaker, call counter) reports so that a cache around it keys alike."""
+    fn = getattr(client, "cache_params", None)
+    return dict(fn()) if callable(fn) else {}
