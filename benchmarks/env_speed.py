@@ -10,9 +10,13 @@ is measured as a *ratio*: its frame's processor time divided by that of one
 ``cv2.warpAffine`` producing an image of the same size from the same raster, the two
 timed alternately with cv2 on one thread (the fastest run of each). ``--check``
 compares each ratio with the committed figure in ``env_speed_baseline.json`` and fails
-when one is more than 25 % worse (after re-measuring it: a busy moment is not a
-regression), or when there are no committed figures. Steps per second are per second of
-the process's processor time: on a shared machine wall time measures the other jobs.
+when one is more than 75 % worse (after re-measuring it: a busy moment is not a
+regression), or when there are no committed figures. The margin is wide because the
+ratio itself moves by up to ~40 % between runs on an idle machine of this kind (measured
+1.8-3.2x for one case, stop 14): the guard catches a camera that got about twice as
+slow, not a few per cent; the figures in docs/performance.md track the rest. Steps per
+second are per second of the process's processor time: on a shared machine wall time
+measures the other jobs.
 Targets (issue "Performance"): each camera within 1.5x of its warpAffine; both cameras
 every step >= 150 steps/s; the Gymnasium views at 64x64 and 84x84 >= 3,000 steps/s; a
 bench worker's first episode begins within 1 s; a 100,000 m2 town loads in <= 3 s and
@@ -40,7 +44,7 @@ from perf_doc import machine, write_section  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 BASELINE = HERE / "env_speed_baseline.json"
-TOLERANCE = 1.25  # --check fails when a ratio is this much worse than the committed one
+TOLERANCE = 1.75  # --check fails when a ratio is this much worse than the committed one
 UAV_ACTION = np.array([0.3, 0.2, 0.0, 0.1], np.float32)  # flies and turns
 UAV_STRAIGHT = np.array([0.3, 0.2, 0.0, 0.0], np.float32)  # flies, yaw stays 0
 UGV_ACTION = np.array([0.5, 0.1, 0.0], np.float32)
@@ -488,7 +492,7 @@ def check(sim, pairs: int, update: bool, baseline: Path = BASELINE, retries: int
         print(f"{name}: {got}x (committed {committed}x)")
     print(f"load average {load()}")
     if bad:
-        print("camera speed regressed by more than 25 %:\n  " + "\n  ".join(bad))
+        print(f"camera speed regressed by more than {TOLERANCE - 1:.0%}:\n  " + "\n  ".join(bad))
         return 1
     return 0
 

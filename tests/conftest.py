@@ -1,0 +1,25 @@
+"""Session-wide test setup."""
+
+import contextlib
+import sys
+
+import pytest
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _close_litellm_http_clients():
+    """Close the HTTP clients litellm caches per api_base at the end of the run: each test
+    server is gone by then, and the kept-alive sockets would otherwise be collected
+    unclosed at interpreter exit (a ResourceWarning per server)."""
+    yield
+    litellm = sys.modules.get("litellm")
+    if litellm is None:
+        return
+    cache = litellm.in_memory_llm_clients_cache
+    for client in list(cache.cache_dict.values()):
+        close = getattr(client, "close", None)
+        if callable(close):
+            # an async client wants an event loop; it holds no socket here
+            with contextlib.suppress(Exception):
+                close()
+    cache.flush_cache()
