@@ -130,6 +130,9 @@ class Factor:
     description: str
     image: ImageFn | None = None
     env_options: dict = field(default_factory=dict)
+    seeded: bool = False
+    """Render with reset seed = episode index (else 0, the clean frames' seed: the same
+    traffic and parked cars as ``clean``, only the factor differs)."""
 
 
 BASE_LOOK = {"appearance": "fixed"}
@@ -176,8 +179,35 @@ def mix_factor(p: float = 0.3) -> Factor:
 
 
 FACTORS["mix"] = mix_factor()
+
+
+def appearance_factors() -> dict[str, Factor]:
+    """Each factor group of the env's appearance alone at its typical strength
+    (``agc_env.sensors.appearance.STRENGTH``, what ``agc-vln ablate appearance`` switches
+    on) on the fixed look, rendered by the env (named ``env_<group>``)."""
+    from agc_env.sensors.appearance import FACTOR_GROUPS, STRENGTH
+
+    out = {}
+    for group, names in FACTOR_GROUPS.items():
+        opts = {f"appearance.{n}": STRENGTH[n] for n in names}
+        desc = "env " + ", ".join(f"{n}={STRENGTH[n]}" for n in names)
+        out[f"env_{group}"] = Factor(f"env_{group}", desc, None, opts)
+    return out
+
+
+FACTORS.update(appearance_factors())
+FACTORS["fixed_seeded"] = Factor(
+    "fixed_seeded",
+    "the fixed look with reset seed = episode index (the traffic and parked cars of `varied`)",
+    seeded=True,
+)
 FACTORS["varied"] = Factor(
-    "varied", "the env's seeded appearance (light, weather, sensor)", None, {"appearance": "varied"}
+    "varied",
+    "the env's seeded appearance (`appearance=varied`: light, weather, sensor; reset seed ="
+    " episode index)",
+    None,
+    {"appearance": "varied"},
+    seeded=True,
 )
 
 
@@ -199,7 +229,11 @@ def env_factor(spec: str) -> Factor:
 # -- episodes -----------------------------------------------------------------------------
 @dataclass
 class Start:
-    """One episode's start: frame, camera pose, and the ground truth that scores it."""
+    """One episode's start: frame, camera pose, and the ground truth that scores it.
+
+    ``target_roof`` is the target's roof outline (4, 3: world x, y, z); ``others`` the
+    ground positions (K, 2) of every other vehicle drawn (parked, distractors, the UGV,
+    traffic), to tell what a wrong answer picked."""
 
     index: int
     image: np.ndarray
@@ -210,53 +244,73 @@ class Start:
     goal_xy: tuple[float, float]
     fov_deg: float
     sim: object
+    target_roof: np.ndarray
+    others: np.ndarray
+
+
+def _frames_file(frames_dir: str, meta: dict) -> Path:
+    import hashlib
+
+    key = hashlib.sha1(json.dumps(meta, sort_keys=True).encode()).hexdigest()[:12]
+    return Path(frames_dir) / f"starts-{key}.npz"
 
 
 def starts(
-    n: int, env_options: dict | None = None, suite: str = "town10hd", frames: str | None = None
+    n: int,
+    env_options: dict | None = None,
+    suite: str = "town10hd",
+    frames_dir: str | None = None,
+    seeded: bool = False,
 ) -> list[Start]:
-    """The first UAV frame of episodes ``0..n-1``. ``frames``: an ``.npz``
-    holding them from an earlier run with the same options (written if missing; the
-    frames are the env's, so a cache may serve runs of two checkouts of the responder)."""
+    """The first UAV frame of episodes ``0..n-1`` of ``suite``, reset with seed 0 (the
+    release's frames) or, ``seeded``, with the episode index (each episode its own draw of
+    what the options leave to the seed). ``frames_dir``: where the frames of each set of
+    options are kept (written if missing; the frames are the env's, so the cache may
+    serve runs of two checkouts of the responder)."""
     import agc_env
 
     env_options = {**BASE_LOOK, **(env_options or {})}
+    meta = {"suite": suite, "env": env_options, "n": n, "seeded": seeded}
+    cache = _frames_file(frames_dir, meta) if frames_dir else None
     env = agc_env.parallel_env(suite=suite, episodes=0, seed=0, config_overrides=env_options)
-    cache = Path(frames) if frames else None
-    stored = None
     if cache is not None and cache.exists():
         z = np.load(cache, allow_pickle=False)
-        meta = json.loads(str(z["meta"]))
-        if meta == {"suite": suite, "env": env_options} and len(z["images"]) >= n:
-            stored = z
-    out = []
-    for i in range(n):
-        if stored is not None:
-            if i == 0:
-                env.reset(seed=0, options={"episode": 0})
-            sim = env.unwrapped.sim  # town and camera: the same for every episode
-            g = stored["truth"][i]
+        env.reset(seed=0, options={"episode": 0})
+        sim = env.unwrapped.sim  # town and camera: the same for every episode
+        split = np.cumsum(z["n_others"])[:-1]
+        others = np.split(z["others"], split)
+        out = []
+        for i in range(n):
+            g = z["truth"][i]
             out.append(
                 Start(
                     i,
-                    stored["images"][i],
-                    tuple(float(a) for a in stored["poses"][i]),
+                    z["images"][i],
+                    tuple(float(a) for a in z["poses"][i]),
                     (float(g[0]), float(g[1])),
-                    str(stored["names"][i]) or None,
+                    str(z["names"][i]) or None,
                     (float(g[2]), float(g[3])),
                     (float(g[4]), float(g[5])),
                     float(g[6]),
                     sim,
+                    z["roofs"][i],
+                    others[i],
                 )
             )
-            continue
-        # the fixed look: reset seed 0 (the release's frames); an env factor: seed i, so
-        # that each episode gets its own draw of what the factor leaves to the seed
-        seed = 0 if env_options == BASE_LOOK else i
+        return out
+    out = []
+    for i in range(n):
+        seed = i if seeded else 0
         obs, infos = env.reset(seed=seed, options={"episode": i})
         sim = env.unwrapped.sim
         p = sim.position("uav")
         t = sim.scenario.target
+        roof = np.column_stack([t.corners(), np.full(4, t.height)])
+        others = [
+            (v.x, v.y)
+            for v in sim.dynamic_vehicles()
+            if v.kind != "pedestrian" and math.dist((v.x, v.y), (t.x, t.y)) > 0.5
+        ]
         out.append(
             Start(
                 i,
@@ -268,49 +322,112 @@ def starts(
                 tuple(float(a) for a in sim.goal[:2]),
                 float(infos["uav"]["camera"]["fov_deg"]),
                 sim,
+                roof,
+                np.asarray(others, float).reshape(-1, 2),
             )
         )
-    if cache is not None and stored is None:
+    env.close()
+    if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(
             cache,
-            meta=json.dumps({"suite": suite, "env": env_options}),
+            meta=json.dumps(meta),
             images=np.stack([s.image for s in out]),
             poses=np.array([s.pose for s in out]),
             names=np.array([s.target_name or "" for s in out]),
             truth=np.array([[*s.target_xy, *s.car_xy, *s.goal_xy, s.fov_deg] for s in out]),
+            roofs=np.stack([s.target_roof for s in out]),
+            others=np.concatenate([s.others for s in out]),
+            n_others=np.array([len(s.others) for s in out]),
         )
-    if stored is None:
-        env.close()
     return out
 
 
+def locate_cause(start: Start, image: np.ndarray, prompt: str, point, cfg=None) -> str:
+    """Why a locate answer missed: ``none`` (no candidate: the image centre), else
+    ``outranked`` (the target was among the candidates, another ranked first),
+    ``colour`` (under 30 % of the target's roof in the asked colour's mask: the colour
+    word did not match what the camera delivered) or ``shape`` (the roof is of the
+    colour, but no candidate: shape, size or road tests rejected it, or it merged with a
+    neighbour); with ``/vehicle`` when the answer is on another vehicle (within 3 m),
+    ``/other`` when on none (a roof, paint, a shadow). Reads the responder's internals
+    (diagnostic only: the answer itself came from the image and prompt)."""
+    from agc_agents.vlm import offline
+    from agc_agents.vlm.prompts import parse_prompt
+
+    cfg = cfg or offline.OfflineConfig()
+    colors = parse_prompt(prompt).colors
+    cands = offline.find_vehicles(image, colors, cfg)
+    if not cands:
+        return "none"
+    cam, pose = start.sim.down_cam, start.pose
+    ground = cam.pixel_to_world(pose, np.array([[c.u, c.v] for c in cands]))
+    found = bool(np.any(np.hypot(*(ground - np.asarray(start.target_xy)).T) <= 5.0))
+    answer = cam.pixel_to_world(pose, np.asarray([point], float))[0]
+    near = len(start.others) and np.min(np.hypot(*(start.others - answer).T)) <= 3.0
+    picked = "/vehicle" if near else "/other"
+    if found:
+        return "outranked" + picked
+    if not hasattr(offline, "locate_view") or not colors:
+        return "missed" + picked
+    view = offline.locate_view(image, cfg)
+    roof_px = cam.world_to_pixel(pose, start.target_roof) / view.scale
+    h, w = view.hsv.shape[:2]
+    poly = np.zeros((h, w), np.uint8)
+    cv2.fillConvexPoly(poly, np.round(roof_px).astype(np.int32), 1)
+    inside = poly > 0
+    if not inside.any():
+        return "outside" + picked  # the target is out of the frame
+    share = max(
+        float(offline.color_mask(view.hsv, c, view.rgb, view.light)[inside].mean()) for c in colors
+    )
+    return ("colour" if share < 0.3 else "shape") + picked
+
+
+def plan_cause(check: dict | None) -> str:
+    """Why a path is invalid: ``no reply``, else the first of ``building``, ``tree``,
+    ``off map``, ``off road`` (more than 25 % of its length off the driving lanes)."""
+    if check is None:
+        return "no reply"
+    for key, name in (("buildings", "building"), ("trees", "tree"), ("off_map", "off map")):
+        if check[key]:
+            return name
+    return "off road"
+
+
 def score(start: Start, image: np.ndarray, vlms: dict) -> dict:
-    """Locate and plan on one (changed) frame; the scores and the answers."""
+    """Locate and plan on one (changed) frame; the scores, answers, failure causes and
+    the responder's time per call."""
     from agc_agents.bench.attribution import check_path
     from agc_agents.geometry import pixel_to_ground
     from agc_agents.shared_map import MapBoard, MapPublisher
     from agc_agents.vlm import prompts
 
     size = (image.shape[1], image.shape[0])
-    locate = vlms["exact"].query(
-        "locate", prompts.locate(None, size, target=start.target_name), [image]
-    )
+    text = prompts.locate(None, size, target=start.target_name)
+    ref = reference_s(3)  # the time unit, measured beside each call (load varies)
+    locate = vlms["exact"].query("locate", text, [image])
     ground = start.sim.down_cam.pixel_to_world(start.pose, np.asarray([locate.parsed["point"]]))
     err = float(math.dist(ground[0][:2], start.target_xy))
+    out = {"episode": start.index, "locate_error_m": err, "locate_hit": err <= 5.0}
+    out["locate_s"], out["reference_s"] = locate.latency_s, ref
+    if err > 5.0:
+        out["locate_cause"] = locate_cause(start, image, text, locate.parsed["point"])
     shared = MapPublisher(MapBoard(), "full", "episode").publish(
         image, start.pose, start.fov_deg, 0.0, 0.0, start.car_xy, start.goal_xy, None
     )
     prompt = prompts.plan_path(size, "full", shared.car_px, shared.goal_px)
-    out = {"episode": start.index, "locate_error_m": err, "locate_hit": err <= 5.0}
     for name, vlm in vlms.items():
         reply = vlm.query("plan_path", prompt, [shared.image])
-        valid = False
+        check = None
         if reply.ok:
             pts = np.asarray(reply.parsed["waypoints"], float)
             world = pixel_to_ground(pts, start.pose, size, start.fov_deg, "original")
-            valid = bool(check_path(world, start.sim.town)["valid"])
-        out[f"plan_{name}"] = valid
+            check = check_path(world, start.sim.town)
+        out[f"plan_{name}"] = bool(check and check["valid"])
+        out[f"plan_{name}_s"] = reply.latency_s
+        if not out[f"plan_{name}"]:
+            out[f"plan_{name}_cause"] = plan_cause(check)
     return out
 
 
@@ -319,8 +436,9 @@ def evaluate(
     n: int = 50,
     planners=("exact", "patch"),
     seed: int = 0,
-    frames: str | None = None,
+    frames_dir: str | None = None,
     checkpoint: str | None = None,
+    suite: str = "town10hd",
 ) -> dict[str, list[dict]]:
     """Per factor, per episode: the scores of :func:`score`."""
     from agc_agents.vlm import OfflineVLM
@@ -337,10 +455,9 @@ def evaluate(
     cached: dict[str, list[Start]] = {}
     out: dict[str, list[dict]] = {}
     for f in factors:
-        key = json.dumps(f.env_options, sort_keys=True)
+        key = json.dumps([f.env_options, f.seeded], sort_keys=True)
         if key not in cached:
-            path = frames if (frames and not f.env_options) else None
-            cached[key] = starts(n, f.env_options, frames=path)
+            cached[key] = starts(n, f.env_options, suite, frames_dir, f.seeded)
         t0 = time.perf_counter()
         rows = []
         for s in cached[key]:
@@ -355,10 +472,23 @@ def evaluate(
             for k in rows[0]
             if k != "episode" and isinstance(rows[0][k], bool)
         )
-        print(f"{f.name}: {counts} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+        causes = ", ".join(f"{c} {k}" for c, k in _causes(rows, "locate_cause").items())
+        print(
+            f"{f.name}: {counts} ({time.perf_counter() - t0:.0f} s); locate misses: {causes}",
+            file=sys.stderr,
+        )
         if checkpoint:  # a run stopped later keeps the factors it measured
             Path(checkpoint).write_text(json.dumps({"label": "partial", "results": out}))
     return out
+
+
+def _causes(rows: list[dict], key: str) -> dict[str, int]:
+    """Failure causes under ``key``, most frequent first."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        if key in r:
+            counts[r[key]] = counts.get(r[key], 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
 
 
 def _crc(name: str) -> int:
@@ -417,14 +547,66 @@ def table(
     return lines
 
 
+def cause_table(
+    results: dict[str, list[dict]], baseline: dict[str, list[dict]] | None = None
+) -> list[str]:
+    """Markdown rows: per factor, the locate misses and the exact planner's invalid paths
+    by cause (:func:`locate_cause`, :func:`plan_cause`), before and after."""
+
+    def cell(rows: list[dict] | None, key: str) -> str:
+        if rows is None:
+            return "—"
+        return ", ".join(f"{c} {k}" for c, k in _causes(rows, key).items()) or "none"
+
+    runs = [("", results)] + ([(" before", baseline)] if baseline else [])
+    head = ["factor"]
+    for label, _ in runs:
+        head += [f"locate misses{label}", f"plan_path exact failures{label}"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
+    for name in results:
+        cells = [name]
+        for _, res in runs:
+            rows = res.get(name)
+            cells += [cell(rows, "locate_cause"), cell(rows, "plan_exact_cause")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def reference_s(repeats: int = 50) -> float:
+    """The median time of one ``cv2.warpAffine`` of a 1280 x 960 RGB frame: the unit the
+    responder's speed is given in (a ratio survives a loaded machine better than seconds)."""
+    img = np.random.default_rng(0).integers(0, 255, (960, 1280, 3), np.uint8)
+    m = np.array([[0.9, 0.1, 5.0], [-0.1, 0.9, 3.0]], np.float32)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        cv2.warpAffine(img, m, (1280, 960))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def speed(results: dict[str, list[dict]]) -> dict[str, float]:
+    """Median seconds per call of locate and exact plan_path over every row, and the
+    median of each call's time over the :func:`reference_s` measured beside it."""
+    out = {}
+    rows = [r for rs in results.values() for r in rs if "reference_s" in r]
+    for key in ("locate_s", "plan_exact_s"):
+        vals = [r[key] for r in rows if key in r]
+        if vals:
+            out[key] = float(np.median(vals))
+            out[key + "_ratio"] = float(np.median([r[key] / r["reference_s"] for r in rows]))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--factors", default=",".join(FACTORS), help="comma-separated names")
     ap.add_argument("--env", action="append", default=[], metavar="NAME:KEY=VALUE;...")
     ap.add_argument("--n", type=int, default=50, help="episodes (default: all 50)")
+    ap.add_argument("--suite", default="town10hd", help="the episodes' suite")
     ap.add_argument("--planners", default="exact,patch")
     ap.add_argument("--json", default=None, help="write the per-episode rows here")
-    ap.add_argument("--frames", default=None, help="an .npz cache of the clean start frames")
+    ap.add_argument("--frames", default=None, help="a directory caching the rendered frames")
     ap.add_argument(
         "--checkout", default=None, help="measure the responder of another checkout (a path)"
     )
@@ -440,49 +622,96 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [FACTORS[n.strip()] for n in args.factors.split(",") if n.strip()]
     chosen += [env_factor(s) for s in args.env]
     known = {**FACTORS, **{f.name: f for f in chosen}}
-    load = os.getloadavg()[0]
-    t0 = time.perf_counter()
     planners = tuple(p for p in args.planners.split(",") if p)
     if args.from_json:
         saved = json.loads(Path(args.from_json).read_text())
-        results, wall, load = saved["results"], saved.get("wall_s", 0.0), saved.get("load", 0.0)
-        args.n = len(next(iter(results.values())))
     else:
-        results = evaluate(chosen, args.n, planners, frames=args.frames, checkpoint=args.json)
-        wall = time.perf_counter() - t0
-    if args.json:
-        label = args.label or _checkout()
-        saved = {"label": label, "results": results, "wall_s": wall, "load": load}
-        Path(args.json).write_text(json.dumps(saved, indent=1))
-    baseline, before = None, ""
-    if args.baseline:
-        data = json.loads(Path(args.baseline).read_text())
-        baseline = data.get("results", data)
-        before = (
-            f" *before*: the same run with the responder as it was before its photometric "
-            f"normalisation and asphalt model (`--checkout` of {data.get('label', 'a baseline')},"
-            f" `--baseline`)."
-        )
-    lines = [
-        "## Robustness of the offline responder (image variation)",
-        "",
-        f"`python benchmarks/vlm_robustness.py`: the {args.n} published Town10HD episodes, "
-        "the drone's first frame at 60 m; each factor changes the frame as the camera "
-        "would deliver it (seeded per episode). *locate*: the default 3D-SPF prompt, "
-        "greedy; a hit is within 5 m of the target (pixel cast with the exact camera "
-        "geometry). *plan_path*: AGC-VLN's first map, the path valid under the failure "
-        "attribution's check, per planner (`offline.planner`). *of clean*: the share of "
-        f"the clean count (target: at least {100 * TARGET:.0f} %; in bold where missed)." + before,
-        "",
-        *table(results, known, baseline),
-        "",
-        f"({wall:.0f} s on {machine()}, load average {load:.1f} at the start)",
-    ]
-    body = "\n".join(lines)
+        load, t0 = os.getloadavg(), time.perf_counter()
+        results = evaluate(chosen, args.n, planners, 0, args.frames, args.json, args.suite)
+        saved = {
+            "label": args.label or _commit(),
+            "command": "python benchmarks/vlm_robustness.py " + " ".join(argv or sys.argv[1:]),
+            "suite": args.suite,
+            "results": results,
+            "wall_s": time.perf_counter() - t0,
+            "load": [round(x, 1) for x in load],
+            "load_end": [round(x, 1) for x in os.getloadavg()],
+        }
+        if args.json:
+            Path(args.json).write_text(json.dumps(saved, indent=1))
+    body = "\n".join(report(saved, known, args.baseline))
     print(body)
     if not args.no_write:
         write_section("robustness", body, DOC)
     return 0
+
+
+def _commit() -> str:
+    """The measured checkout's commit (with ``+`` when its tree has changes)."""
+    import subprocess
+
+    def git(*a: str) -> str:
+        return subprocess.run(
+            ["git", "-C", _checkout(), *a], capture_output=True, text=True
+        ).stdout.strip()
+
+    head = git("rev-parse", "--short", "HEAD") or "unknown"
+    return head + ("+" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def report(saved: dict, known: dict[str, Factor], baseline_path: str | None = None) -> list[str]:
+    """The section of docs/vlm.md for one run (and its ``--baseline`` run)."""
+    results = saved["results"]
+    n = len(next(iter(results.values())))
+    suite = saved.get("suite", "town10hd")
+    baseline, before, base = None, "", {}
+    if baseline_path:
+        base = json.loads(Path(baseline_path).read_text())
+        baseline = base.get("results", base)
+        before = (
+            f" *before*: the same frames and scoring through the responder of "
+            f"{base.get('label', 'a baseline')} (`--checkout`, `--baseline`)."
+        )
+    lines = [
+        f"## Robustness of the offline responder (image variation, {suite})",
+        "",
+        f"The {n} published `{suite}` episodes, the drone's first frame at 60 m, rendered "
+        "by the env in its `fixed` look; each factor changes the frame as a camera would "
+        "deliver it: an image function seeded per episode (`dark` ... `mix`), or the env's "
+        "own appearance, rendered (`env_<factor>`: one factor group at its typical "
+        "strength `STRENGTH` on the fixed look, reset seed = episode index; `varied`: the "
+        "default seeded mix). *locate*: the default 3D-SPF prompt (target named by "
+        "colour, no instruction), greedy; a hit is within 5 m of the target (pixel cast "
+        "with the exact camera geometry). *plan_path*: AGC-VLN's first map, the path valid "
+        "under the failure attribution's check, per planner (`offline.planner`). *of "
+        f"clean*: the share of the clean count (target: at least {100 * TARGET:.0f} %; in "
+        "bold where missed)." + before,
+        "",
+        *table(results, known, baseline),
+        "",
+        "Failure causes (`locate_cause`, `plan_cause` in the script): *none* no candidate; "
+        "*outranked* the target was a candidate and another ranked first; *colour* under "
+        "30 % of the target's roof in the asked colour's mask; *shape* the roof has the "
+        "colour but no candidate was kept there; */vehicle* the answer is on another "
+        "vehicle, */other* on none.",
+        "",
+        *cause_table(results, baseline),
+        "",
+    ]
+    for label, run in (("this run", saved), ("before", base)):
+        if not run.get("results"):
+            continue
+        sp = speed(run["results"])
+        lines.append(
+            f"- {label}: `{run.get('command', 'python benchmarks/vlm_robustness.py')}` on "
+            f"commit {run.get('label', '?')}, {run.get('wall_s', 0):.0f} s on {machine()}, "
+            f"load average {run.get('load', '?')} at the start, {run.get('load_end', '?')} "
+            f"at the end; median per call: locate {1e3 * sp.get('locate_s', 0):.1f} ms "
+            f"({sp.get('locate_s_ratio', 0):.1f} x one 1280 x 960 `cv2.warpAffine`), "
+            f"plan_path exact {1e3 * sp.get('plan_exact_s', 0):.1f} ms "
+            f"({sp.get('plan_exact_s_ratio', 0):.1f} x)."
+        )
+    return lines
 
 
 if __name__ == "__main__":

@@ -240,6 +240,35 @@ def _blobs(
     return out
 
 
+@dataclass
+class LocateView:
+    """What ``locate`` reads an image as: the camera correction, the corrected image at
+    the working scale (``scale`` full-resolution pixels per pixel) and its HSV planes,
+    the asphalt model and road mask, and how lit each place is (None: nowhere in shade)."""
+
+    photo: Photometric
+    rgb: np.ndarray
+    scale: float
+    hsv: np.ndarray
+    asphalt: AsphaltModel
+    road: np.ndarray
+    light: np.ndarray | None
+
+
+def locate_view(image: np.ndarray, cfg: OfflineConfig) -> LocateView:
+    """The :class:`LocateView` of ``image`` (uint8 RGB, full resolution)."""
+    photo = cfg.camera(image)
+    small, scale = _resize(image, cfg.locate_width)
+    small = photo.apply(small, scale)
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    asphalt = estimate_asphalt(_resize(small, 320)[0])
+    road = road_mask(small, model=asphalt)
+    light = local_light(small, road, asphalt.value if asphalt.found else 0.0)
+    if light.min() >= 1.0:
+        light = None  # nowhere in shade: the plain rules
+    return LocateView(photo, small, scale, hsv, asphalt, road, light)
+
+
 def find_vehicles(
     image: np.ndarray, colors: tuple[str, ...], cfg: OfflineConfig
 ) -> list[Candidate]:
@@ -251,18 +280,11 @@ def find_vehicles(
     altitude), so size is relative: larger vehicle-shaped blobs score higher, as trucks
     are the largest vehicles.
     """
-    photo = cfg.camera(image)
-    small, scale = _resize(image, cfg.locate_width)
-    small = photo.apply(small, scale)
-    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
-    asphalt = estimate_asphalt(_resize(small, 320)[0])
-    road = road_mask(small, model=asphalt)
-    light = local_light(small, road, asphalt.value if asphalt.found else 0.0)
-    if light.min() >= 1.0:
-        light = None  # nowhere in shade: the plain rules
+    view = locate_view(image, cfg)
+    scale, light = view.scale, view.light
     w_img = image.shape[1]
     wanted = colors or _ANY_VEHICLE_COLORS
-    by_color = {c: _blobs(hsv, small, road, c, scale, w_img, light) for c in wanted}
+    by_color = {c: _blobs(view.hsv, view.rgb, view.road, c, scale, w_img, light) for c in wanted}
     cands = [c for blobs in by_color.values() for c in blobs]
     if not cands:
         return []
@@ -273,7 +295,7 @@ def find_vehicles(
                 if light is not None:
                     row = min(int(c.v / scale), light.shape[0] - 1)
                     lit = float(light[row, min(int(c.u / scale), light.shape[1] - 1)])
-                _refine(image, c, photo, lit)
+                _refine(image, c, view.photo, lit)
     # Trucks are the largest vehicles: weigh by area relative to the largest clearly
     # vehicle-shaped blob (not a roof that slipped in), softly (a car is ~0.6 of a truck).
     shaped = [c.length * c.width for c in cands if c.shape >= 0.5] or [
