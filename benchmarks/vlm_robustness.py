@@ -299,10 +299,12 @@ def starts(
             )
         return out
     out = []
+    first = None  # one sim serves every Start (town and camera geometry): a sim is large
     for i in range(n):
         seed = i if seeded else 0
         obs, infos = env.reset(seed=seed, options={"episode": i})
         sim = env.unwrapped.sim
+        first = sim if first is None else first
         p = sim.position("uav")
         t = sim.scenario.target
         roof = np.column_stack([t.corners(), np.full(4, t.height)])
@@ -321,7 +323,7 @@ def starts(
                 tuple(float(a) for a in sim.position("ugv")[:2]),
                 tuple(float(a) for a in sim.goal[:2]),
                 float(infos["uav"]["camera"]["fov_deg"]),
-                sim,
+                first,
                 roof,
                 np.asarray(others, float).reshape(-1, 2),
             )
@@ -343,8 +345,34 @@ def starts(
     return out
 
 
+_HEIGHTS: dict[int, object] = {}
+
+
+def roof_visible(start: Start, steps: int = 80) -> float:
+    """The share of the target's roof (its corners pulled 20 % in, and its centre) that
+    the camera sees: rays from the camera that no building or tree crown rises above."""
+    from agc_env.physics.drone import ObstacleHeights
+
+    town = start.sim.town
+    heights = _HEIGHTS.get(id(town))
+    if heights is None:
+        heights = _HEIGHTS[id(town)] = ObstacleHeights(town)
+    roof = start.target_roof
+    centre = roof.mean(axis=0)
+    points = [centre, *(centre + 0.8 * (c - centre) for c in roof)]
+    cam = np.asarray(start.pose[:3], float)
+    seen = 0
+    for p in points:
+        ts = np.linspace(0.0, 1.0, steps)[1:-1]
+        ray = cam[None, :] + ts[:, None] * (p - cam)[None, :]
+        seen += all(heights.height_at(x, y) <= z + 0.05 for x, y, z in ray)
+    return seen / len(points)
+
+
 def locate_cause(start: Start, image: np.ndarray, prompt: str, point, cfg=None) -> str:
-    """Why a locate answer missed: ``none`` (no candidate: the image centre), else
+    """Why a locate answer missed: ``outside`` (the target is not in the frame),
+    ``hidden`` (most of its roof is behind a building or a crown, :func:`roof_visible`), ``none``
+    (no candidate: the image centre), else
     ``outranked`` (the target was among the candidates, another ranked first),
     ``colour`` (under 30 % of the target's roof in the asked colour's mask: the colour
     word did not match what the camera delivered) or ``shape`` (the roof is of the
@@ -357,10 +385,18 @@ def locate_cause(start: Start, image: np.ndarray, prompt: str, point, cfg=None) 
 
     cfg = cfg or offline.OfflineConfig()
     colors = parse_prompt(prompt).colors
+    cam, pose = start.sim.down_cam, start.pose
+    roof = cam.world_to_pixel(pose, start.target_roof)
+    h, w = image.shape[:2]
+    if not np.all(np.isfinite(roof)) or not (
+        np.any((roof[:, 0] >= 0) & (roof[:, 0] < w) & (roof[:, 1] >= 0) & (roof[:, 1] < h))
+    ):
+        return "outside"  # the target is out of the frame
+    if roof_visible(start) < 0.5:
+        return "hidden"
     cands = offline.find_vehicles(image, colors, cfg)
     if not cands:
         return "none"
-    cam, pose = start.sim.down_cam, start.pose
     ground = cam.pixel_to_world(pose, np.array([[c.u, c.v] for c in cands]))
     found = bool(np.any(np.hypot(*(ground - np.asarray(start.target_xy)).T) <= 5.0))
     answer = cam.pixel_to_world(pose, np.asarray([point], float))[0]
@@ -371,13 +407,9 @@ def locate_cause(start: Start, image: np.ndarray, prompt: str, point, cfg=None) 
     if not hasattr(offline, "locate_view") or not colors:
         return "missed" + picked
     view = offline.locate_view(image, cfg)
-    roof_px = cam.world_to_pixel(pose, start.target_roof) / view.scale
-    h, w = view.hsv.shape[:2]
-    poly = np.zeros((h, w), np.uint8)
-    cv2.fillConvexPoly(poly, np.round(roof_px).astype(np.int32), 1)
+    poly = np.zeros(view.hsv.shape[:2], np.uint8)
+    cv2.fillConvexPoly(poly, np.round(roof / view.scale).astype(np.int32), 1)
     inside = poly > 0
-    if not inside.any():
-        return "outside" + picked  # the target is out of the frame
     share = max(
         float(offline.color_mask(view.hsv, c, view.rgb, view.light)[inside].mean()) for c in colors
     )
@@ -457,6 +489,8 @@ def evaluate(
     for f in factors:
         key = json.dumps([f.env_options, f.seeded], sort_keys=True)
         if key not in cached:
+            # keep the clean frames (the image factors change them), no other set
+            cached = {k: v for k, v in cached.items() if k == _CLEAN_KEY}
             cached[key] = starts(n, f.env_options, suite, frames_dir, f.seeded)
         t0 = time.perf_counter()
         rows = []
@@ -480,6 +514,9 @@ def evaluate(
         if checkpoint:  # a run stopped later keeps the factors it measured
             Path(checkpoint).write_text(json.dumps({"label": "partial", "results": out}))
     return out
+
+
+_CLEAN_KEY = json.dumps([{}, False], sort_keys=True)
 
 
 def _causes(rows: list[dict], key: str) -> dict[str, int]:
