@@ -32,6 +32,7 @@ at least 85 % of it under every factor.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -302,6 +303,12 @@ def starts(
     first = None  # one sim serves every Start (town and camera geometry): a sim is large
     for i in range(n):
         seed = i if seeded else 0
+        if seeded and i and i % 10 == 0:  # each draw's rasters stay in the env's caches
+            env.close()
+            gc.collect()
+            env = agc_env.parallel_env(
+                suite=suite, episodes=0, seed=0, config_overrides=env_options
+            )
         obs, infos = env.reset(seed=seed, options={"episode": i})
         sim = env.unwrapped.sim
         first = sim if first is None else first

@@ -41,6 +41,9 @@ from agc_agents.vlm.asphalt import estimate_asphalt
 
 _LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 _GREY_WEIGHTS = np.sqrt(0.299**2 + 0.587**2 + 0.114**2)  # noise std of grey / of a channel
+DENOISED = 3.0
+"""Noise std (grey levels, at the working scale) left after denoising: about what the
+texture test and the colour rules see on a clean frame."""
 
 
 @dataclass(frozen=True)
@@ -114,9 +117,16 @@ class Photometric:
         one pixel of ``image`` averages (a downscaled copy has less noise)."""
         img = np.ascontiguousarray(image)
         if self.denoise:
+            # One 5 x 5 pass about halves the noise; pass again while what is left is
+            # above the floor the colour rules tolerate (sigma 20: two passes at 640 px).
             sigma = self.noise_sigma / max(1.0, scale)
-            if sigma > 1.0:
+            for _ in range(3):
+                if sigma <= 1.0:
+                    break
                 img = cv2.bilateralFilter(img, 5, 2.5 * sigma, 2.0)
+                sigma /= 2.0
+                if sigma <= DENOISED:
+                    break
         if self.haze == 0.0 and self.gains == (1.0, 1.0, 1.0):
             return img
         return cv2.LUT(img, self._lut())

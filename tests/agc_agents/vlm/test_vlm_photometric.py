@@ -84,3 +84,27 @@ def test_locate_survives_casts_noise_and_a_shadow():
         assert np.hypot(*np.subtract(r.parsed["point"], scene.target)) < 25, name
     raw = OfflineVLM(OfflineConfig(normalize=False), temperature=0.0)
     assert raw.config.camera(frames["warm"]).identity
+
+
+def test_the_normalisation_is_what_survives_a_cast_and_noise():
+    """The same frames without the photometric normalisation lose the target: the
+    correction, not the colour rules' slack, carries locate through these conditions."""
+    rng = np.random.default_rng(1)
+    cases = []
+    red = _scene()
+    cases.append(("red", red, _cast(red.image, (0.85, 1.0, 1.15))))  # cool, 15 %
+    noisy = np.clip(red.image + rng.normal(0, 25, red.image.shape), 0, 255).astype(np.uint8)
+    cases.append(("red", red, noisy))
+    white = vlm_synth.town(seed=4, px_per_m=7.75, target_color="white", other_trucks=2, noise=2.0)
+    cases.append(("white", white, _cast(white.image, (1.15, 1.0, 0.85))))  # warm, 15 %
+    on = OfflineVLM(temperature=0.0)
+    off = OfflineVLM(OfflineConfig(normalize=False), temperature=0.0)
+    for color, scene, img in cases:
+        h, w = img.shape[:2]
+        p = prompts.locate_planar(f"the {color} truck", (w, h))
+        hit = [
+            np.hypot(*np.subtract(v.query("locate_planar", p, [img]).parsed["point"], scene.target))
+            < 25
+            for v in (on, off)
+        ]
+        assert hit == [True, False], color
