@@ -1,13 +1,13 @@
 """Accuracy of the offline VLM under image variation, on the 50 published episodes.
 
-    python benchmarks/vlm_robustness.py                  # the "robustness" section, docs/vlm.md
-    python benchmarks/vlm_robustness.py --no-write --factors clean,warm,noise
-    python benchmarks/vlm_robustness.py --json out.json  # the per-episode answers too
-    # before / after: the same frames through an older checkout's responder
-    python benchmarks/vlm_robustness.py --checkout ../old --planners exact --no-write \\
-        --frames /tmp/starts.npz --json before.json --label 76e1e67
-    python benchmarks/vlm_robustness.py --frames /tmp/starts.npz --baseline before.json
-    python benchmarks/vlm_robustness.py --env fog:appearance.fog=0.3   # a factor of the env
+    python benchmarks/vlm_robustness.py --frames /tmp/vr-frames   # writes docs/vlm.md's section
+    python benchmarks/vlm_robustness.py --no-write --factors clean,warm,env_fog,varied
+    python benchmarks/vlm_robustness.py --suite town01-easy --no-write  # another town
+    # before / after: the same cached frames through an older checkout's responder
+    python benchmarks/vlm_robustness.py --checkout ../old --frames /tmp/vr-frames \\
+        --json before.json --label 4a7c4ab --no-write
+    python benchmarks/vlm_robustness.py --frames /tmp/vr-frames --baseline before.json
+    python benchmarks/vlm_robustness.py --env fog:appearance.fog=0.3   # any env option
 
 Each episode's start: the drone's first downward frame at 60 m over the UGV (the env's
 own render, reset seed 0). A *factor* changes what the camera delivers: an image
@@ -723,8 +723,9 @@ def report(saved: dict, known: dict[str, Factor], baseline_path: str | None = No
         "by the env in its `fixed` look; each factor changes the frame as a camera would "
         "deliver it: an image function seeded per episode (`dark` ... `mix`), or the env's "
         "own appearance, rendered (`env_<factor>`: one factor group at its typical "
-        "strength `STRENGTH` on the fixed look, reset seed = episode index; `varied`: the "
-        "default seeded mix). *locate*: the default 3D-SPF prompt (target named by "
+        "strength `STRENGTH` on the fixed look, reset seed 0 as `clean`; `varied`: the "
+        "default seeded mix, reset seed = episode index). *locate*: the default 3D-SPF "
+        "prompt (target named by "
         "colour, no instruction), greedy; a hit is within 5 m of the target (pixel cast "
         "with the exact camera geometry). *plan_path*: AGC-VLN's first map, the path valid "
         "under the failure attribution's check, per planner (`offline.planner`). *of "
