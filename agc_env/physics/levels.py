@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 import pymunk
 
-from agc_env.town.model import DECK_HEIGHT, Town, rasterize_polygons
+from agc_env.town.masks import TiledMask
+from agc_env.town.model import DECK_HEIGHT, Town
 
 GROUND, DECK = 0, 1
 _BITS = (0b01, 0b10)
@@ -99,13 +100,13 @@ class RoadLevels:
         shape.filter = shape.filter._replace(categories=_BITS[level], mask=_BITS[level])
 
 
-def _level_masks(town: Town) -> tuple[np.ndarray, np.ndarray]:
+def _level_masks(town: Town) -> tuple[TiledMask, TiledMask]:
     """Ground roads (driving and shoulder, not decks) and decks as town masks, cached."""
     cached = town.__dict__.get("_level_masks")
     if cached is None:
         x0, y1, w, h = town._mask_transform
         polys = [*town.lanes.get("driving", []), *town.lanes.get("shoulder", [])]
-        ground = rasterize_polygons(polys, x0, y1, town.MASK_RESOLUTION, (h, w))
-        cached = (ground, town.surface_mask("deck"))
+        ground = TiledMask.rasterize(polys, x0, y1, town.MASK_RESOLUTION, (h, w))
+        cached = (ground, town.surface_tiles("deck"))
         town.__dict__["_level_masks"] = cached
     return cached

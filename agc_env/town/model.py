@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from agc_env.town.masks import TiledMask
+from agc_env.town.masks import rasterize_polygons as rasterize_polygons  # its home was here
+
 LANE_TYPES = ("driving", "shoulder", "sidewalk", "median")
 """Surface types a town's lane polygons are grouped by."""
 
@@ -20,55 +23,11 @@ DECK_HEIGHT = 2.5
 """Metres above the ground from which a road surface is a deck: a level of its own
 (a bridge or a raised ramp) that cars below pass under and cars on it cannot leave."""
 
+NONE_LANE_WARN_SHARE = 0.05
+"""Dropped ``none`` lanes warn from this share of the driving area (Town10HD's two, at
+the edges of its roads, are 1.7 %)."""
+
 RGB = tuple[int, int, int]
-
-
-def rasterize_polygons(polygons, x0: float, y1: float, res: float, shape) -> np.ndarray:
-    """Boolean ``shape`` (rows, cols) grid of the cells whose centre lies in any polygon.
-
-    Cell (r, c) covers ``x in [x0 + c res, x0 + (c+1) res)`` and
-    ``y in (y1 - (r+1) res, y1 - r res]``. Unlike ``cv2.fillPoly`` this is exact and
-    unbiased (fillPoly also fills every cell an edge touches, growing areas by about
-    half a cell along the outline, and fills overlaps of one call even-odd). Each
-    polygon is even-odd filled on its own; the result is their union.
-    """
-    h, w = shape
-    polys = [np.asarray(p, dtype=float) for p in polygons if len(p) >= 3]
-    if not polys or h <= 0 or w <= 0:
-        return np.zeros((max(h, 0), max(w, 0)), bool)
-    sizes = np.array([len(p) for p in polys])
-    pts = np.concatenate(polys)
-    u = (pts[:, 0] - x0) / res - 0.5  # cell centres at integer (u, v)
-    v = (y1 - pts[:, 1]) / res - 0.5
-    ends = np.cumsum(sizes)
-    nxt = np.arange(len(pts)) + 1
-    nxt[ends - 1] = ends - sizes
-    va, vb = v, v[nxt]
-    # each edge crosses the rows r with min(va, vb) <= r < max(va, vb)
-    r0 = np.clip(np.ceil(np.minimum(va, vb)), 0, h).astype(np.int64)
-    r1 = np.clip(np.ceil(np.maximum(va, vb)), 0, h).astype(np.int64)
-    cnt = np.maximum(r1 - r0, 0)
-    total = int(cnt.sum())
-    if total == 0:
-        return np.zeros((h, w), bool)
-    edge = np.repeat(np.arange(len(pts)), cnt)
-    rows = np.repeat(r0, cnt) + np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    t = (rows - va[edge]) / (vb[edge] - va[edge])
-    xs = u[edge] + t * (u[nxt][edge] - u[edge])
-    poly = np.repeat(np.arange(len(polys)), sizes)[edge]
-    order = np.lexsort((xs, rows, poly))
-    # every (polygon, row) group has an even count: consecutive pairs are spans
-    xs, rows = xs[order], rows[order]
-    c0 = np.clip(np.ceil(xs[0::2]), 0, w).astype(np.int64)
-    c1 = np.clip(np.floor(xs[1::2]) + 1, 0, w).astype(np.int64)
-    keep = c1 > c0
-    start = rows[0::2][keep] * w + c0[keep]
-    length = (c1 - c0)[keep]
-    # the flat index of every covered cell (work grows with the area, not the grid)
-    offsets = np.repeat(start - (np.cumsum(length) - length), length)
-    out = np.zeros(h * w, bool)
-    out[offsets + np.arange(int(length.sum()))] = True
-    return out.reshape(h, w)
 
 
 def _public_state(obj) -> dict:
@@ -225,19 +184,27 @@ class LoadReport:
 
     @property
     def warnings(self) -> list[str]:
-        """Things a user should know about the import (empty if nothing was lost)."""
-        if not self.lanes_dropped:
+        """What a user should be warned of: lanes of a type this import does not know
+        (dropped whatever their size), and ``none`` lanes (by the OpenDRIVE standard the
+        space at a road's edge, with no content) only when they cover at least
+        :data:`NONE_LANE_WARN_SHARE` of the driving area, which hints at road drawn as
+        ``none``. Everything dropped is listed by :meth:`summary` all the same."""
+        unknown = {k: n for k, n in self.lanes_dropped.items() if k != "none"}
+        share = self.dropped_area / max(self.driving_area, 1e-9)
+        if not unknown and not (self.lanes_dropped and share >= NONE_LANE_WARN_SHARE):
             return []
         kinds = ", ".join(f"{n} {k!r}" for k, n in sorted(self.lanes_dropped.items()))
         return [
             f"{self.source}: dropped {sum(self.lanes_dropped.values())} lanes with no surface"
-            f" type here ({kinds}; {self.dropped_area:.0f} m2)"
+            f" type here ({kinds}; {self.dropped_area:.0f} m2, {100 * share:.1f} % of the"
+            " driving area); the town's .report lists the import"
         ]
 
     def summary(self) -> str:
         """One line per fact, for logs and ``agc-vln suite``."""
         kept = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_kept.items())) or "none"
-        dropped = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_dropped.items())) or "none"
+        dropped = ", ".join(f"{k} {n}" for k, n in sorted(self.lanes_dropped.items()))
+        dropped = f"{dropped} ({self.dropped_area:.0f} m2)" if dropped else "none"
         lo, hi = (v + 0.0 for v in self.elevation)  # no "-0.0"
         return "\n".join(
             [
@@ -332,12 +299,11 @@ class Town:
         res = self.MASK_RESOLUTION
         return x0, y1, int(np.ceil((x1 - x0) / res)) + 1, int(np.ceil((y1 - y0) / res)) + 1
 
-    def surface_mask(self, lane_type: str) -> np.ndarray:
-        """A boolean grid of ``lane_type`` surface (ground and decks) at
-        :attr:`MASK_RESOLUTION` m/cell; ``"deck"`` gives every deck of any type.
-
-        Row 0 is the northern edge (``y = bounds[3]``), column 0 the western edge. Built
-        on first use per type.
+    def surface_tiles(self, lane_type: str) -> TiledMask:
+        """The cells of ``lane_type`` surface (ground and decks) at
+        :attr:`MASK_RESOLUTION` m/cell, as a :class:`TiledMask` (only the tiles that hold
+        road cost memory); ``"deck"`` gives every deck of any type. Row 0 is the northern
+        edge (``y = bounds[3]``), column 0 the western edge. Built on first use per type.
         """
         masks = self.__dict__.setdefault("_surface_masks", {})
         if lane_type not in masks:
@@ -345,8 +311,13 @@ class Town:
             polys = [d.polygon for d in self.decks if lane_type in ("deck", d.kind)]
             if lane_type != "deck":
                 polys += list(self.lanes.get(lane_type, []))
-            masks[lane_type] = rasterize_polygons(polys, x0, y1, self.MASK_RESOLUTION, (h, w))
+            masks[lane_type] = TiledMask.rasterize(polys, x0, y1, self.MASK_RESOLUTION, (h, w))
         return masks[lane_type]
+
+    def surface_mask(self, lane_type: str) -> np.ndarray:
+        """:meth:`surface_tiles` as a dense boolean grid (a new array of a byte per cell
+        of the town's bounding box: for pictures; point queries use :meth:`on_surface`)."""
+        return self.surface_tiles(lane_type).dense()
 
     def world_to_mask(self, xy) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of the mask cells holding points ``xy`` (N, 2)."""
@@ -358,7 +329,7 @@ class Town:
 
     def on_surface(self, xy, lane_type: str = "driving") -> np.ndarray:
         """Whether each point of ``xy`` (N, 2) lies on a ``lane_type`` surface."""
-        mask = self.surface_mask(lane_type)
+        mask = self.surface_tiles(lane_type)
         row, col = self.world_to_mask(xy)
         inside = (row >= 0) & (row < mask.shape[0]) & (col >= 0) & (col < mask.shape[1])
         out = np.zeros(len(row), bool)
@@ -371,7 +342,7 @@ class Town:
 
     def surface_area(self, lane_type: str = "driving") -> float:
         """Area in m2 of the union of ``lane_type`` polygons (from the cached mask)."""
-        return float(self.surface_mask(lane_type).sum()) * self.MASK_RESOLUTION**2
+        return float(self.surface_tiles(lane_type).sum()) * self.MASK_RESOLUTION**2
 
     def shortest_drivable_path(self, start, goal) -> tuple[float, np.ndarray]:
         """Length (m) and polyline (N, 2) of the shortest path on the road graph.
