@@ -571,6 +571,26 @@ def cmd_suite(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_town(args: argparse.Namespace) -> int:
+    """``agc-vln town TOWN``: load a town and print its load report."""
+    from agc_env.town import TownLoadError, load_town
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the report below says it all
+            town = load_town(args.town, seed=args.seed)
+    except TownLoadError as e:
+        raise UsageError(str(e)) from None
+    if town.report is None:
+        x0, y0, x1, y1 = town.bounds
+        print(f"{town.source or town.name}: generated, {x1 - x0:.0f} x {y1 - y0:.0f} m")
+        return 0
+    print(town.report.summary())
+    for message in town.report.warnings:
+        print(f"warning: {message}")
+    return 0
+
+
 def add_bench(sub: Any) -> None:
     from agc_agents.bench.batch import DEFAULT_METHODS
 
@@ -651,6 +671,13 @@ def add_suite(sub: Any) -> None:
     p.set_defaults(func=cmd_suite)
 
 
+def add_town(sub: Any) -> None:
+    p = sub.add_parser("town", help="load a town and print what its import kept and dropped")
+    p.add_argument("town", help="town10hd, town01, procedural:SEED or an .xodr path")
+    p.add_argument("--seed", type=int, default=None, help="the dressing seed (default 0)")
+    p.set_defaults(func=cmd_town)
+
+
 def add_serve(sub: Any) -> None:
     # parsed by agc_agents.vlm.server itself (see main); listed here for --help
     sub.add_parser(
@@ -664,6 +691,7 @@ SUBCOMMANDS: tuple[Callable[[Any], None], ...] = (
     add_report,
     add_episodes,
     add_suite,
+    add_town,
     add_serve,
 )
 """The subcommands' parser builders, in ``--help`` order; add one to add a subcommand."""

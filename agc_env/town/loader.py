@@ -46,8 +46,9 @@ def load_town(name_or_path: str | os.PathLike = "town10hd", seed: int | None = N
     are cached per process and on disk (see the module docstring) and must be treated
     as immutable. A file is read as an OpenDRIVE document, nothing else. Raises
     :class:`TownLoadError` naming the map and the problem; warns
-    (:class:`TownLoadWarning`) when lanes of the map have no surface here. The town's
-    :attr:`~Town.report` says what was imported.
+    (:class:`TownLoadWarning`, once per process and map file) when lanes that may
+    matter have no surface here (:attr:`LoadReport.warnings`). The town's
+    :attr:`~Town.report` says what was imported, also ``agc-vln town NAME``.
     """
     spec = os.fspath(name_or_path).strip()
     low = spec.lower()
@@ -127,9 +128,14 @@ def _from_xodr(data: bytes, name: str, where: str, seed: int) -> Town:
     town.name, town.source = name, where
     if town.report is not None:
         town.report = dataclasses.replace(town.report, source=where)
-        for message in town.report.warnings:
-            warnings.warn(message, TownLoadWarning, stacklevel=4)
+        if (where, digest) not in _WARNED:  # once per process per map file
+            _WARNED.add((where, digest))
+            for message in town.report.warnings:
+                warnings.warn(message, TownLoadWarning, stacklevel=4)
     return town
+
+
+_WARNED: set[tuple[str, str]] = set()
 
 
 @functools.lru_cache(maxsize=16)

@@ -109,11 +109,12 @@ _ROAD = (
 )
 
 
-def test_load_report_counts_kept_and_dropped_lanes_and_warns(tmp_path):
+def test_load_report_counts_kept_and_dropped_lanes_and_warns(tmp_path, recwarn):
     path = tmp_path / "two_roads.xodr"
     roads = _ROAD.format(rid=1, y=0, outer="none") + _ROAD.format(rid=2, y=30, outer="sidewalk")
     path.write_text(f"<OpenDRIVE>{roads}</OpenDRIVE>")
-    with pytest.warns(TownLoadWarning, match=r"two_roads.xodr: dropped 1 lanes.*'none'.*80 m2"):
+    want = r"two_roads.xodr: dropped 1 lanes.*'none'.*80 m2, 28.6 % of the driving area"
+    with pytest.warns(TownLoadWarning, match=want):
         town = load_town(path)
     report = town.report
     assert report.roads == 2 and report.junctions == 0
@@ -121,7 +122,29 @@ def test_load_report_counts_kept_and_dropped_lanes_and_warns(tmp_path):
     assert report.lanes_dropped == {"none": 1}
     assert report.dropped_area == pytest.approx(80.0)
     assert report.driving_area == pytest.approx(2 * 40 * 3.5, rel=0.02)
-    assert "lanes dropped: none 1" in report.summary()
+    assert "lanes dropped: none 1 (80 m2)" in report.summary()
+    # once per process and map file: another dressing of it is another town, no warning
+    recwarn.clear()
+    again = load_town(path, seed=1)
+    assert again is not town and again.report.lanes_dropped == {"none": 1}
+    assert not [w for w in recwarn if issubclass(w.category, TownLoadWarning)]
+
+
+def test_only_dropped_lanes_that_may_matter_warn(tmp_path):
+    # Town10HD's two 'none' lanes, at its roads' edges, are 1.7 % of its driving area:
+    # listed, not warned of
+    report = load_town("town10hd").report
+    assert report.lanes_dropped == {"none": 2} and report.warnings == []
+    assert "lanes dropped: none 2 (295 m2)" in report.summary()
+    # a lane type the import does not know is warned of whatever its size
+    path = tmp_path / "vendor.xodr"
+    roads = _ROAD.format(rid=1, y=0, outer="sidewalk").replace(
+        '<lane id="-2" type="sidewalk"><width sOffset="0" a="2"',
+        '<lane id="-2" type="vendorlane"><width sOffset="0" a="0.1"',
+    )
+    path.write_text(f"<OpenDRIVE>{roads}</OpenDRIVE>")
+    with pytest.warns(TownLoadWarning, match=r"1 'vendorlane'; 4 m2"):
+        load_town(path)
 
 
 def test_a_map_that_drops_nothing_loads_without_warning(tmp_path, recwarn):
