@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agc_env.config import ConfigError
+from agc_env.pages import lazy_zeros
 from agc_env.town.model import Town, Vehicle
 
 OBSTACLE_KINDS = ("", "building", "tree", "vehicle", "target")
@@ -79,8 +80,8 @@ class ObstacleHeights:
         h = int(math.ceil((y1 - y0) / res))
         self.res = float(res)
         self.origin = (float(x0), float(y1))
-        heights = np.zeros((h, w), np.float32)
-        kinds = np.zeros((h, w), np.uint8)
+        heights = lazy_zeros((h, w), np.float32)  # committed only where obstacles stand
+        kinds = lazy_zeros((h, w), np.uint8)
 
         def to_px(poly: np.ndarray) -> np.ndarray:
             # pixel centres at integer coordinates; 2 fractional bits (shift=2)

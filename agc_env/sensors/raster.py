@@ -26,7 +26,6 @@ from __future__ import annotations
 import collections
 import functools
 import math
-import mmap
 import threading
 from pathlib import Path
 
@@ -34,6 +33,7 @@ import cv2
 import numpy as np
 
 from agc_env import cache
+from agc_env.pages import lazy_zeros
 from agc_env.sensors import palette
 from agc_env.sensors.content import code_fingerprint, ground_key, town_key
 from agc_env.sensors.lighting import DEFAULT, Lighting
@@ -79,7 +79,7 @@ class _Level:
 
     def __init__(self, res: float, h: int, w: int, tile: int, channels: int = 4):
         self.res = res
-        self.array = _lazy_zeros((h, w, channels))
+        self.array = lazy_zeros((h, w, channels), page_rows=True)
         self.tile = tile
         self.done = np.zeros((-(-h // tile), -(-w // tile)), bool)
 
@@ -110,16 +110,6 @@ class _Level:
     def built_bytes(self) -> int:
         t = self.tile
         return int(self.done.sum()) * t * t * self.array.shape[2]
-
-
-def _lazy_zeros(shape: tuple[int, ...]) -> np.ndarray:
-    """A zero uint8 array whose memory is committed page by page as it is written: an
-    anonymous mapping in small pages (numpy asks large arrays for huge pages, which
-    would commit 2 MB bands of the full width for every tile written)."""
-    size = int(np.prod(shape))
-    if size == 0:
-        return np.zeros(shape, np.uint8)
-    return np.frombuffer(mmap.mmap(-1, size), np.uint8).reshape(shape)
 
 
 def _levels_shape(h: int, w: int) -> list[tuple[int, int]]:

@@ -169,3 +169,30 @@ def test_turned_layers_are_the_pyramid_rotated(raster, quarters):
         h, w = turned.shape(index)
         _, layer = turned.region(index, 0, h, 0, w)
         assert np.array_equal(layer, np.rot90(lit, quarters)[..., :3])
+
+
+def test_page_aligned_levels_draw_the_frames_of_a_contiguous_layout(town, monkeypatch):
+    """The levels' rows start on pages (a tile commits its own bytes only); the cameras
+    see exactly what they saw in one contiguous array."""
+    from agc_env import pages
+    from agc_env.config import ForwardCameraConfig
+    from agc_env.sensors import DownwardCamera, ForwardCamera
+    from agc_env.sensors import raster as raster_module
+
+    def frames(raster):
+        down, fwd = DownwardCamera(), ForwardCamera(ForwardCameraConfig(width=320, height=180))
+        views = [(0.0, 0.0, 40.0, 0.3), (20.0, -10.0, 120.0, 0.0), (5.0, 5.0, 60.0, 1.5708)]
+        out = [down.render(raster, town, [], pose) for pose in views]
+        return out + [fwd.render(raster, town, [], (0.0, 0.0, 0.7))]
+
+    aligned = TownRaster.build(town, 0.1)
+    assert aligned.region(0, 0, 1, 0, 1)[1].strides[0] % pages.PAGE == 0
+    want = frames(aligned)
+    monkeypatch.setattr(
+        raster_module, "lazy_zeros", lambda shape, page_rows=False: pages.lazy_zeros(shape)
+    )
+    plain = TownRaster.build(town, 0.1)
+    h, w = plain.shape
+    assert plain.region(0, 0, 1, 0, 1)[1].strides[0] == 4 * w
+    for a, b in zip(frames(plain), want, strict=True):
+        assert np.array_equal(a, b)
