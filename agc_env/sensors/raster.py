@@ -47,6 +47,7 @@ MIN_LEVEL_PX = 64  # stop the pyramid when a side would drop below this
 TILE = 512  # tile side, pixels, at every level
 CACHE_SIZE = 6
 LIGHTINGS = 3  # lit pyramids kept per ground (the last lightings used)
+LEVEL_BUDGET = 32 * 2**20  # bytes of tiles one level array holds at most (see _Level)
 
 # label ids of the ground classes, in drawing order (later overwrites earlier)
 _CLASSES = (
@@ -75,13 +76,20 @@ STRIPE_GAP = 0.6
 
 
 class _Level:
-    """One pyramid level as one lazily filled array (see the module docstring)."""
+    """One pyramid level as one lazily filled array (see the module docstring). It holds
+    at most about :data:`LEVEL_BUDGET` bytes of tiles: past that, before building more,
+    it keeps the tiles asked for most recently (half the budget, and all those of the
+    request at hand) in a new array and lets the old one go, so that a long flight over
+    a large town does not keep every tile it saw. Dropped tiles are rebuilt (or read
+    from disk) equal when asked again."""
 
     def __init__(self, res: float, h: int, w: int, tile: int, channels: int = 4):
         self.res = res
         self.array = lazy_zeros((h, w, channels), page_rows=True)
         self.tile = tile
         self.done = np.zeros((-(-h // tile), -(-w // tile)), bool)
+        self.used = np.zeros(self.done.shape, np.int64)  # the request that last met a tile
+        self.requests = 0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -94,7 +102,8 @@ class _Level:
         return i * t, min(h, (i + 1) * t), j * t, min(w, (j + 1) * t)
 
     def missing(self, r0: int, r1: int, c0: int, c1: int) -> list[tuple[int, int]]:
-        """The tiles not yet built that meet rows ``[r0, r1)``, columns ``[c0, c1)``."""
+        """The tiles not yet built that meet rows ``[r0, r1)``, columns ``[c0, c1)``
+        (a request: the tiles it meets are noted as just used)."""
         h, w = self.shape
         r0, r1 = max(0, r0), min(h, r1)
         c0, c1 = max(0, c0), min(w, c1)
@@ -102,10 +111,36 @@ class _Level:
             return []
         t = self.tile
         i0, i1, j0, j1 = r0 // t, (r1 - 1) // t + 1, c0 // t, (c1 - 1) // t + 1
+        self.requests += 1
+        self.used[i0:i1, j0:j1] = self.requests
         block = self.done[i0:i1, j0:j1]
         if block.all():
             return []
         return [(i0 + i, j0 + j) for i, j in zip(*np.nonzero(~block))]
+
+    def claim(self, r0: int, r1: int, c0: int, c1: int) -> list[tuple[int, int]]:
+        """:meth:`missing`, after making room for them within the budget (call under
+        the owner's lock, then build them)."""
+        todo = self.missing(r0, r1, c0, c1)
+        tile_bytes = self.tile * self.tile * self.array.shape[2]
+        if todo and self.built_bytes() + len(todo) * tile_bytes > LEVEL_BUDGET:
+            self._keep_recent(max(1, LEVEL_BUDGET // 2 // tile_bytes))
+        return todo
+
+    def _keep_recent(self, n: int) -> None:
+        built = np.flatnonzero(self.done)
+        used = self.used.ravel()[built]
+        order = built[np.argsort(-used, kind="stable")]
+        keep = set(order[:n].tolist()) | set(built[used == self.requests].tolist())
+        array = lazy_zeros(self.array.shape, page_rows=True)
+        done = np.zeros_like(self.done)
+        for flat in keep:
+            i, j = divmod(flat, self.done.shape[1])
+            a0, a1, b0, b1 = self.box(i, j)
+            array[a0:a1, b0:b1] = self.array[a0:a1, b0:b1]
+            done[i, j] = True
+        # a reader holding the old array keeps it (and its tiles) until it lets go
+        self.array, self.done = array, done
 
     def built_bytes(self) -> int:
         t = self.tile
@@ -291,7 +326,7 @@ class TownRaster:
 
     def _ensure(self, index: int, r0: int, r1: int, c0: int, c1: int) -> None:
         lv = self._levels[index]
-        for i, j in lv.missing(r0, r1, c0, c1):
+        for i, j in lv.claim(r0, r1, c0, c1):
             a0, a1, b0, b1 = lv.box(i, j)
             lv.array[a0:a1, b0:b1] = self._tile(index, i, j, keep=True)
             lv.done[i, j] = True
@@ -301,7 +336,8 @@ class TownRaster:
         disk or made (a coarse tile from the four finer ones under it, which are kept
         only if built already: a far view at a coarse level does not fill the memory
         with the fine tiles of all the ground it covers). ``keep``: a finest-level tile
-        kept in the pyramid keeps its ground tile too, for the next lighting."""
+        kept in the pyramid keeps its ground tile too, for the next lighting, unless
+        the ground is cached on disk (it is read back from there)."""
         lv = self._levels[index]
         a0, a1, b0, b1 = lv.box(i, j)
         if lv.done[i, j]:
@@ -330,7 +366,7 @@ class TownRaster:
 
     def _composite(self, r0: int, r1: int, c0: int, c1: int, keep: bool) -> np.ndarray:
         """The finest level's window: the ground darkened by the static shadows."""
-        if keep:
+        if keep and not self.ground.on_disk:
             ground = self.ground.region(r0, r1, c0, c1)[r0:r1, c0:c1]
         else:
             ground = self.ground.block(r0, r1, c0, c1)
@@ -378,7 +414,7 @@ class _Turned:
             src = self.raster._levels[index]
             h, w = src.shape
             with self.raster._lock:
-                for i, j in lv.missing(r0, r1, c0, c1):
+                for i, j in lv.claim(r0, r1, c0, c1):
                     a0, a1, b0, b1 = lv.box(i, j)
                     s0, s1, t0, t1 = self.to_source(h, w, a0, a1, b0, b1)
                     _, rgba = self.raster.region(index, s0, s1, t0, t1)
@@ -450,12 +486,17 @@ class _Ground:
     def built_bytes(self) -> int:
         return self.level.built_bytes()
 
+    @property
+    def on_disk(self) -> bool:
+        """Whether tiles are cached on disk (then a tile is read back, not kept)."""
+        return self._dir is not None
+
     def region(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
         """The level-0 ground array with rows ``[r0, r1)``, columns ``[c0, c1)`` built."""
         lv = self.level
         if lv.missing(r0, r1, c0, c1):
             with self._lock:
-                for i, j in lv.missing(r0, r1, c0, c1):
+                for i, j in lv.claim(r0, r1, c0, c1):
                     self._fill(i, j)
         return lv.array
 

@@ -196,3 +196,27 @@ def test_page_aligned_levels_draw_the_frames_of_a_contiguous_layout(town, monkey
     assert plain.region(0, 0, 1, 0, 1)[1].strides[0] == 4 * w
     for a, b in zip(frames(plain), want, strict=True):
         assert np.array_equal(a, b)
+
+
+def test_a_level_past_its_budget_keeps_its_recent_tiles_and_the_same_frames(town, monkeypatch):
+    """A long flight does not keep every tile it saw; the frames do not change."""
+    from agc_env.config import DownwardCameraConfig
+    from agc_env.sensors import DownwardCamera
+    from agc_env.sensors import raster as raster_module
+
+    path = [(x, 0.6 * x, 20.0, 0.02 * x) for x in np.linspace(-90.0, 90.0, 16)]
+
+    def fly(raster):
+        cam = DownwardCamera(DownwardCameraConfig(width=320, height=240, fov_deg=90))
+        return [cam.render(raster, town, [], pose) for pose in path]
+
+    whole = TownRaster.build(town, 0.1, tile=256)
+    want = fly(whole)
+    tile = 256 * 256 * 4
+    monkeypatch.setattr(raster_module, "LEVEL_BUDGET", 8 * tile)
+    bounded = TownRaster.build(town, 0.1, tile=256)
+    for a, b in zip(fly(bounded), want, strict=True):
+        assert np.array_equal(a, b)
+    assert whole.built_bytes() > 2 * 8 * tile  # the flight saw more than the budget
+    assert bounded.built_bytes() <= 8 * tile + 4 * tile  # one view's tiles at most over it
+    assert bounded.ground.built_bytes() <= 12 * tile < whole.ground.built_bytes()
