@@ -17,7 +17,7 @@ from agc_env.physics import Car, CarParams, Drone, DroneParams, ObstacleHeights,
 from agc_env.scenario import CAR_COLORS, Scenario
 from agc_env.seeding import stream
 from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
-from agc_env.sensors.appearance import NEUTRAL, Conditions, draw
+from agc_env.sensors.appearance import Conditions, draw
 from agc_env.sensors.paint import repaint
 from agc_env.town import Town, Vehicle, load_town
 from agc_env.traffic import Traffic, TrafficObstacles, traffic_counts, without_parked
@@ -73,6 +73,9 @@ class Simulation:
     """
 
     AGENTS = ("uav", "ugv")
+    appearance: Conditions
+    traffic: Traffic | None
+    static_vehicles: list[Vehicle]
 
     def __init__(
         self, scenario: Scenario, config: EnvConfig | None = None, town: Town | None = None
@@ -87,7 +90,6 @@ class Simulation:
         self.down_cam = DownwardCamera(self.config.uav_camera)
         self.fwd_cam = ForwardCamera(self.config.ugv_camera)
         self._base_effects = {"uav": self.down_cam.effects, "ugv": self.fwd_cam.effects}
-        self.appearance: Conditions = NEUTRAL
         self._raster: TownRaster | None = None
         tc = self.config.traffic
         self.traffic_counts = traffic_counts(tc, self.town)
@@ -96,11 +98,39 @@ class Simulation:
         )
         self.scene_town = without_parked(self.town) if self.manage_parked else self.town
         self.heights = ObstacleHeights(self.scene_town, self.scenario.vehicles)
-        self.static_vehicles: list[Vehicle] = [*self.scene_town.parked, *self.scenario.vehicles]
-        self.traffic: Traffic | None = None
         self.car_params = CarParams()
-        self.rng = np.random.default_rng(0)
-        self.reset(0)
+        # The world itself (physics, traffic, first frames) is built by the first reset:
+        # reset(seed) when the caller resets first (an env does), else reset(0) at the
+        # first read of an attribute only a reset makes (see __getattr__).
+
+    _MADE_BY_RESET = frozenset(
+        [
+            "rng",
+            "appearance",
+            "static_vehicles",
+            "world",
+            "car",
+            "traffic",
+            "drone",
+            "time",
+            "step_count",
+            "records",
+            "clocks",
+            "frames",
+            "frame_times",
+            "frames_wanted",
+            "_frame_seed",
+            "_positions",
+            "_distances",
+        ]
+    )
+
+    def __getattr__(self, name: str):
+        # only called for a missing attribute: the world of a simulation never reset
+        if name in Simulation._MADE_BY_RESET and "config" in self.__dict__:
+            self.reset(0)
+            return getattr(self, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def raster(self) -> TownRaster:

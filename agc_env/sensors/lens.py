@@ -123,6 +123,13 @@ def _noise_bank(shape: tuple[int, ...]) -> np.ndarray:
     return np.rint(np.clip(z, -4, 4) * NOISE_SCALE).astype(np.int16)
 
 
+@functools.lru_cache(maxsize=4)
+def _noise_bank_parts(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_noise_bank` as its positive and negative parts, each uint8 (|z| <= 128)."""
+    bank = _noise_bank(shape)
+    return np.clip(bank, 0, None).astype(np.uint8), np.clip(-bank, 0, None).astype(np.uint8)
+
+
 @dataclass(frozen=True)
 class ShotNoise:
     """Photon (shot) noise: standard deviation ``std`` grey levels at mid-grey, growing
@@ -141,14 +148,19 @@ class ShotNoise:
     def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
         if self.std <= 0:
             return image
-        bank = _noise_bank(image.shape)
+        up, down = _noise_bank_parts(image.shape)
         rng = ctx.rng if ctx.rng is not None else np.random.default_rng(0)
         i, j = (int(a) for a in rng.integers(0, NOISE_PAD, 2))
         h, w = image.shape[:2]
-        noise = bank[i : i + h, j : j + w]
-        sigma = cv2.LUT(image, self._sigma_table).astype(np.int16)
-        delta = cv2.multiply(noise, sigma, scale=1.0 / (4 * NOISE_SCALE))
-        return cv2.add(image, delta, dtype=cv2.CV_8U)
+        sigma = cv2.LUT(image, self._sigma_table)
+        scale = 1.0 / (4 * NOISE_SCALE)
+        # image + noise x sigma, saturated: the positive and the negative part of the
+        # noise in two uint8 passes each (the same pixels as one int16 pass, at a third
+        # of its cost; cv2 rounds a product half to even, symmetric in its sign)
+        cv2.add(image, cv2.multiply(up[i : i + h, j : j + w], sigma, scale=scale), image)
+        return cv2.subtract(
+            image, cv2.multiply(down[i : i + h, j : j + w], sigma, scale=scale), image
+        )
 
 
 @dataclass(frozen=True)
@@ -164,4 +176,4 @@ class Jpeg:
         ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(self.quality)])
         if not ok:
             raise RuntimeError("JPEG encoding failed")
-        return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        return cv2.imdecode(buf, cv2.IMREAD_COLOR_RGB)  # (the same pixels as BGR, swapped)

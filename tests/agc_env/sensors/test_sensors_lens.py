@@ -59,3 +59,18 @@ def test_jpeg_compresses_deterministically():
         Jpeg(30)(img, ctx("downward", (0, 0, 10, 0))),
     )
     assert np.array_equal(a, b) and not np.array_equal(a, img) and a.shape == img.shape
+
+
+def test_shot_noise_is_the_banks_noise_times_sigma_saturated():
+    from agc_env.sensors.lens import NOISE_PAD, NOISE_SCALE, _noise_bank
+
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (40, 56, 3), dtype=np.uint8)
+    img[:4], img[4:8] = 255, 0  # saturation both ways
+    noise = ShotNoise(9.0)
+    out = noise(img.copy(), ctx("downward", (0, 0, 30, 0), seed=5))
+    i, j = np.random.default_rng(5).integers(0, NOISE_PAD, 2)
+    z = _noise_bank(img.shape)[i : i + 40, j : j + 56].astype(float)
+    sigma4 = np.clip(np.rint(4 * 9.0 * np.sqrt(img / 128.0)), 0, 255)
+    want = np.clip(img + np.rint(z * sigma4 / (4 * NOISE_SCALE)), 0, 255)
+    assert np.array_equal(out, want.astype(np.uint8))
