@@ -3,16 +3,20 @@
     python benchmarks/bench_speed.py            # all three cases, writes docs/performance.md
     python benchmarks/bench_speed.py --quick    # 10 episodes x 1 run per case, print only
     python benchmarks/bench_speed.py --cases agc-vln,http --no-write
+    python benchmarks/bench_speed.py --cases all --episodes 0-9   # a labelled subset
 
 Cases (targets from the benchmark issue, on the 2-core reference machine):
 - ``agc-vln``: ``agc-vln bench --methods agc-vln`` (100 episodes), under 90 s;
-- ``all``: the default ``agc-vln bench`` (4 methods x 100 episodes), under 5 minutes;
+- ``all``: the default ``agc-vln bench`` (5 methods x 50 episodes x 2 runs), under 5 minutes;
 - ``http``: ``--methods agc-vln`` through ``agc-vln serve`` and litellm
   (``--vlm openai/agc-offline --api-base http://127.0.0.1:PORT/v1``), under 3 minutes.
 
 Each case runs the real command in a subprocess into a fresh ``--out`` and reads its
 records: episodes per second and the simulated-to-wall time ratio (summed episode sim
-time over wall time) are computed from them.
+time over wall time) are computed from them. ``--episodes`` runs a subset of the suite
+(its runs per episode as the case's own): the table then says so and gives the whole
+case's wall time extrapolated by episodes, labelled as such; CPU s / episode is the
+subset's own.
 """
 
 from __future__ import annotations
@@ -54,12 +58,16 @@ def start_server() -> tuple[subprocess.Popen, str]:
     return proc, line[start:].split()[0]
 
 
-def run_case(name: str, quick: bool, workers: int | None, keep: bool = False) -> dict:
+def run_case(
+    name: str, quick: bool, workers: int | None, keep: bool = False, episodes: str | None = None
+) -> dict:
     args, target = CASES[name]
     out = Path(tempfile.mkdtemp(prefix=f"bench-{name}-"))
     user = list(args)
     if quick:
         user += ["--episodes", "0-9", "--runs", "1"]
+    elif episodes:
+        user += ["--episodes", episodes]
     if workers:
         user += ["--workers", str(workers)]
     shown = list(user)
@@ -100,12 +108,23 @@ def run_case(name: str, quick: bool, workers: int | None, keep: bool = False) ->
         "sim_to_wall": sim / wall,
         "sr_joint": {m: row["SR_joint"] for m, row in summary.items()},
         "target_s": None if quick else target,
+        "subset": episodes if episodes and not quick else None,
+        "suite_size": summary_size(out, records) if episodes and not quick else None,
         # CPU of the bench process and its workers (the server's too for "http"): a
         # measure that other load on a shared machine does not inflate
         "cpu_s": (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime),
         "load": (load0, load1),
         "out": str(out) if keep else None,
     }
+
+
+def summary_size(out: Path, records: list[dict]) -> int:
+    """Episodes of the whole case: the suite's size x methods x runs of the records."""
+    from agc_agents.bench.batch import suite_size
+
+    methods = {r["method"] for r in records}
+    runs = {r["run"] for r in records}
+    return suite_size(records[0]["suite"]) * len(methods) * len(runs)
 
 
 PROFILED = (
@@ -195,6 +214,13 @@ def render(results: list[dict], quick: bool, kept: dict[str, str] | None = None)
         r = fresh[case]
         if r["target_s"] is None:
             target = "—"
+        elif r.get("subset"):
+            whole = r["wall_s"] * r["suite_size"] / max(1, r["episodes"])
+            met = "met" if whole < r["target_s"] else "missed"
+            target = (
+                f"< {r['target_s']:.0f} s: {met} (extrapolated from the subset: "
+                f"{whole:.0f} s for {r['suite_size']} episodes)"
+            )
         else:
             met = "met" if r["wall_s"] < r["target_s"] else "missed"
             target = f"< {r['target_s']:.0f} s: {met}"
@@ -215,6 +241,7 @@ def main(argv: list[str] | None = None) -> int:
         "--quick", action="store_true", help="10 episodes x 1 run per case (implies --no-write)"
     )
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--episodes", default=None, help="a subset of the suite, e.g. 0-9 (labelled)")
     ap.add_argument("--no-write", action="store_true", help="print only")
     ap.add_argument("--keep", action="store_true", help="keep each case's run directory")
     ap.add_argument(
@@ -225,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in [c.strip() for c in args.cases.split(",") if c.strip() and c.strip() != "none"]:
         if name not in CASES:
             ap.error(f"unknown case {name!r}")
-        r = run_case(name, args.quick, args.workers, args.keep)
+        r = run_case(name, args.quick, args.workers, args.keep, args.episodes)
         print(
             f"{name}: {r['episodes']} episodes in {r['wall_s']:.1f} s "
             f"({r['episodes_per_s']:.2f}/s, sim/wall {r['sim_to_wall']:.0f}), "

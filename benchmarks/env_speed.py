@@ -6,15 +6,19 @@ large towns and memory.
     python benchmarks/env_speed.py --check --update   # re-commit the guard's figures
 
 The machine is shared and its speed varies several-fold with the load, so every camera
-is measured as a *ratio*: its frame's processor time divided by that of one
-``cv2.warpAffine`` producing an image of the same size from the same raster, the two
-timed alternately with cv2 on one thread (the fastest run of each). ``--check``
-compares each ratio with the committed figure in ``env_speed_baseline.json`` and fails
-when one is more than 75 % worse (after re-measuring it: a busy moment is not a
-regression), or when there are no committed figures. The margin is wide because the
-ratio itself moves by up to ~40 % between runs on an idle machine of this kind (measured
-1.8-3.2x for one case, stop 14): the guard catches a camera that got about twice as
-slow, not a few per cent; the figures in docs/performance.md track the rest. Steps per
+is measured as a *ratio* of processor times, cv2 on one thread: each camera case draws a
+fixed set of poses (all drawn twice first, to warm the caches), alternating with its
+references, and a frame's ratio is to the mean of the references just before and after
+it; the figure is the median over the pairs. The docs' table gives the ratio to one
+``cv2.warpAffine`` of the same output size from the town raster (the issue's target).
+``--check`` (CI) compares the ratio to a steadier reference, a warp from a cached
+source plus a fixed piece of interpreter work (:func:`guard_reference`), with the
+committed figures in ``env_speed_baseline.json`` (the median of three measurements), and
+fails when one is more than 25 % worse after up to three re-measurements (a busy moment
+is not a regression), or when there are no committed figures. ``--spread N`` measures
+the guard in N fresh processes: over 5 runs at a load average of 14 on 2 cores its
+figures moved by at most 13 % (the warp from the raster alone: 41 %; the previous
+measure, fastest frame over fastest warp along a moving pose: 1.8-3.2x). Steps per
 second are per second of the process's processor time: on a shared machine wall time
 measures the other jobs.
 Targets (issue "Performance"): each camera within 1.5x of its warpAffine; both cameras
@@ -29,6 +33,7 @@ import argparse
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -44,7 +49,8 @@ from perf_doc import machine, write_section  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 BASELINE = HERE / "env_speed_baseline.json"
-TOLERANCE = 1.75  # --check fails when a ratio is this much worse than the committed one
+TOLERANCE = 1.25  # --check fails when a ratio is this much worse than the committed one
+UPDATE_RUNS = 3  # --check --update commits the median of this many measurements
 UAV_ACTION = np.array([0.3, 0.2, 0.0, 0.1], np.float32)  # flies and turns
 UAV_STRAIGHT = np.array([0.3, 0.2, 0.0, 0.0], np.float32)  # flies, yaw stays 0
 UGV_ACTION = np.array([0.5, 0.1, 0.0], np.float32)
@@ -85,52 +91,111 @@ def reference_warp(raster, width: int, height: int, scale: float):
     return run
 
 
-def ratio(frame, reference, pairs: int) -> tuple[float, float, float]:
-    """Frame cost / reference cost: the two timed alternately ``pairs`` times in
-    processor time with cv2 on one thread (as in a bench worker, one per core), each
-    cost the fastest of its runs (the run least disturbed by other jobs: on a shared
-    machine this moves much less than medians or wall times). Returns the ratio and the
-    two costs (ms)."""
+POSES = 8  # the fixed poses a camera case cycles through (a new pose every frame)
+GUARD_SOURCE = 256  # side of the (cached) source of the guard's reference warp
+
+
+def _python_work() -> float:
+    """A fixed piece of interpreter work: small numpy calls and Python arithmetic, the
+    kind the painter's planning of a frame does (~100 numpy calls per frame)."""
+    a = np.arange(12.0).reshape(4, 3)
+    total = 0.0
+    for i in range(300):
+        b = a * (i % 7) + 1.0
+        total += float(b.min()) + float(np.hypot(b[:, 0], b[:, 1]).max())
+        d = {"x": i, "y": total}
+        total += d["x"] * 0.5
+    return total
+
+
+def guard_reference(width: int, height: int):
+    """The guard's reference: one cv2.warpAffine of ``width`` x ``height`` (RGBA, turned
+    and scaled) from a small source that stays in the processor's cache, then
+    :func:`_python_work`. A frame is part pixel passes in cv2, part interpreter work
+    (planning, ~180 small cv2 calls): a machine, or a moment of a shared one, that is
+    slower at either slows the reference too. (The warp from the town raster of
+    :func:`reference_warp`, the issue's target, moves with what other jobs do to the
+    memory bus; measured, its ratios moved twice as much between runs.)"""
+    side = GUARD_SOURCE
+    src = np.random.default_rng(0).integers(0, 256, (side, side, 4), np.uint8)
+    a, k = 0.3, 0.2
+    rot = k * np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    off = np.array([side / 2, side / 2]) - rot @ np.array([width / 2, height / 2])
+    m = np.column_stack([rot, off])
+    dst = np.empty((height, width, 4), np.uint8)
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+
+    def run():
+        cv2.warpAffine(src, m, (width, height), dst=dst, flags=flags)
+        _python_work()
+
+    return run
+
+
+def ratio(frame, references: dict, pairs: int) -> tuple[float, dict[str, tuple[float, float]]]:
+    """Frame cost against each of ``references`` (name -> function) in processor time,
+    cv2 on one thread (as in a bench worker, one per core). ``frame(i)`` draws pose
+    ``i % POSES`` of a fixed set; every pose is drawn twice first (tiles built, caches
+    warm), then frames and references alternate: each frame's ratio to a reference is
+    to the mean of that reference's runs just before and just after it (a slower
+    stretch of the shared machine slows both), and the figure is the median of these
+    ``pairs`` ratios. Returns the frame's median cost (ms) and, per reference, (ratio,
+    its median cost in ms)."""
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
+    clock = time.process_time
     try:
-        frame()
-        reference()
-        fs, ws = [], []
-        for _ in range(pairs):
-            c0 = time.process_time()
-            reference()
-            c1 = time.process_time()
-            frame()
-            c2 = time.process_time()
-            ws.append(c1 - c0)
-            fs.append(c2 - c1)
+        for i in range(2 * POSES):
+            frame(i)
+        refs: dict[str, list[float]] = {name: [] for name in references}
+
+        def run_references():
+            for name, ref in references.items():
+                c0 = clock()
+                ref()
+                refs[name].append(clock() - c0)
+
+        run_references()
+        frames = []
+        for i in range(pairs):
+            c0 = clock()
+            frame(i)
+            frames.append(clock() - c0)
+            run_references()
     finally:
         cv2.setNumThreads(threads)
-    f, w = min(fs), max(min(ws), 1e-6)
-    return f / w, f * 1e3, w * 1e3
+    out = {}
+    for name, ts in refs.items():
+        per_pair = [f / max((ts[i] + ts[i + 1]) / 2, 1e-9) for i, f in enumerate(frames)]
+        out[name] = (statistics.median(per_pair), statistics.median(ts) * 1e3)
+    return statistics.median(frames) * 1e3, out
 
 
 def camera_cases(sim):
-    """name -> (frame function, width, height, scale of its reference warp)."""
+    """name -> (frame function of a pose index, width, height, scale of its reference
+    warp). The poses are fixed: a few metres around the scenario's start, the turning
+    cases at yaws spread over a quarter turn (none axis-aligned)."""
     vehicles = [*sim.static_vehicles, sim.ugv_vehicle()]
-    moves = iter(range(10**9))  # a new pose per frame: cameras reuse a frame for a still pose
     down, fwd = sim.down_cam, sim.fwd_cam
     x, y, _, _ = sim.scenario.uav_start
+    cx, cy, cyaw = (float(a) for a in sim.car.pose)
 
     def downward(alt: float, turning: bool):
-        def frame():
-            k = next(moves) * 0.01
-            yaw = 0.4 + k / 50 if turning else 0.0
-            return down.render(sim.raster, sim.town, vehicles, (x + k, y, alt, yaw))
+        poses = [
+            (x + 0.37 * i, y + 0.21 * i, alt, 0.4 + 0.13 * i if turning else 0.0)
+            for i in range(POSES)
+        ]
+
+        def frame(i: int):
+            return down.render(sim.raster, sim.town, vehicles, poses[i % POSES])
 
         gsd = down.gsd(alt)
         return frame, down.width, down.height, gsd / sim.raster.level(gsd)[0]
 
-    def forward():
-        cx, cy, cyaw = sim.car.pose
-        k = next(moves) * 0.01
-        return fwd.render(sim.raster, sim.town, sim.static_vehicles, (cx + k, cy, cyaw + k / 50))
+    car_poses = [(cx + 0.3 * i, cy + 0.1 * i, cyaw + 0.02 * i) for i in range(POSES)]
+
+    def forward(i: int):
+        return fwd.render(sim.raster, sim.town, sim.static_vehicles, car_poses[i % POSES])
 
     cases = {}
     for alt in (30, 60, 120):
@@ -142,10 +207,20 @@ def camera_cases(sim):
 
 
 def measure_cameras(sim, pairs: int) -> dict[str, dict[str, float]]:
+    """Per camera case: the frame's cost (ms), its ratio to a warpAffine from the town
+    raster at the frame's scale (the issue's target) and to :func:`guard_reference`
+    (what ``--check`` compares), with both references' costs (ms)."""
     out = {}
     for name, (frame, w, h, scale) in camera_cases(sim).items():
-        r, f_ms, w_ms = ratio(frame, reference_warp(sim.raster, w, h, scale), pairs)
-        out[name] = {"ratio": r, "frame_ms": f_ms, "warp_ms": w_ms}
+        refs = {"warp": reference_warp(sim.raster, w, h, scale), "guard": guard_reference(w, h)}
+        f_ms, got = ratio(frame, refs, pairs)
+        out[name] = {
+            "frame_ms": f_ms,
+            "ratio": got["warp"][0],
+            "warp_ms": got["warp"][1],
+            "guard": got["guard"][0],
+            "guard_ms": got["guard"][1],
+        }
     return out
 
 
@@ -459,15 +534,27 @@ def town_rows() -> list[tuple[str, str]]:
 # -- the report -------------------------------------------------------------------------------
 
 
+def guard_ratios(sim, pairs: int, names=None) -> dict[str, float]:
+    """The guard's figure of each camera case (or of ``names``): frame cost over one
+    :func:`guard_reference` of its output size, median of per-pair ratios."""
+    out = {}
+    for name, (frame, w, h, _) in camera_cases(sim).items():
+        if names is None or name in names:
+            _, got = ratio(frame, {"guard": guard_reference(w, h)}, pairs)
+            out[name] = round(got["guard"][0], 3)
+    return out
+
+
 def check(sim, pairs: int, update: bool, baseline: Path = BASELINE, retries: int = 3) -> int:
-    """Measure the camera ratios and compare them with the committed ones; ``update``
-    writes the measured ratios instead. A case that looks worse is measured again, up
-    to ``retries`` more times, and counts with its best ratio: a busy moment on a shared
-    machine is not a regression. No committed figures is a failure (a guard that writes
-    its own baseline could never fail)."""
-    results = measure_cameras(sim, pairs)
-    ratios = {k: round(v["ratio"], 3) for k, v in results.items()}
+    """Measure the guard's ratios and compare them with the committed ones; ``update``
+    writes the median of :data:`UPDATE_RUNS` measurements instead. A case that looks
+    worse is measured again, up to ``retries`` more times, and counts with its best
+    ratio: a busy moment on a shared machine is not a regression. No committed figures
+    is a failure (a guard that writes its own baseline could never fail)."""
+    ratios = guard_ratios(sim, pairs)
     if update:
+        runs = [ratios] + [guard_ratios(sim, pairs) for _ in range(UPDATE_RUNS - 1)]
+        ratios = {k: round(statistics.median(r[k] for r in runs), 3) for k in ratios}
         baseline.write_text(json.dumps(ratios, indent=2) + "\n")
         print(f"wrote {baseline}: {ratios} (load average {load()})")
         return 0
@@ -475,20 +562,17 @@ def check(sim, pairs: int, update: bool, baseline: Path = BASELINE, retries: int
         print(f"no committed figures in {baseline}: run --check --update and commit them")
         return 2
     base = json.loads(baseline.read_text())
-    cases = camera_cases(sim)
     bad = []
     for name, committed in base.items():
         got = ratios.get(name)
-        for _ in range(retries if name in cases else 0):
-            if got is None or got <= committed * TOLERANCE:
+        for _ in range(retries if got is not None else 0):
+            if got <= committed * TOLERANCE:
                 break
-            frame, w, h, scale = cases[name]
-            again = ratio(frame, reference_warp(sim.raster, w, h, scale), 2 * pairs)[0]
-            got = round(min(got, again), 3)
+            got = min(got, guard_ratios(sim, 2 * pairs, {name})[name])
         if got is None:
             bad.append(f"{name}: not measured")
         elif got > committed * TOLERANCE:
-            bad.append(f"{name}: {got:.2f}x a warpAffine, committed {committed:.2f}x")
+            bad.append(f"{name}: {got:.2f}x the guard's warpAffine, committed {committed:.2f}x")
         print(f"{name}: {got}x (committed {committed}x)")
     print(f"load average {load()}")
     if bad:
@@ -497,12 +581,41 @@ def check(sim, pairs: int, update: bool, baseline: Path = BASELINE, retries: int
     return 0
 
 
+def spread(runs: int, pairs: int) -> int:
+    """The guard's figures measured in ``runs`` fresh processes, one after the other:
+    per case each run's ratio and max / min (what TOLERANCE must cover)."""
+    got = []
+    for _ in range(runs):
+        load0 = load()
+        proc = subprocess.run(
+            [sys.executable, __file__, "--guard-figures", "--pairs", str(pairs)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        got.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        print(f"run {len(got)}: load average {load0} / {load()}", flush=True)
+    print("| case | " + " | ".join(f"run {i + 1}" for i in range(runs)) + " | max / min |")
+    print("|---|" + "---|" * (runs + 1))
+    worst = 1.0
+    for name in got[0]:
+        v = [g[name] for g in got]
+        worst = max(worst, max(v) / min(v))
+        print(f"| {name} | " + " | ".join(f"{x:.2f}" for x in v) + f" | {max(v) / min(v):.2f} |")
+    print(f"largest max / min: {worst:.2f} (TOLERANCE is {TOLERANCE})")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="compare camera ratios, exit 1 if worse")
     ap.add_argument("--update", action="store_true", help="with --check: rewrite the figures")
     ap.add_argument("--baseline", type=Path, default=BASELINE, help="the figures --check uses")
-    ap.add_argument("--pairs", type=int, default=25, help="frame/warp pairs per camera case")
+    ap.add_argument(
+        "--spread", type=int, default=0, help="the guard's figures in N fresh processes"
+    )
+    ap.add_argument("--guard-figures", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--pairs", type=int, default=40, help="frame/warp pairs per camera case")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--no-write", action="store_true", help="print only")
     ap.add_argument(
@@ -539,8 +652,13 @@ def main(argv=None) -> int:
         if not args.no_write:
             write_section("towns", body)
         return 0
-    if args.check:
+    if args.spread:
+        return spread(args.spread, args.pairs)
+    if args.check or args.guard_figures:
         sim = agc_env.parallel_env(appearance="fixed").sim  # the renderer, no effects
+        if args.guard_figures:
+            print(json.dumps(guard_ratios(sim, args.pairs)))
+            return 0
         return check(sim, args.pairs, args.update, args.baseline)
     if args.traffic:
         before = load()
@@ -590,7 +708,8 @@ def main(argv=None) -> int:
         rows.append(
             (
                 f"{name} / warpAffine (target <= 1.5)",
-                f"**{v['ratio']:.2f}** ({v['frame_ms']:.1f} / {v['warp_ms']:.1f} ms)",
+                f"**{v['ratio']:.2f}** ({v['frame_ms']:.1f} / {v['warp_ms']:.1f} ms; "
+                f"guard {v['guard']:.2f})",
             )
         )
 
