@@ -615,6 +615,7 @@ def main(argv=None) -> int:
         "--spread", type=int, default=0, help="the guard's figures in N fresh processes"
     )
     ap.add_argument("--guard-figures", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--cameras", action="store_true", help="only the camera ratio rows, printed")
     ap.add_argument("--pairs", type=int, default=40, help="frame/warp pairs per camera case")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--no-write", action="store_true", help="print only")
@@ -654,6 +655,18 @@ def main(argv=None) -> int:
         return 0
     if args.spread:
         return spread(args.spread, args.pairs)
+    if args.cameras:
+        before = load()
+        cams = measure_cameras(agc_env.parallel_env(appearance="fixed").sim, args.pairs)
+        print(f"load average {before} / {load()}")
+        print("| case | / warpAffine (target <= 1.5) | frame / warp ms | guard figure |")
+        print("|---|---|---|---|")
+        for name, v in cams.items():
+            print(
+                f"| {name} | **{v['ratio']:.2f}** | {v['frame_ms']:.1f} / {v['warp_ms']:.1f} "
+                f"| {v['guard']:.2f} |"
+            )
+        return 0
     if args.check or args.guard_figures:
         sim = agc_env.parallel_env(appearance="fixed").sim  # the renderer, no effects
         if args.guard_figures:
