@@ -1,6 +1,7 @@
 """Failure attribution: which stage of the pipeline first deviated from ground truth.
 
-A jointly failed episode is attributed to the first of three stages, in pipeline order:
+A jointly failed episode is attributed to the first of three stages, in pipeline order
+(with one exception, below):
 
 1. ``global_localisation``: the UAV's target localisations (a) anchored on another truck
    (a localisation within ``anchor_radius`` of a distractor truck and nearer to it than
@@ -13,6 +14,11 @@ A jointly failed episode is attributed to the first of three stages, in pipeline
    ``max_offroad`` of its length.
 3. ``local_execution``: the rest (with a detail: ``collision``, ``close_out_of_time``,
    ``no_plan`` or ``far``).
+
+The exception: when GOAL is drawn at the episode's goal (``goal_source="episode"``, the
+released AGC-VLN), the UGV's path does not rest on the UAV's localisation, so an
+undrivable accepted path is the UGV's own first deviation and counts as ``path_planning``
+even if the UAV also mis-localised (the UAV's failure alone does not fail the team).
 
 Ground truth (the scenario's trucks, the town's buildings, trees, roads and bounds) is
 looked up while the episode runs, by :func:`annotate_localisation` and
@@ -29,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from agc_agents.bench.basis import team_config_of
 from agc_agents.bench.records import EpisodeRecord
 
 STAGES = ("global_localisation", "path_planning", "local_execution")
@@ -237,16 +244,22 @@ def _execution_detail(record: EpisodeRecord, config: AttributionConfig) -> str:
     return "far"
 
 
+def _goal_from_localisation(record: EpisodeRecord) -> bool:
+    """Whether the UGV's GOAL came from the UAV's localisation (True unless the record's
+    team config says GOAL was drawn at the episode's goal)."""
+    return getattr(team_config_of(record), "goal_source", None) != "episode"
+
+
 def attribute(record: EpisodeRecord, config: AttributionConfig = DEFAULT) -> tuple[str | None, str]:
     """``(stage, detail)`` for a jointly failed ok record; ``(None, "")`` otherwise."""
     if not record.ok or any(record.agents[a].success for a in record.active_agents()):
         return None, ""
-    fault = _localisation_fault(record, config)
-    if fault:
-        return "global_localisation", fault
-    fault = _planning_fault(record, config)
-    if fault:
-        return "path_planning", fault
+    located = _localisation_fault(record, config)
+    planned = _planning_fault(record, config)
+    if planned and (located is None or not _goal_from_localisation(record)):
+        return "path_planning", planned
+    if located:
+        return "global_localisation", located
     return "local_execution", _execution_detail(record, config)
 
 

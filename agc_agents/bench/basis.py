@@ -21,7 +21,9 @@ from typing import Any
 from agc_agents.bench.records import EpisodeRecord
 
 
-def _team_config(record: EpisodeRecord) -> Any:
+def team_config_of(record: EpisodeRecord) -> Any:
+    """The team config a record was run with (its options resolved against the team's
+    defaults), None if the team or its options are unknown."""
     from agc_agents.team import team_config
 
     try:
@@ -42,7 +44,7 @@ def _uav_altitude(record: EpisodeRecord) -> float | None:
 
 def row_basis(record: EpisodeRecord) -> str:
     """The basis note of the row ``record`` belongs to (empty when there is nothing to say)."""
-    c = _team_config(record)
+    c = team_config_of(record)
     if c is None:
         return ""
     parts: list[str] = []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -13,6 +14,9 @@ from agc_agents.bench.attribution import (
     attribution_table,
     check_path,
 )
+from agc_agents.bench.runner import EpisodeSpec, derive_seed, run_episode
+from agc_agents.vlm import OfflineVLM
+from agc_agents.vlm.prompts import parse_prompt
 from agc_env.town.model import Building, RoadGraph, Town, Tree, Vehicle
 
 
@@ -54,8 +58,9 @@ def locs(points, scenario):
     ]
 
 
-def failed(make_record, make_agent, **fields):
+def failed(make_record, make_agent, method="agc-vln", **fields):
     return make_record(
+        method,
         uav=make_agent(False, None, 30.0, 50.0, min_distance=25.0),
         ugv=make_agent(False, None, 40.0, 20.0, min_distance=35.0),
         **fields,
@@ -130,6 +135,59 @@ def test_path_planning_stage(make_record, make_agent, scenario, town):
     # a rejected path does not count: only the good accepted one remains
     r.planned_paths[1]["check"] = check_path([[-10.0, 0.0], [110.0, 0.0]], town)
     assert attribute(r)[0] == "local_execution"
+
+
+def test_undrivable_path_under_oracle_goal_is_planning(make_record, make_agent, scenario, town):
+    """With GOAL drawn at the episode's goal the UGV's path does not rest on the UAV's
+    localisation: a path through a house is the planner's fault even if the UAV also
+    mis-localised. With a perceived GOAL the localisation comes first, as GOAL rests on it."""
+    lost = locs([(20.0, -20.0), (22.0, -21.0), (21.0, -19.0)], scenario)
+    bad = [[10.0, 0.0], [30.0, 20.0], [50.0, 0.0]]
+    paths = [{"accepted": True, "world_points": bad, "check": check_path(bad, town)}]
+    oracle = failed(make_record, make_agent, localisations=lost, planned_paths=paths)
+    assert attribute(oracle) == ("path_planning", "through_building")
+    perceived = failed(
+        make_record, make_agent, "agc-vln-perceived", localisations=lost, planned_paths=paths
+    )
+    assert attribute(perceived) == ("global_localisation", "never_near_target")
+    # a drivable path leaves the oracle-GOAL failure with the localisation, as before
+    fine = [[-10.0, 0.0], [110.0, 0.0]]
+    oracle.planned_paths = [
+        {"accepted": True, "world_points": fine, "check": check_path(fine, town)}
+    ]
+    assert attribute(oracle) == ("global_localisation", "never_near_target")
+
+
+class StraightLineVLM(OfflineVLM):
+    """The offline responder, but its plan_path answer is the straight CAR-GOAL line: a
+    planner that ignores the road."""
+
+    def respond(self, task, prompt, images, temperature=None, seed=None):
+        if task != "plan_path":
+            return super().respond(task, prompt, images, temperature, seed)
+        info = parse_prompt(prompt)
+        pts = np.linspace(info.car_px, info.goal_px, info.n_waypoints or 10)
+        return json.dumps({"waypoints": pts.round(1).tolist()})
+
+
+def test_a_real_undrivable_plan_is_attributed_to_planning():
+    """Episode 2 of the published suite: the straight line from the car to the goal
+    crosses a building. Driven on the real env and attributed from the record alone."""
+    spec = EpisodeSpec(
+        method="agc-vln",
+        team="agc-vln",
+        suite="town10hd",
+        episode=1,
+        run=0,
+        seed=derive_seed(0, 1, 0),
+        env_options={"time_budget": 30.0},
+    )
+    r = run_episode(spec, vlm=StraightLineVLM())
+    accepted = [p for p in r.planned_paths if p["accepted"]]
+    assert accepted and accepted[0]["check"]["buildings"] >= 1
+    assert r.agents["ugv"].collisions_by_kind.get("building", 0) >= 1  # it drove into it
+    assert not r.success
+    assert (r.failure_stage, r.failure_detail) == ("path_planning", "through_building")
 
 
 def test_local_execution_details(make_record, make_agent, scenario, town):
