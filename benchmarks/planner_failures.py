@@ -10,7 +10,8 @@ Per planner (``exact``: ``vlm.planner=exact``, the default; ``patch:N``:
 moderate traffic, sampled latency), under ``nice``, one run after the other, into
 ``DIR/<planner>`` (default ``DIR``: ``runs/planner-failures/<commit>``). A finished run
 keeps its wall time, CPU time and load averages in ``run.json`` and is not run again; an
-interrupted one resumes (the bench skips finished episodes).
+interrupted one resumes (the bench skips finished episodes; the table then says that its
+times cover only the episodes of the resuming invocation).
 
 It reads each run's failure attribution (``agc_agents.bench.attribution``: global
 localisation, path planning, local execution), and counts, over all episodes, the accepted
@@ -67,10 +68,16 @@ def bench_command(out: Path, planner: str, episodes: str | None, workers: int) -
     return cmd + ["--out", str(out), "--no-progress", "--no-figures"]
 
 
+def _ok_episodes(out: Path) -> int:
+    path = out / "episodes.jsonl"
+    return sum(r.ok for r in latest(read_records(path))) if path.is_file() else 0
+
+
 def run_bench(out: Path, planner: str, episodes: str | None, workers: int, nice: int) -> dict:
     """Run (or resume) one planner's bench; its timing, also kept in ``out/run.json``."""
     args = bench_command(out, planner, episodes, workers)
     cmd = ["nice", "-n", str(nice), sys.executable, "-m", "agc_agents.cli", *args]
+    before = _ok_episodes(out)
     load0 = os.getloadavg()[0]
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -84,6 +91,8 @@ def run_bench(out: Path, planner: str, episodes: str | None, workers: int, nice:
         "cpu_s": (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime),
         "load_start": load0,
         "load_end": os.getloadavg()[0],
+        "episodes_run": _ok_episodes(out) - before,
+        "episodes_before": before,
         "finished": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
     }
     (out / "run.json").write_text(json.dumps(timing, indent=1))
@@ -134,11 +143,17 @@ def section(rows: dict[str, dict]) -> str:
         if t is None:
             how.append(f"- `{name}`: from an existing run (no timing kept).")
             continue
+        resumed = ""
+        if t.get("episodes_before"):
+            resumed = (
+                f" for the {t['episodes_run']} episodes it ran (it resumed a run stopped "
+                f"after {t['episodes_before']}; their time is not in these figures)"
+            )
         how.append(
             f"- `{name}`: `nice -n 10 {t['command']}` at commit {t['commit']}, finished "
-            f"{t['finished']}: wall {t['wall_s'] / 60:.1f} min, CPU {t['cpu_s'] / 60:.1f} min, "
-            f"1-minute load average {t['load_start']:.1f} at the start, {t['load_end']:.1f} "
-            "at the end (other jobs share the 2 cores)."
+            f"{t['finished']}: wall {t['wall_s'] / 60:.1f} min, CPU {t['cpu_s'] / 60:.1f} min"
+            f"{resumed}, 1-minute load average {t['load_start']:.1f} at the start, "
+            f"{t['load_end']:.1f} at the end (other jobs share the 2 cores)."
         )
     return "\n".join(
         [
