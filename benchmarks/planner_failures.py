@@ -136,7 +136,7 @@ def section(rows: dict[str, dict]) -> str:
         cells.append(f"{b['undrivable']} / {b['through_building']} of {b['paths']}")
         lines.append("| " + " | ".join(cells) + " |")
     paper = [f"{100 * v:.0f} %" for v in PAPER.values()]
-    lines.append("| paper (AGC-VLN, CARLA) | 50 | | | " + " | ".join(paper) + " | | |")
+    lines.append("| paper (AGC-VLN, CARLA) | | | | " + " | ".join(paper) + " | | |")
     how = []
     for name, b in rows.items():
         t = b["timing"]
