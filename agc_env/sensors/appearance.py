@@ -210,7 +210,9 @@ NEUTRAL = Conditions()
 
 def _varied(rng: np.random.Generator) -> dict[str, Any]:
     """One draw of every factor from the ``varied`` distribution (fixed order)."""
-    u = rng.random(24)  # every factor's uniforms, drawn at once: overrides change none
+    # every factor's uniforms, drawn at once (overrides change none), as Python floats:
+    # the conditions go into infos and records, which hold plain types
+    u = rng.random(24).tolist()
     names = list(WEATHER)
     weather = names[int(np.searchsorted(np.cumsum(list(WEATHER.values())), u[0] * 0.999999))]
     dusk = 0.4 + 0.6 * u[2] if u[1] < DUSK_P else 0.0

@@ -34,6 +34,7 @@ changing lane, passing a lane end, parking). The model, in order:
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -42,15 +43,19 @@ import numpy as np
 
 from agc_env.town.city import CAR_COLORS
 from agc_env.town.model import Vehicle
+from agc_env.town.parking import footprints_overlap
 from agc_env.traffic.idm import DriverParams, idm_accel, idm_scalar, mobil_change
 from agc_env.traffic.lanes import LaneNetwork
 
 DRIVING, PARKED = 0, 1
 NONE, CHANGE, PULL_OUT, PARK_IN = 0, 1, 2, 3
 MANEUVER_LENGTH = 9.0  # m of travel to pull out of or into a parking spot
+MAX_PARK_IN = 2 * MANEUVER_LENGTH  # m: the longest move into a spot (a fast arrival)
+STATIC_CLEARANCE = 0.3  # m a car moving in or out of a spot keeps from static vehicles
+PARKING_SPEED = 6.0  # m/s: the desired speed near a spot and while moving in or out
 STATIC_GAP = 4.0  # m of extra standstill distance behind static obstacles
 UGV_GAP = 1.0  # m of extra standstill distance behind the UGV
-CLEARED = 0.6  # fraction of a lane change after which the old lane is free
+CLEARED = 1.3  # m from the old lane's centre to a changing car's body: that lane is free
 _KEY = 1.0e5  # sort key stride per lane (longer than any lane)
 _SPAWN_CLEAR = 12.0  # m between a spawned car's centre and the UGV's
 MODELS = (
@@ -63,6 +68,25 @@ MODELS = (
 )
 """The traffic's vehicle models (kind, length, width, height), drawn uniformly: a few
 sizes, as in a real fleet, so that the cameras compile each shape once."""
+
+
+def _pose_delta(target, pose) -> tuple[float, float, float]:
+    """``target - pose`` for ``(x, y, yaw)`` poses (``pose`` as 1-element arrays), the yaw
+    wrapped to [-pi, pi)."""
+    x, y, h = (float(np.asarray(a).ravel()[0]) for a in pose)
+    dh = (target[2] - h + math.pi) % (2 * math.pi) - math.pi
+    return target[0] - x, target[1] - y, dh
+
+
+def lateral_path(man, x, length, d0) -> tuple[np.ndarray, np.ndarray]:
+    """Lateral offset (left +) and its slope along the lane after ``x`` m of a manoeuvre
+    ``man`` over ``length`` m between the lane's centre and offset ``d0``."""
+    u = x / np.maximum(length, 1e-6)
+    away = (man == CHANGE) | (man == PULL_OUT)  # from d0 to the centre, else the reverse
+    park = man == PARK_IN
+    d = np.where(away, d0 * (1.0 - smoothstep(u)), np.where(park, d0 * smoothstep(u), 0.0))
+    k = np.where(away, -d0, np.where(park, d0, 0.0)) / np.maximum(length, 1e-6)
+    return d, k * smoothstep_slope(u)
 
 
 def smoothstep(u):
@@ -86,6 +110,18 @@ class Spot:
     d: float
     occupant: int = -1
     reserved: int = -1
+
+    def offset(self, width: float) -> float:
+        """The lateral offset of a car ``width`` wide parked here: its kerb side where the
+        town's car had its own."""
+        return self.d - math.copysign((width - self.vehicle.width) / 2, self.d)
+
+    def pose(self, width: float) -> tuple[float, float, float]:
+        """Where a car ``width`` wide parked here stands (the town's car's pose, moved
+        off the kerb by the difference of their half widths)."""
+        v = self.vehicle
+        out = self.offset(width) - self.d  # to its left
+        return v.x - out * math.sin(v.yaw), v.y + out * math.cos(v.yaw), v.yaw
 
 
 @dataclass(frozen=True)
@@ -148,6 +184,9 @@ class Fleet:
         e = np.array(statics_e, float).reshape(-1, 3)
         self._static = (e[:, 0].astype(np.int64), e[:, 1], e[:, 2])
         self.spots = [self._attach(v) for v in parked]
+        for sp in self.spots:
+            if sp.lane >= 0 and not self._sweep_clear(sp, statics):
+                sp.lane = -1  # moving in or out would touch a static vehicle: it stays
 
         n_park = len(self.spots)
         n = n_park + int(n_cars)
@@ -164,6 +203,7 @@ class Fleet:
         self.man_d0 = np.zeros(n)
         self.man_x = np.zeros(n)
         self.man_len = np.ones(n)
+        self.man_fix = np.zeros((n, 3))  # pose correction to the parked pose (x, y, yaw)
         self.origin = np.full(n, -1, np.int64)
         self.prev_lane = np.full(n, -1, np.int64)
         self.spot = np.full(n, -1, np.int64)
@@ -227,6 +267,11 @@ class Fleet:
         its way within 5 m, with room for the manoeuvre on that lane."""
         net = self.net
         lane, s, lateral, heading, _ = net.paths.project((v.x, v.y))
+        # each lane's nearest point only: a segment whose foot is clamped to its end
+        # gives a wrong arc length and offset (the car would jump to them on pulling out)
+        order = np.lexsort((np.abs(lateral), lane))
+        first = order[np.r_[True, lane[order][1:] != lane[order][:-1]]]
+        lane, s, lateral, heading = lane[first], s[first], lateral[first], heading[first]
         turn = np.abs((heading - v.yaw + math.pi) % (2 * math.pi) - math.pi)
         ok = (turn < math.radians(30)) & (np.abs(lateral) < 5.0) & self.live[lane]
         ok &= ~net.junction[lane]
@@ -235,6 +280,31 @@ class Fleet:
             return Spot(v, -1, 0.0, 0.0)
         i = int(np.argmin(np.where(ok, np.abs(lateral), np.inf)))
         return Spot(v, int(lane[i]), float(s[i]), float(lateral[i]))
+
+    def _sweep_clear(self, spot: Spot, statics: Sequence[Vehicle]) -> bool:
+        """Whether the largest of the traffic's models keeps :data:`STATIC_CLEARANCE`
+        from ``statics`` all along every move into or out of ``spot``."""
+        v = spot.vehicle
+        reach = MAX_PARK_IN + 2 * MODELS[-1][1]
+        near = [o for o in statics if math.hypot(o.x - v.x, o.y - v.y) < reach]
+        if not near:
+            return True
+        length = max(max(m[1] for m in MODELS), v.length)
+        width = max(max(m[2] for m in MODELS), v.width)
+        d0 = spot.offset(width)
+        u = np.linspace(0.0, 1.0, 25)
+        lane = np.full(len(u), spot.lane)
+        for man, move in ((PULL_OUT, MANEUVER_LENGTH), (PARK_IN, MANEUVER_LENGTH),
+                          (PARK_IN, MAX_PARK_IN)):  # fmt: skip
+            d, slope = lateral_path(np.full(len(u), man), u * move, move, d0)
+            s = spot.s + u * move if man == PULL_OUT else spot.s - move * (1.0 - u)
+            end = -1.0 if man == PULL_OUT else 1.0
+            for x, y, h in zip(*self._kerb_end_pose(lane, s, d, end, length / 2, slope)):
+                body = dataclasses.replace(v, x=x, y=y, yaw=h, length=length, width=width)
+                if any(footprints_overlap(body.corners(), o.corners(), STATIC_CLEARANCE)
+                       for o in near):  # fmt: skip
+                    return False
+        return True
 
     def _draw_speed(self) -> float:
         return self.speed * float(self.rng.uniform(0.85, 1.15))
@@ -318,16 +388,10 @@ class Fleet:
         cars[0] += cars[2]
         blocks.append(cars)
         moving_v = cars[3]
-        changing = self.man == CHANGE
-        ghosts = (
-            np.nonzero(changing & drive & (self.man_x < CLEARED * self.man_len))[0]
-            if changing.any()
-            else ()
-        )
+        ghosts = self._leaving()
         if len(ghosts):
             o = self.origin[ghosts]
-            gb = self.s[ghosts] * self.net.length[o] / self.net.length[self.lane[ghosts]]
-            gb = gb - self.half[ghosts]
+            gb = self._beside(self.lane[ghosts], o, self.s[ghosts]) - self.half[ghosts]
             blocks.append(
                 np.stack([o * _KEY + gb, o, gb, moving_v[ghosts], ghosts, np.zeros(len(ghosts))])
             )
@@ -387,6 +451,18 @@ class Fleet:
         F[1:, :-1][:, ~has] = self._sentinel[1:]
         return E, F
 
+    def _leaving(self) -> np.ndarray:
+        """The cars changing lane whose body still reaches within :data:`CLEARED` of the
+        old lane's centre: its offset, and the corners of a body turned across the lanes
+        (a car that stops mid-change stands at an angle)."""
+        ch = np.nonzero((self.man == CHANGE) & (self.state == DRIVING))[0]
+        if len(ch) == 0:
+            return ch
+        d, slope = self._lateral(ch)
+        cos = 1.0 / np.sqrt(1.0 + slope * slope)
+        reach = np.abs(d) + self.half[ch] * np.abs(slope) * cos + self.width[ch] / 2 * cos
+        return ch[reach > np.abs(self.man_d0[ch]) - CLEARED]
+
     @property
     def _sticking_out(self) -> list[tuple[int, tuple[int, float, float]]]:
         """Per spot, the lane ranges a car parked there reaches into (usually none)."""
@@ -401,6 +477,15 @@ class Fleet:
         return self._spot_intrusions
 
     _spot_intrusions: list | None = None
+
+    def _beside(self, lanes: np.ndarray, others: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Per car, the arc length on neighbour lane ``others`` beside ``s`` on ``lanes``."""
+        return np.array(
+            [
+                self.net.beside(a, b, x)
+                for a, b, x in zip(lanes.tolist(), others.tolist(), s.tolist())
+            ]
+        )
 
     def _prepare(self) -> None:
         """Arrays the updates reuse."""
@@ -449,12 +534,10 @@ class Fleet:
             rest = np.where(nearer, F[1:, f_lane], rest)
         lv, lo, ex = rest
         # a car changing lane also keeps behind what is ahead on the lane it leaves
-        ch = np.nonzero(
-            (self.man == CHANGE) & (self.man_x < CLEARED * self.man_len) & (self.state == DRIVING)
-        )[0]
+        ch = self._leaving()
         if len(ch):
             o = self.origin[ch]
-            sm = s[ch] * self.net.length[o] / self.net.length[lane[ch]]
+            sm = self._beside(lane[ch], o, s[ch])
             j = np.searchsorted(E[0], o * _KEY + sm, side="right")
             e = E[:, np.minimum(j, n_e - 1)]
             g2 = np.where((e[1] == o) & (j < n_e) & (e[4] != ch), e[2] - sm - self.half[ch], np.inf)
@@ -482,7 +565,11 @@ class Fleet:
         gap, lv, lo, ex = self._leaders(E, F)
         a, stop = self._accelerations(gap, lv, ex, entry[0])
         a = self._lane_changes(move, a, E)
+        heading = np.nonzero(move & (self.spot >= 0) & (self.man == NONE))[0]
+        before = self._to_spot(heading)
         self._integrate(move, a, gap, lv, lo, stop, T)
+        if len(heading):
+            self._start_parking(heading, before)
         self.time += T
         self.updates += 1
         if self.spots and self.updates % max(1, int(round(2.0 / T))) == 0:
@@ -490,7 +577,7 @@ class Fleet:
         self._poses()
 
     def _accelerations(self, gap, lv, ex, entry):
-        p, net = self.driver, self.net
+        p = self.driver
         lane, v = self.lane, self.v
         front = self.s + self.half
         n1 = self.next1
@@ -501,15 +588,18 @@ class Fleet:
         to_end = self._len_x[lane] - front
         brake = (v * v - np.minimum(cap1, v) ** 2) * (0.5 / p.decel) + 5.0
         want = np.where(to_end < brake, np.minimum(want, cap1), want)
-        want = np.where((self.man == PULL_OUT) | (self.man == PARK_IN), np.minimum(want, 6.0), want)
-        # stop marks: the lane's end before an ungranted junction, a parking spot
-        stop = np.where(self.granted, np.inf, entry - 0.3)
-        for i in np.nonzero((self.spot >= 0) & (self.state == DRIVING))[0].tolist():
-            spot = self.spots[self.spot[i]]
-            if lane[i] == spot.lane:
-                stop[i] = min(stop[i], spot.s - self.s[i])
-            elif n1[i] == spot.lane:
-                stop[i] = min(stop[i], net.length[lane[i]] - self.s[i] + spot.s)
+        manoeuvre = (self.man == PULL_OUT) | (self.man == PARK_IN)
+        want = np.where(manoeuvre, np.minimum(want, PARKING_SPEED), want)
+        # stop marks: the lane's end before an ungranted junction (a car in a junction
+        # is granted only up to its exit lane), a parking spot
+        stop = np.where(self.granted & ~self._junction_x[lane], np.inf, entry - 0.3)
+        parking = np.nonzero((self.spot >= 0) & (self.state == DRIVING))[0]
+        if len(parking):
+            to_spot = self._to_spot(parking)
+            stop[parking] = np.minimum(stop[parking], to_spot)
+            # a car about to park slows to parking speed
+            near = parking[to_spot < 2 * MAX_PARK_IN]
+            want[near] = np.minimum(want[near], PARKING_SPEED)
         # follow whichever comes first: the leader (at its standstill distance) or the mark
         s0 = p.min_gap + ex
         mark = stop - 0.3 < gap - s0
@@ -524,15 +614,17 @@ class Fleet:
         return a, stop
 
     def _entry(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per car outside junctions: the distance from its front to the next junction
-        entry on its route within two lanes (inf: none), and whether that entry is
-        after the next lane (a short lane in between)."""
+        """Per car: the distance from its front to the next junction entry on its route
+        within two lanes (inf: none), and whether that entry is after the next lane (a
+        short lane in between). For a car in a junction, the entry of the next junction
+        past the lane it exits onto: its grant ends at that lane, so however short the
+        lane, it stops there unless granted again."""
         lane, n1, n2 = self.lane, self.next1, self.next2
         jx = self._junction_x
         outside = ~jx[lane]
         to_end = self._len_x[lane] - self.s - self.half
         first = outside & jx[n1]
-        second = outside & ~jx[n1] & jx[n2]
+        second = ~jx[n1] & jx[n2]
         dist = np.where(first, to_end, np.where(second, to_end + self._len_x[n1], np.inf))
         return dist, second
 
@@ -633,7 +725,7 @@ class Fleet:
             for side, target in ((1, int(net.left[li])), (-1, int(net.right[li]))):
                 if target < 0 or not self.live[target]:
                     continue
-                st = float(self.s[i]) * net.length[target] / net.length[li]
+                st = float(net.beside(li, target, float(self.s[i])))
                 j = bisect.bisect_right(keys, target * _KEY + st)
                 if j < n_e and E[1, j] == target:
                     gap_l, v_l = E[2, j] - (st + half), E[3, j]
@@ -758,25 +850,43 @@ class Fleet:
                 self.man[i] = NONE
                 self.v[i] = 0.0
                 self.s[i] = spot.s
-                x, y, h = self.net.paths.pose(
-                    np.array([spot.lane]), np.array([spot.s]), np.array([spot.d])
-                )
-                self.parked_pose[i] = (float(x[0]), float(y[0]), float(h[0]))
+                self.parked_pose[i] = spot.pose(self.width[i])
                 spot.occupant, spot.reserved = i, -1
                 self.park_time[i] = np.inf
                 self.depart_time[i] = t + float(self.rng.uniform(20.0, 120.0))
-        # approaching a reserved spot: start moving aside over its last metres
-        heading = np.nonzero((self.state == DRIVING) & (self.spot >= 0) & (self.man == NONE))[0]
-        for i in heading.tolist():
-            spot = self.spots[self.spot[i]]
-            if self.lane[i] == spot.lane and spot.s - self.s[i] <= MANEUVER_LENGTH:
-                self.man[i] = PARK_IN
-                self.man_x[i] = MANEUVER_LENGTH - (spot.s - self.s[i])
-                self.man_len[i] = MANEUVER_LENGTH
         # departures
         leave = np.nonzero((self.state == PARKED) & (self.depart_time <= t) & ~self.frozen)[0]
         for i in leave.tolist():
             self._pull_out(i, E)
+
+    def _to_spot(self, idx: np.ndarray) -> np.ndarray:
+        """Distance along the route from each car's centre to its reserved spot (inf:
+        not on this lane or the next)."""
+        out = np.full(len(idx), np.inf)
+        for k, i in enumerate(idx.tolist()):
+            spot = self.spots[self.spot[i]]
+            if self.lane[i] == spot.lane:
+                out[k] = spot.s - self.s[i]
+            elif self.next1[i] == spot.lane:
+                out[k] = self.net.length[self.lane[i]] - self.s[i] + spot.s
+        return out
+
+    def _start_parking(self, idx: np.ndarray, before: np.ndarray) -> None:
+        """Cars ``idx`` that came within :data:`MANEUVER_LENGTH` of their spot in this
+        interval (``before``: their distance at its start) begin moving aside. The move
+        is laid out from where each stood at the interval's start, so that the car
+        leaves its lane's centre exactly there (no sideways jump between decisions)."""
+        after = self._to_spot(idx)
+        for i, d0, d1 in zip(idx.tolist(), before.tolist(), after.tolist()):
+            if d1 > MANEUVER_LENGTH:
+                continue
+            spot = self.spots[self.spot[i]]
+            self.man[i] = PARK_IN
+            self.man_len[i] = min(max(d0, MANEUVER_LENGTH), MAX_PARK_IN)
+            self.man_x[i] = self.man_len[i] - d1
+            d = spot.offset(self.width[i])
+            end = self._kerb_end_pose(spot.lane, spot.s, d, 1.0, self.half[i])
+            self.man_fix[i] = _pose_delta(spot.pose(self.width[i]), end)
 
     def _find_spot(self, i: int) -> None:
         net = self.net
@@ -798,7 +908,7 @@ class Fleet:
             self.spots[best].reserved = i
             self.spot[i] = best
             # the route must pass the spot's lane: it is this lane or the next one
-            self.man_d0[i] = self.spots[best].d
+            self.man_d0[i] = self.spots[best].offset(self.width[i])
 
     def _pull_out(self, i: int, E: np.ndarray) -> None:
         spot = self.spots[self.spot[i]]
@@ -820,9 +930,11 @@ class Fleet:
         self.state[i] = DRIVING
         self.lane[i], self.s[i], self.v[i] = lane, s, 0.0
         self.man[i] = PULL_OUT
-        self.man_d0[i] = spot.d
+        self.man_d0[i] = d = spot.offset(self.width[i])
         self.man_x[i] = 0.0
         self.man_len[i] = MANEUVER_LENGTH
+        start = self._kerb_end_pose(lane, s, d, -1.0, self.half[i])
+        self.man_fix[i] = _pose_delta(self.parked_pose[i], start)
         self.depart_time[i] = np.inf
         spot.occupant = -1
         self.spot[i] = -1
@@ -833,32 +945,41 @@ class Fleet:
 
     def _lateral(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lateral offset (left +) and its slope along the lane, per car."""
-        man = self.man[idx]
-        d = np.zeros(len(idx))
-        slope = np.zeros(len(idx))
-        u = self.man_x[idx] / np.maximum(self.man_len[idx], 1e-6)
-        out = (man == CHANGE) | (man == PULL_OUT)
-        d0 = self.man_d0[idx]
-        d = np.where(out, d0 * (1.0 - smoothstep(u)), d)
-        slope = np.where(out, -d0 * smoothstep_slope(u) / self.man_len[idx], slope)
-        park = man == PARK_IN
-        d = np.where(park, d0 * smoothstep(u), d)
-        slope = np.where(park, d0 * smoothstep_slope(u) / self.man_len[idx], slope)
-        return d, slope
+        return lateral_path(self.man[idx], self.man_x[idx], self.man_len[idx], self.man_d0[idx])
 
     def _poses(self) -> None:
         drive = np.nonzero(self.state == DRIVING)[0]
         if len(drive):
-            if (self.man[drive] != NONE).any():
+            man = self.man[drive]
+            if (man != NONE).any():
                 d, slope = self._lateral(drive)
-                x, y, h = self.net.paths.pose(self.lane[drive], self.s[drive], d)
-                h = h + np.arctan(slope)
+                end = np.where(man == PULL_OUT, -1.0, np.where(man == PARK_IN, 1.0, 0.0))
+                x, y, h = self._kerb_end_pose(self.lane[drive], self.s[drive], d, end,
+                                              self.half[drive], slope)  # fmt: skip
+                # blend from / into the exact parked pose (the lane's curve makes the
+                # path's ends differ from it by centimetres)
+                u = smoothstep(self.man_x[drive] / np.maximum(self.man_len[drive], 1e-6))
+                w = np.where(man == PULL_OUT, 1.0 - u, np.where(man == PARK_IN, u, 0.0))
+                fix = self.man_fix[drive] * w[:, None]
+                x, y, h = x + fix[:, 0], y + fix[:, 1], h + fix[:, 2]
             else:
                 x, y, h = self.net.paths.pose(self.lane[drive], self.s[drive])
             self.x[drive], self.y[drive], self.yaw[drive] = x, y, h
         park = np.nonzero(self.state == PARKED)[0]
         if len(park):
             self.x[park], self.y[park], self.yaw[park] = self.parked_pose[park].T
+
+    def _kerb_end_pose(self, lane, s, d, end, half, slope=0.0):
+        """The pose of a car whose centre is at arc length ``s`` when the lateral path
+        ``d`` (with ``slope``) is that of its rear (``end`` -1: pulling out), its front
+        (+1: parking) or its centre (0: changing lane). The end nearest the kerb follows
+        the path and the body pivots about it, so a car moving off or onto the kerb line
+        never swings a corner over it."""
+        ref = np.asarray(end, float) * half
+        x, y, h = self.net.paths.pose(np.atleast_1d(lane), np.atleast_1d(s + ref),
+                                      np.atleast_1d(np.asarray(d, float)))  # fmt: skip
+        h = h + np.arctan(slope)
+        return x - ref * np.cos(h), y - ref * np.sin(h), h
 
     def resync(self, i: int, x: float, y: float) -> None:
         """Put car ``i`` where its body stands (after a collision stopped it), at rest."""

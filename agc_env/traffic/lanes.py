@@ -72,6 +72,7 @@ class LaneNetwork:
         self.left = np.full(n, -1, np.int64)
         self.right = np.full(n, -1, np.int64)
         self._neighbours()
+        self._beside: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self.conflicts = self._conflicts()
         self.conflict_bits = [
             sum(1 << int(b) for b in np.nonzero(row)[0]) for row in self.conflicts
@@ -252,6 +253,23 @@ class LaneNetwork:
             if m.any():
                 out.append((k, float(s[m].min()), float(s[m].max())))
         return out
+
+    def beside(self, a: int, b: int, s):
+        """Arc length(s) on lane ``b`` beside arc length(s) ``s`` of its neighbour ``a``:
+        where a car changing from ``a`` to ``b`` (or its trace on ``a``) stands. Lanes
+        of one road differ in length where they curve, so this is a projection, not a
+        ratio of lengths."""
+        table = self._beside.get((a, b))
+        if table is None:
+            p = self.paths
+            xy, s_a = p.sample(a, 1.0)
+            segments = np.arange(p.offset[b], p.offset[b + 1] - 1)
+            s_b = np.empty(len(s_a))
+            for k, point in enumerate(xy):
+                _, sb, lateral, _, _ = p.project(point, segments)
+                s_b[k] = sb[int(np.argmin(np.abs(lateral)))]
+            table = self._beside[(a, b)] = (s_a, np.maximum.accumulate(s_b))
+        return np.interp(s, *table)
 
     def intrusions(
         self,

@@ -1,6 +1,8 @@
 """The env draws an appearance per reset: recorded in the infos, reproducible from the
 seed, different across seeds, and configurable like any other field."""
 
+import json
+
 import numpy as np
 import pytest
 from small_env import make
@@ -24,6 +26,26 @@ def test_the_draw_is_recorded_and_reproduced_by_the_seed():
     assert a["weather"] in ("clear", "overcast", "fog", "rain")
     assert set(a) >= {"sun_azimuth_deg", "fog", "rain", "dusk", "jpeg_quality", "paint"}
     assert env.reset(seed=4)[1]["ugv"]["appearance"] == a
+
+
+def plain(value) -> bool:
+    """Whether ``value`` is built of Python's own JSON types only (no numpy scalars)."""
+    if isinstance(value, dict):
+        return all(isinstance(k, str) and plain(v) for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return all(plain(v) for v in value)
+    return value is None or type(value) in (bool, int, float, str)
+
+
+def test_infos_hold_plain_values():
+    env = make()
+    for seed in (0, 1, 2):
+        _, infos = env.reset(seed=seed)
+        assert all(plain(infos[a]["appearance"]) for a in infos), infos["uav"]["appearance"]
+        assert plain(infos)
+        json.dumps(infos)  # a record as it is written
+    _, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+    assert plain(infos)
 
 
 def test_fixed_is_the_same_look_whatever_the_seed():

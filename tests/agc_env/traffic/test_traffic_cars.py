@@ -1,12 +1,16 @@
 """Moving cars: spawning, a long run without overlaps or leaving the road, the UGV as a
 leader, parking turnover, determinism."""
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 from traffic_checks import Footprints, any_overlap, box_corners, boxes_overlap
 
+from agc_env.scenario import get_scenario
 from agc_env.seeding import stream
-from agc_env.traffic import Box, Fleet
+from agc_env.town import load_town
+from agc_env.traffic import Box, Fleet, LaneNetwork
 from agc_env.traffic.cars import DRIVING, PARKED
 
 
@@ -19,20 +23,34 @@ def make_fleet(town, lanes, scenario, ugv_start, seed=0, n=40, **kw):
                  avoid=ugv_start, **kw)  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def long_run(town, lanes, scenario, ugv_start):
+@dataclass
+class LongRun:
+    town: object
+    scenario: object
+    fleet: Fleet
+    frames: list  # per update: (corners of every car, their states)
+    odometer: np.ndarray
+
+
+# the published pairs' first episode, and a generated one whose target and distractors
+# stand at the kerb between the town's parked cars
+@pytest.fixture(scope="module", params=[("town10hd", 0), ("town10hd-medium", 2)], ids=str)
+def long_run(request):
     """A fleet with parking turnover, driven 180 s at 1 Hz around a parked UGV; the
     corners of every car after every update."""
-    f = make_fleet(town, lanes, scenario, ugv_start, parked=town.parked, turnover=1.0,
-                   horizon=120.0)  # fmt: skip
+    scenario = get_scenario(*request.param)
+    town = load_town(scenario.town)
+    ugv = Box(*scenario.ugv_start, 3.9, 1.8)
+    f = make_fleet(town, LaneNetwork.for_town(town), scenario, ugv, parked=town.parked,
+                   turnover=1.0, horizon=120.0)  # fmt: skip
     frames = [(fleet_corners(f), f.state.copy())]
     odometer = np.zeros(f.n)
     for _ in range(180):
         s0 = f.s.copy()
-        f.update(1.0, ugv_start)
+        f.update(1.0, ugv)
         odometer += np.maximum(f.s - s0, 0.0)
         frames.append((fleet_corners(f), f.state.copy()))
-    return f, frames, odometer
+    return LongRun(town, scenario, f, frames, odometer)
 
 
 def test_cars_spawn_clear_of_everything(town, lanes, scenario, ugv_start):
@@ -47,17 +65,13 @@ def test_cars_spawn_clear_of_everything(town, lanes, scenario, ugv_start):
         assert town.on_surface(np.vstack([q, q.mean(axis=0)]), "driving").all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known bug since the land-use dressing's kerbside parked cars: cars pulling in or "
-    "out of those slots clip the sidewalk with a corner (1.4-1.8 m from the slot), and a "
-    "turnover car can overlap a scenario vehicle; open in issue 12",
-)
-def test_a_long_run_never_overlaps_leaves_the_road_or_enters_anything(town, scenario, long_run):
-    f, frames, odometer = long_run
-    statics = [v.corners() for v in scenario.vehicles]
+def test_a_long_run_never_overlaps_leaves_the_road_or_enters_anything(long_run):
+    """Also while cars pull out of and into the kerbside spots between the scenario's
+    vehicles: no corner over the kerb, none into a truck."""
+    town, f, odometer = long_run.town, long_run.fleet, long_run.odometer
+    statics = [v.corners() for v in long_run.scenario.vehicles]
     solid = Footprints(town)  # building footprints
-    for quads, state in frames:
+    for quads, state in long_run.frames:
         assert any_overlap(quads + statics) is None  # no car in a car or a static vehicle
         pts = np.concatenate([np.vstack([q, q.mean(axis=0)]) for q in quads])
         assert not solid.inside(pts).any()
@@ -68,8 +82,8 @@ def test_a_long_run_never_overlaps_leaves_the_road_or_enters_anything(town, scen
     assert np.median(odometer[moving]) > 150.0  # the traffic flows
 
 
-def test_parked_cars_pull_out_and_others_park(town, long_run):
-    f, frames, _ = long_run
+def test_parked_cars_pull_out_and_others_park(long_run):
+    f, frames = long_run.fleet, long_run.frames
     n_spots = len(f.spots)
     first, last = frames[0][1], np.array([st for _, st in frames])
     left = (last[:, :n_spots] == DRIVING).any(axis=0)
@@ -77,6 +91,17 @@ def test_parked_cars_pull_out_and_others_park(town, long_run):
     assert (first[:n_spots] == PARKED).all()
     assert left.sum() >= 2
     assert parked_later.sum() >= 1
+
+
+def test_a_parked_cars_spot_is_where_it_stands(town, lanes):
+    """A spot's arc length and offset on its lane put a car where the town's car stands
+    (also next to a bend in the lane's polyline), so pulling out starts from there."""
+    f = Fleet(lanes, stream(0, "traffic"), 0, parked=town.parked, turnover=1.0)
+    spots = [sp for sp in f.spots if sp.lane >= 0]
+    assert len(spots) >= 10
+    for sp in spots:
+        x, y, _ = lanes.paths.pose(np.array([sp.lane]), np.array([sp.s]), np.array([sp.d]))
+        assert np.hypot(x[0] - sp.vehicle.x, y[0] - sp.vehicle.y) < 0.3
 
 
 def test_the_ugv_is_a_leader(lanes):
