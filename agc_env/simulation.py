@@ -302,7 +302,7 @@ class Simulation:
         if agent == "uav":
             x, y, z = self.drone.position
             pose = (x, y, z, self.drone.yaw)
-            seen = self.traffic_vehicles(_in_box(cam.footprint(pose), 4.0))
+            seen = self.traffic_vehicles(_near_footprint(cam.footprint(pose), 4.0))
             return cam.render(
                 self.raster,
                 self.scene_town,
@@ -327,13 +327,20 @@ class Simulation:
         return np.array([[x, y] + a * fwd + b * right for a, b in corners])
 
 
-def _in_box(footprint: np.ndarray, margin: float):
-    """A ``keep(x, y, person)`` for points within ``margin`` m of a footprint's bounding
-    box."""
-    lo, hi = footprint.min(axis=0) - margin, footprint.max(axis=0) + margin
+def _near_footprint(footprint: np.ndarray, margin: float):
+    """A ``keep(x, y, person)`` for points within about ``margin`` m of a convex
+    footprint (its sides moved out by ``margin``): a turned view's bounding box would
+    hand the camera up to twice the objects it shows."""
+    a = np.asarray(footprint, float)
+    edge = np.roll(a, -1, axis=0) - a
+    normal = np.column_stack([edge[:, 1], -edge[:, 0]])
+    normal /= np.maximum(np.hypot(*normal.T), 1e-12)[:, None]
+    if np.dot(a.mean(axis=0) - a[0], normal[0]) > 0:  # make the normals point outward
+        normal = -normal
+    limit = (a * normal).sum(axis=1) + margin
 
     def keep(x, y, person):
-        return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+        return (np.outer(x, normal[:, 0]) + np.outer(y, normal[:, 1]) <= limit).all(axis=1)
 
     return keep
 

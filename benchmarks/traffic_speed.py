@@ -168,9 +168,9 @@ def main(argv=None) -> int:
         cx, cy, cyaw = sim.car.pose
         return sim.fwd_cam.render(sim.raster, sim.scene_town, base[:-1] + extra, (cx + k, cy, cyaw))
 
-    from agc_env.simulation import _ahead, _in_box
+    from agc_env.simulation import _ahead, _near_footprint
 
-    seen_down = sim.traffic_vehicles(_in_box(sim.down_cam.footprint(pose), 4.0))
+    seen_down = sim.traffic_vehicles(_near_footprint(sim.down_cam.footprint(pose), 4.0))
     seen_fwd = sim.traffic_vehicles(_ahead(sim.car.pose, sim.fwd_cam.fov))
     down_ms = [median_time(lambda e=e: down(e), 15) * 1e3 for e in ([], seen_down)]
     fwd_ms = [median_time(lambda e=e: fwd(e), 15) * 1e3 for e in ([], seen_fwd)]

@@ -34,7 +34,6 @@ changing lane, passing a lane end, parking). The model, in order:
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -43,7 +42,6 @@ import numpy as np
 
 from agc_env.town.city import CAR_COLORS
 from agc_env.town.model import Vehicle
-from agc_env.town.parking import footprints_overlap
 from agc_env.traffic.idm import DriverParams, idm_accel, idm_scalar, mobil_change
 from agc_env.traffic.lanes import LaneNetwork
 
@@ -76,6 +74,32 @@ def _pose_delta(target, pose) -> tuple[float, float, float]:
     x, y, h = (float(np.asarray(a).ravel()[0]) for a in pose)
     dh = (target[2] - h + math.pi) % (2 * math.pi) - math.pi
     return target[0] - x, target[1] - y, dh
+
+
+def box_corners(x, y, yaw, length: float, width: float) -> np.ndarray:
+    """``(N, 4, 2)`` corners of boxes centred at ``x, y`` (arrays) facing ``yaw``."""
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    u = np.array([1.0, 1.0, -1.0, -1.0]) * (length / 2)
+    w = np.array([-1.0, 1.0, 1.0, -1.0]) * (width / 2)
+    return np.stack([x[:, None] + u * c - w * s, y[:, None] + u * s + w * c], axis=-1)
+
+
+def boxes_touch(boxes: np.ndarray, other: np.ndarray, margin: float) -> np.ndarray:
+    """Per box of ``boxes`` ``(N, 4, 2)``: whether it comes within ``margin`` of the
+    box ``other`` ``(4, 2)`` (separating axes: the sides of both)."""
+    sides = np.concatenate(
+        [
+            boxes[:, 1:3] - boxes[:, 0:2],
+            np.broadcast_to(other[1:3] - other[0:2], (len(boxes), 2, 2)),
+        ],
+        axis=1,
+    )
+    axes = np.stack([-sides[..., 1], sides[..., 0]], axis=-1)
+    axes /= np.maximum(np.linalg.norm(axes, axis=-1, keepdims=True), 1e-12)
+    pa = np.einsum("nkd,nad->nka", boxes, axes)
+    pb = np.einsum("kd,nad->nka", other, axes)
+    apart = (pa.max(axis=1) + margin < pb.min(axis=1)) | (pb.max(axis=1) + margin < pa.min(axis=1))
+    return ~apart.any(axis=1)
 
 
 def lateral_path(man, x, length, d0) -> tuple[np.ndarray, np.ndarray]:
@@ -294,17 +318,16 @@ class Fleet:
         d0 = spot.offset(width)
         u = np.linspace(0.0, 1.0, 25)
         lane = np.full(len(u), spot.lane)
+        poses = []
         for man, move in ((PULL_OUT, MANEUVER_LENGTH), (PARK_IN, MANEUVER_LENGTH),
                           (PARK_IN, MAX_PARK_IN)):  # fmt: skip
             d, slope = lateral_path(np.full(len(u), man), u * move, move, d0)
             s = spot.s + u * move if man == PULL_OUT else spot.s - move * (1.0 - u)
             end = -1.0 if man == PULL_OUT else 1.0
-            for x, y, h in zip(*self._kerb_end_pose(lane, s, d, end, length / 2, slope)):
-                body = dataclasses.replace(v, x=x, y=y, yaw=h, length=length, width=width)
-                if any(footprints_overlap(body.corners(), o.corners(), STATIC_CLEARANCE)
-                       for o in near):  # fmt: skip
-                    return False
-        return True
+            poses.append(self._kerb_end_pose(lane, s, d, end, length / 2, slope))
+        x, y, h = (np.concatenate(c) for c in zip(*poses))
+        bodies = box_corners(x, y, h, length, width)
+        return not any(boxes_touch(bodies, o.corners(), STATIC_CLEARANCE).any() for o in near)
 
     def _draw_speed(self) -> float:
         return self.speed * float(self.rng.uniform(0.85, 1.15))
@@ -388,7 +411,7 @@ class Fleet:
         cars[0] += cars[2]
         blocks.append(cars)
         moving_v = cars[3]
-        ghosts = self._leaving()
+        ghosts = self._ghosts = self._leaving()  # _leaders uses them too
         if len(ghosts):
             o = self.origin[ghosts]
             gb = self._beside(self.lane[ghosts], o, self.s[ghosts]) - self.half[ghosts]
@@ -534,7 +557,7 @@ class Fleet:
             rest = np.where(nearer, F[1:, f_lane], rest)
         lv, lo, ex = rest
         # a car changing lane also keeps behind what is ahead on the lane it leaves
-        ch = self._leaving()
+        ch = self._ghosts  # as _entities found them
         if len(ch):
             o = self.origin[ch]
             sm = self._beside(lane[ch], o, s[ch])

@@ -73,6 +73,11 @@ class LaneNetwork:
         self.right = np.full(n, -1, np.int64)
         self._neighbours()
         self._beside: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        for a in range(n):  # built now, not mid-episode
+            for b in (int(self.left[a]), int(self.right[a])):
+                if b >= 0:
+                    self.beside(a, b, 0.0)
+                    self.beside(b, a, 0.0)
         self.conflicts = self._conflicts()
         self.conflict_bits = [
             sum(1 << int(b) for b in np.nonzero(row)[0]) for row in self.conflicts
@@ -263,11 +268,14 @@ class LaneNetwork:
         if table is None:
             p = self.paths
             xy, s_a = p.sample(a, 1.0)
-            segments = np.arange(p.offset[b], p.offset[b + 1] - 1)
-            s_b = np.empty(len(s_a))
-            for k, point in enumerate(xy):
-                _, sb, lateral, _, _ = p.project(point, segments)
-                s_b[k] = sb[int(np.argmin(np.abs(lateral)))]
+            k = np.arange(p.offset[b], p.offset[b + 1] - 1)  # b's segments
+            k = k[p.inv_step[k] > 0]
+            rx, ry = xy[:, :1] - p.x[k], xy[:, 1:] - p.y[k]  # (points, segments)
+            t = np.clip((rx * p.dx[k] + ry * p.dy[k]) * p.inv_step[k] ** 2, 0.0, 1.0)
+            dist = np.hypot(rx - t * p.dx[k], ry - t * p.dy[k])
+            j = np.argmin(dist, axis=1)
+            rows = np.arange(len(s_a))
+            s_b = p.local_s[k[j]] + t[rows, j] / p.inv_step[k[j]]
             table = self._beside[(a, b)] = (s_a, np.maximum.accumulate(s_b))
         return np.interp(s, *table)
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from traffic_checks import Footprints, any_overlap, box_corners, boxes_overlap
 
-from agc_env.scenario import get_scenario
+from agc_env.scenario import Scenario, get_scenario
 from agc_env.seeding import stream
-from agc_env.town import load_town
+from agc_env.town import Town, load_town
 from agc_env.traffic import Box, Fleet, LaneNetwork
 from agc_env.traffic.cars import DRIVING, PARKED
 
@@ -25,8 +25,8 @@ def make_fleet(town, lanes, scenario, ugv_start, seed=0, n=40, **kw):
 
 @dataclass
 class LongRun:
-    town: object
-    scenario: object
+    town: Town
+    scenario: Scenario
     fleet: Fleet
     frames: list  # per update: (corners of every car, their states)
     odometer: np.ndarray
