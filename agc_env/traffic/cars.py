@@ -28,7 +28,10 @@ changing lane, passing a lane end, parking). The model, in order:
 6. Parking turnover (every 2 s): a parked car whose departure time has come pulls out when its lane
    is clear behind and beside it (a lateral move over 9 m of travel); a car whose
    parking time has come takes a free spot ahead on its lane, stops at it and moves
-   aside over the last 9 m.
+   aside over the last 9-18 m, from where it stood at the decision before. Both moves
+   are laid out for the car's end nearest the kerb (its rear pulling out, its front
+   parking), the body turning about it, so no corner swings over the kerb; a spot whose
+   moves would touch a static vehicle is not used.
 """
 
 from __future__ import annotations
