@@ -124,6 +124,39 @@ def test_the_ugv_is_a_leader(lanes):
     assert 1.0 < gap < 6.0  # queued behind it, at about its standstill distance
 
 
+def test_a_short_link_between_junctions_is_no_way_in(lanes):
+    """A car leaving a junction onto a link shorter than one decision's travel stops on it
+    while a lane conflicting with the next junction lane is held: its grant ended at
+    the link (it used to cross the link within one decision and enter unasked)."""
+    junction = lanes.junction
+    found = [
+        (j1, link, j2, j3)
+        for j1 in np.nonzero(junction & lanes.live())[0].tolist()
+        for link in lanes.successors[j1]
+        if not junction[link] and lanes.length[link] < 12.0
+        for j2 in lanes.successors[link]
+        if junction[j2]
+        for j3 in np.nonzero(lanes.conflicts[j2])[0].tolist()
+        if j3 not in (j1, j2) and j3 not in lanes.successors[link]
+    ]
+    # the straightest: no curve to slow the car down before the link
+    j1, link, j2, j3 = max(found, key=lambda q: min(lanes.curve_speed[[q[0], q[2]]]))
+    f = Fleet(lanes, stream(2, "traffic"), 2, avoid=Box(0.0, 1e6, 0.0, 1.0, 1.0))
+    for i, lane, s in ((0, j1, lanes.length[j1] - 6.0), (1, j3, lanes.length[j3] / 2)):
+        f.lane[i], f.s[i], f.v[i] = lane, s, 10.0 * (i == 0)
+        f.route[i] = [lane]
+        f._extend(i)
+        f.granted[i], f.held[i] = True, [lane]
+        f.held_count[lane] += 1
+    f.route[0] = [j1, link, j2, *lanes.successors[j2][:1]]
+    f.next1[0], f.next2[0] = link, j2
+    f.frozen[1] = True  # stands in the junction, holding its lane
+    for _ in range(10):
+        f.update(2.0)  # decisions at 0.5 Hz: 20 m of travel, more than the link
+        assert f.lane[0] != j2
+    assert f.lane[0] == link and f.v[0] < 0.1
+
+
 def test_same_seed_same_traffic_other_seed_other(town, lanes, scenario, ugv_start):
     def run(seed):
         f = make_fleet(town, lanes, scenario, ugv_start, seed=seed, n=20)

@@ -45,6 +45,22 @@ def test_neighbours_are_mutual_side_by_side_and_same_way(lanes):
         assert abs((heading[i] - h[0] + math.pi) % (2 * math.pi) - math.pi) < math.radians(20)
 
 
+def test_beside_is_the_point_across_on_the_neighbour_lane(lanes):
+    """A car changing lane keeps its place: the arc length beside it on the neighbour is
+    one lane spacing across, also where the two lanes differ in length (curves)."""
+    pairs = [(a, int(b)) for a in range(len(lanes)) for b in (lanes.left[a], lanes.right[a])
+             if b >= 0]  # fmt: skip
+    assert pairs
+    worst = 0.0
+    for a, b in pairs:
+        s = np.linspace(2.0, lanes.length[a] - 2.0, 12)
+        xa, ya, _ = lanes.paths.pose(np.full(len(s), a), s)
+        xb, yb, _ = lanes.paths.pose(np.full(len(s), b), lanes.beside(a, b, s))
+        spacing = (lanes.width[a] + lanes.width[b]) / 2
+        worst = max(worst, float(np.abs(np.hypot(xb - xa, yb - ya) - spacing).max()))
+    assert worst < 0.5
+
+
 def test_junction_conflicts_are_mutual_and_end_along_the_lane(lanes):
     c = lanes.conflicts
     assert c.any() and (c == c.T).all() and not c.diagonal().any()
