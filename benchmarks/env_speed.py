@@ -478,7 +478,11 @@ TOWN = """
         "driving_m2": town.surface_area("driving"), "extent_m": [x1 - x0, y1 - y0],
         "buildings": len(town.buildings), "trees": len(town.trees),
         "raster_full_mb": raster.shape[0] * raster.shape[1] * 4 * 4 / 3 / 2**20,
-        "raster_built_mb": (raster.built_bytes() + raster.ground.built_bytes()) / 2**20,
+        # every lighting's tiles (the cameras draw the episode's own), and the ground's
+        "raster_built_mb": (
+            sum(r.built_bytes() for r in raster.ground._lit.values())
+            + raster.ground.built_bytes()
+        ) / 2**20,
         "rss_mb": rss(),
     }))
 """
