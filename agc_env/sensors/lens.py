@@ -155,7 +155,7 @@ class ShotNoise:
         sigma = cv2.LUT(image, self._sigma_table)
         scale = 1.0 / (4 * NOISE_SCALE)
         # image + noise x sigma, saturated: the positive and the negative part of the
-        # noise in two uint8 passes each (the same pixels as one int16 pass, at a third
+        # noise in two uint8 passes each (the same pixels as one int16 pass, at two thirds
         # of its cost; cv2 rounds a product half to even, symmetric in its sign)
         cv2.add(image, cv2.multiply(up[i : i + h, j : j + w], sigma, scale=scale), image)
         return cv2.subtract(
