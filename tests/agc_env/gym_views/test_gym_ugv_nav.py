@@ -84,8 +84,15 @@ def test_rewards_progress_time_and_collision():
 
 def test_drive_the_plan_to_arrival():
     """A simple pursuit controller on the ground-truth plan arrives: the plan is drivable
-    and the arrival bonus, waypoint bonus and termination are paid once."""
-    env = ugv(episodes=0, action_mode="continuous", time_limit=90.0, frame_skip=2)
+    and the arrival bonus, waypoint bonus and termination are paid once. Traffic off: the
+    controller is blind, and a moving car in its lane is not what this test is about."""
+    env = ugv(
+        episodes=0,
+        action_mode="continuous",
+        time_limit=90.0,
+        frame_skip=2,
+        config_overrides={**FAST, "traffic.density": "off"},
+    )
     _, info = env.reset(seed=0)
     assert info["waypoints_total"] == len(info["waypoints"]) > 2
     sim = env.unwrapped.sim
