@@ -618,13 +618,6 @@ def _signed_tiles(name: str) -> tuple[np.ndarray, np.ndarray]:
     return np.clip(t, 0, 255).astype(np.uint8), np.clip(-t, 0, 255).astype(np.uint8)
 
 
-@functools.lru_cache(maxsize=16)
-def _signed_tiles(name: str) -> tuple[np.ndarray, np.ndarray]:
-    """The texture of class ``name`` split into its positive and negative parts."""
-    t = _textures()[name]
-    return np.clip(t, 0, 255).astype(np.uint8), np.clip(-t, 0, 255).astype(np.uint8)
-
-
 def _tiled(tile: np.ndarray, r0: int, c0: int, h: int, w: int) -> np.ndarray:
     """Rows ``[r0, r0+h)``, columns ``[c0, c0+w)`` of the plane tiled by ``tile``."""
     th, tw = tile.shape
