@@ -13,7 +13,8 @@ so a suite of 10 is the first 10 tasks of the suite of 50 with the same seed.
 straight line), ``medium`` 80-150 m by road with the target possibly out of view and
 1-2 same-colour trucks, ``hard`` 150-300 m by road, out of view, 2-3 same-colour trucks
 and a partly covered target. The measured facts of each task are in
-:attr:`~agc_env.scenario.Scenario.properties`; :func:`measure_task` recomputes them from the geometry.
+:attr:`~agc_env.scenario.Scenario.properties`; :func:`measure_task` recomputes them from
+the geometry.
 
 Instructions name the nearest one or two landmarks within :data:`LANDMARK_RANGE` of the
 target with one direction word, on a town of any size.
