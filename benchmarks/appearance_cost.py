@@ -57,7 +57,7 @@ def _effect_cases(sim) -> dict[str, tuple]:
 
 def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
     """Rows (measure, value) of the appearance's costs."""
-    from env_speed import ratio, reference_warp
+    from env_speed import ratio, reference_warp, steps_per_second
 
     env = agc_env.parallel_env(appearance="fixed")
     env.reset(seed=0)
@@ -114,7 +114,7 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
         ("every factor on", AppearanceConfig("fixed", **STRENGTH)),
     ):
         env = agc_env.parallel_env(config_overrides={**EVERY_STEP, "appearance": cfg})
-        cost = step_cpu(env, STEPS)
+        cost = 1.0 / steps_per_second(env, STEPS)  # processor s per step
         base = base or cost
         rows.append(
             (
@@ -127,19 +127,6 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
 
 def _weather_only() -> AppearanceConfig:
     return AppearanceConfig("fixed", overcast=0.5, fog=0.35, rain=0.8)
-
-
-def step_cpu(env, n: int) -> float:
-    """Processor seconds per env step (both agents moving), after a reset."""
-    env.reset(seed=0)
-    actions = {"uav": np.array([0.3, 0.2, 0.0, 0.1], np.float32), "ugv": np.array([0.5, 0.1, 0])}
-    env.step(actions)
-    t = time.process_time()
-    for _ in range(n):
-        if not env.agents:
-            env.reset(seed=0)
-        env.step(actions)
-    return (time.process_time() - t) / n
 
 
 def _cpu(fn) -> float:
