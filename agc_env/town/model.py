@@ -9,7 +9,10 @@ built by :mod:`agc_env.town.opendrive` (real maps) or :mod:`agc_env.town.procedu
 from __future__ import annotations
 
 import functools
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
@@ -353,3 +356,21 @@ class Town:
         from agc_env.town.graph import shortest_path
 
         return shortest_path(self.graph, start, goal)
+
+
+_T = TypeVar("_T")
+
+
+def per_town(build: Callable[[Town], _T]) -> Callable[[Town], _T]:
+    """``build(town)`` made once per town and kept while the town lives (towns hash by
+    identity; the cache holds them weakly)."""
+    cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+    @functools.wraps(build)
+    def cached(town: Town) -> _T:
+        out = cache.get(town)
+        if out is None:
+            out = cache[town] = build(town)
+        return out
+
+    return cached

@@ -22,12 +22,11 @@ from __future__ import annotations
 import bisect
 import functools
 import math
-import weakref
 
 import numpy as np
 
 from agc_env.town.graph import pairs_within
-from agc_env.town.model import Town
+from agc_env.town.model import Town, per_town
 from agc_env.traffic.paths import PathSet
 
 CONFLICT_DISTANCE = 2.4  # m between junction centrelines below which cars could touch
@@ -35,7 +34,6 @@ LATERAL_ACCEL = 2.5  # m/s^2 in curves
 MIN_CURVE_SPEED = 3.0  # m/s
 CORRIDOR = 1.25  # m either side of a centreline that a car on the lane occupies (+margin)
 _LINK = 1.5  # m: lane ends this close are connected
-_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 class LaneNetwork:
@@ -88,10 +86,7 @@ class LaneNetwork:
     @classmethod
     def for_town(cls, town: Town) -> LaneNetwork:
         """The network of ``town``, built on first use and cached with the town."""
-        net = _CACHE.get(town)
-        if net is None:
-            net = _CACHE[town] = cls(town)
-        return net
+        return _lane_network(town)
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -385,3 +380,6 @@ def _strong_components(succ: list[list[int]]) -> np.ndarray:
                 parent = work[-1][0]
                 low[parent] = min(low[parent], low[v])
     return comp
+
+
+_lane_network = per_town(LaneNetwork)

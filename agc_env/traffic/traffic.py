@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -28,7 +27,7 @@ import pymunk
 from agc_env.config import TRAFFIC_DENSITIES, TrafficConfig
 from agc_env.physics.world import PhysicsWorld
 from agc_env.seeding import stream
-from agc_env.town.model import Town, Vehicle
+from agc_env.town.model import Town, Vehicle, per_town
 from agc_env.traffic.cars import PARKED, Box, Fleet
 from agc_env.traffic.lanes import LaneNetwork, inside_polygon
 from agc_env.traffic.pedestrians import BODY_RADIUS, Crowd
@@ -37,8 +36,6 @@ from agc_env.traffic.walkways import WalkNetwork
 RELEASE = 1.0  # s after the last contact before a stopped agent moves again
 LOW = 3.5  # m: below this the drone checks the traffic's boxes
 _KEY_BASE = -(10**7)  # contact keys of the agents' bodies (clear of other obstacles)
-_BARE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-_CROSSINGS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def traffic_counts(config: TrafficConfig, town: Town) -> tuple[int, int]:
@@ -60,30 +57,26 @@ def traffic_counts(config: TrafficConfig, town: Town) -> tuple[int, int]:
     return int(cars), int(peds)
 
 
+@per_town
 def without_parked(town: Town) -> Town:
     """``town`` without its parked cars (one shared copy per town): the static world
     when the traffic manages them."""
-    bare = _BARE.get(town)
-    if bare is None:
-        bare = _BARE[town] = dataclasses.replace(town, parked=[], name=town.name)
-    return bare
+    return dataclasses.replace(town, parked=[], name=town.name)
 
 
+@per_town
 def crossing_lanes(town: Town) -> list[list[tuple[int, float, float]]]:
     """Per walkway edge, the lane stretches its crosswalk covers (cached per town)."""
-    out = _CROSSINGS.get(town)
-    if out is None:
-        walk, net = WalkNetwork.for_town(town), LaneNetwork.for_town(town)
-        by_crosswalk = {}
-        out = []
-        for c in walk.crossings:
-            if c is None:
-                out.append([])
-                continue
-            if c.crosswalk not in by_crosswalk:
-                by_crosswalk[c.crosswalk] = net.crossings(town.crosswalks[c.crosswalk])
-            out.append(by_crosswalk[c.crosswalk])
-        _CROSSINGS[town] = out
+    walk, net = WalkNetwork.for_town(town), LaneNetwork.for_town(town)
+    by_crosswalk = {}
+    out = []
+    for c in walk.crossings:
+        if c is None:
+            out.append([])
+            continue
+        if c.crosswalk not in by_crosswalk:
+            by_crosswalk[c.crosswalk] = net.crossings(town.crosswalks[c.crosswalk])
+        out.append(by_crosswalk[c.crosswalk])
     return out
 
 

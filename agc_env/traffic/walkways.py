@@ -19,13 +19,12 @@ sidewalk (``road_in``..``road_out``) is where pedestrians meet cars.
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from agc_env.town.model import Town, rasterize_polygons
+from agc_env.town.model import Town, per_town, rasterize_polygons
 from agc_env.traffic.lanes import inside_polygon
 from agc_env.traffic.paths import PathSet
 
@@ -33,7 +32,6 @@ RES = 0.5  # m per cell of the walkable grid
 MIN_CLEARANCE = 0.6  # m from a skeleton cell centre to the nearest unwalkable cell centre
 MAX_BRIDGE = 5.0  # m a crosswalk may be lengthened to reach a sidewalk
 SPUR = 4.0  # m: dead-end branches shorter than this are dropped
-_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 @dataclass
@@ -99,10 +97,7 @@ class WalkNetwork:
     @classmethod
     def for_town(cls, town: Town) -> WalkNetwork:
         """The network of ``town``, built on first use and cached with the town."""
-        net = _CACHE.get(town)
-        if net is None:
-            net = _CACHE[town] = cls(town)
-        return net
+        return _walk_network(town)
 
     def __len__(self) -> int:
         return len(self.ends)
@@ -378,3 +373,6 @@ def _simplify(pts: np.ndarray, eps: float) -> np.ndarray:
         t = np.linspace(0.0, 1.0, n + 1)[1:, None]
         out.append(a + (b - a) * t)
     return np.concatenate(out)
+
+
+_walk_network = per_town(WalkNetwork)
