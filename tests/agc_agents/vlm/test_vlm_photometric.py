@@ -6,7 +6,7 @@ import vlm_synth
 
 from agc_agents.vlm import OfflineVLM, prompts
 from agc_agents.vlm.asphalt import asphalt_mask, estimate_asphalt
-from agc_agents.vlm.offline import OfflineConfig
+from agc_agents.vlm.offline import OfflineConfig, find_vehicles
 from agc_agents.vlm.photometric import estimate, noise_sigma, normalize
 
 
@@ -108,3 +108,53 @@ def test_the_normalisation_is_what_survives_a_cast_and_noise():
             for v in (on, off)
         ]
         assert hit == [True, False], color
+
+
+def _light(img, rgb, haze=0.0, airlight=(190, 186, 178)):
+    """A changed light: per-channel irradiance ``rgb`` (a 4300 K sun, dusk: warm and dim),
+    then a contrast loss ``haze`` towards ``airlight`` (fog)."""
+    f = img.astype(np.float32) * np.asarray(rgb, np.float32)
+    f = f * (1.0 - haze) + np.asarray(airlight, np.float32) * haze
+    return np.clip(f + 0.5, 0, 255).astype(np.uint8)
+
+
+WARM = {"4300 K": ((1.0, 0.9, 0.76), 0.0)}
+"""A 4300 K light (RGB irradiance relative to daylight)."""
+WARM_HAZY = {**WARM, "4300 K, dim, hazy": ((0.8, 0.7, 0.58), 0.25)}
+"""... and the same dimmed to dusk through haze: where a green roof's saturation falls
+under an absolute threshold written for clear daylight."""
+
+
+def test_green_and_white_trucks_are_found_under_a_warm_hazy_light():
+    """A green truck is still green under a 4300 K light, dimmed, through haze (its
+    saturation falls: the rule takes a paint a person calls green, not only the most
+    saturated); a white truck still white under the 4300 K light."""
+    vlm = OfflineVLM(temperature=0.0)
+    for color, seed, conditions in (("green", 5, WARM_HAZY), ("white", 4, WARM)):
+        scene = vlm_synth.town(seed=seed, px_per_m=7.75, target_color=color, other_trucks=2)
+        h, w = scene.image.shape[:2]
+        p = prompts.locate_planar(f"the {color} truck", (w, h))
+        for name, (rgb, haze) in conditions.items():
+            img = _light(scene.image, rgb, haze)
+            r = vlm.query("locate_planar", p, [img])
+            assert r.ok, (color, name, r.error)
+            err = np.hypot(*np.subtract(r.parsed["point"], scene.target))
+            assert err < 25, (color, name, err)
+
+
+def test_a_grey_truck_is_not_called_white_under_any_light():
+    """A grey truck beside a white one is not white, in daylight or a 4300 K light."""
+    scene = vlm_synth.town(seed=4, px_per_m=7.75, target_color="white", other_trucks=0)
+    img = scene.image.copy()
+    lane = 7.0 * scene.px_per_m
+    u = scene.road_centres_u[1] + 0.22 * lane
+    v = 0.5 * (scene.road_centres_v[0] + scene.road_centres_v[1])
+    assert np.hypot(u - scene.target[0], v - scene.target[1]) > 100
+    vlm_synth.draw_truck(img, u, v, scene.px_per_m, False, (150, 150, 154))
+    cfg = OfflineConfig()
+    conditions = {"daylight": ((1.0, 1.0, 1.0), 0.0), **WARM}
+    for name, (rgb, haze) in conditions.items():
+        white = find_vehicles(_light(img, rgb, haze), ("white",), cfg)
+        near = [np.hypot(c.u - scene.target[0], c.v - scene.target[1]) for c in white]
+        assert near and min(near) < 25, name  # white is seen at all
+        assert all(np.hypot(c.u - u, c.v - v) > 25 for c in white), name
