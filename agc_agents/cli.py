@@ -552,6 +552,7 @@ def cmd_suite(args: argparse.Namespace) -> int:
             difficulty=args.difficulty,
             knobs=knobs,
             name=args.name or Path(args.out).stem,
+            traffic=args.traffic,
         )
         generator = {
             "town": args.town,
@@ -564,9 +565,11 @@ def cmd_suite(args: argparse.Namespace) -> int:
     except (SuiteError, TaskError) as e:
         raise UsageError(str(e)) from None
     road = sorted(s.properties["road_distance"] for s in scenarios)
+    traffic = scenarios[0].traffic
     print(
         f"wrote {args.out}: {len(scenarios)} {args.difficulty} tasks on {args.town},"
         f" {road[0]:.0f}-{road[-1]:.0f} m by road (median {road[len(road) // 2]:.0f} m)"
+        + (f", traffic {traffic.to_dict()}" if traffic is not None else "")
     )
     return 0
 
@@ -667,6 +670,13 @@ def add_suite(sub: Any) -> None:
         default=[],
         metavar="KNOB=VALUE",
         help="override a task knob (agc_env.tasks.TaskKnobs), e.g. cars=[0,2]",
+    )
+    p.add_argument(
+        "--traffic",
+        default=None,
+        metavar="DENSITY",
+        help="the suite's traffic: off, light, moderate, heavy, N (N cars and N pedestrians)"
+        " or CARS,PEDESTRIANS (default: none stored; the env's default, moderate, applies)",
     )
     p.set_defaults(func=cmd_suite)
 

@@ -126,7 +126,10 @@ class TrafficConfig:
 
     Attributes:
         density: a key of :data:`TRAFFIC_DENSITIES`; sets the counts from the town's size
-            unless ``cars`` / ``pedestrians`` are given.
+            unless ``cars`` / ``pedestrians`` are given. None (the default): the suite's
+            traffic (a suite file's ``traffic`` field, see :class:`agc_env.scenario.SuiteTraffic`),
+            "moderate" for a suite without one. Setting ``density``, ``cars`` or
+            ``pedestrians`` overrides the suite's (see :func:`agc_env.traffic.episode_traffic`).
         cars: moving cars at the start (None: from ``density``).
         pedestrians: pedestrians (None: from ``density``).
         parked_turnover: the chance that each of the town's parked cars pulls out into
@@ -143,7 +146,7 @@ class TrafficConfig:
     of the first release, bit for bit.
     """
 
-    density: str = "moderate"
+    density: str | None = None
     cars: int | None = None
     pedestrians: int | None = None
     parked_turnover: float = 0.3
@@ -153,7 +156,7 @@ class TrafficConfig:
     def __post_init__(self):
         check_finite(self)
         _check(
-            self.density in TRAFFIC_DENSITIES,
+            self.density is None or self.density in TRAFFIC_DENSITIES,
             "density",
             f"must be one of {', '.join(TRAFFIC_DENSITIES)}, got {self.density!r}",
         )

@@ -74,9 +74,10 @@ Every step, per agent: ``time``, ``distance``, ``arrived``, ``success``,
 ``arrival_time``, ``collisions``, ``collisions_by_kind``, ``path_length``, ``speed``.
 At reset also: ``instruction``, ``scenario`` (the scenario's facts: id, suite, town,
 target, goal, starts, time budget, success radius), ``camera`` (this agent's camera
-size and FOV), ``pose_frame``, ``action_scale`` and ``appearance`` (the conditions
+size and FOV), ``pose_frame``, ``action_scale``, ``appearance`` (the conditions
 drawn for the episode: sun, exposure, white balance, cloud, fog, rain, dusk, sensor
-effects; :mod:`agc_env.sensors.appearance`).
+effects; :mod:`agc_env.sensors.appearance`) and ``traffic`` (the density the episode
+runs with, its cars and pedestrians, and whether the suite or the config set it).
 
 ## Rendering
 
@@ -388,6 +389,7 @@ class AirGroundEnv(ParallelEnv, EzPickle):
                 pose_frame=self.config.pose_frame,
                 action_scale=scales[agent],
                 appearance=self.sim.appearance.to_dict(),
+                traffic=self.sim.traffic_info(),
             )
         if self.render_mode == "human":
             self.render()

@@ -15,7 +15,10 @@ Suites (:func:`load_suite` names):
 - a path to a suite ``.json`` (as :func:`save_suite` writes it).
 
 Suite files are portable: a town is named by its built-in name or procedural spec, or
-by a path relative to the suite file plus the file's SHA-256, which loading checks.
+by a path relative to the suite file plus the file's SHA-256, which loading checks. A
+suite file's ``traffic`` field (:class:`SuiteTraffic`; optional, files without it load as
+before) is the traffic density its episodes run with unless the env config sets
+``traffic.density``, ``traffic.cars`` or ``traffic.pedestrians``.
 :func:`make_suite` draws new suites with the task generator (:mod:`agc_env.tasks`).
 """
 
@@ -53,6 +56,7 @@ __all__ = [
     "TRUCK_KINDS",
     "Scenario",
     "SuiteError",
+    "SuiteTraffic",
     "builtin_suites",
     "dress_scene",
     "get_scenario",
@@ -69,6 +73,58 @@ SUITE_FORMAT = "agc-vln-suite/2"
 
 class SuiteError(ValueError):
     """A suite name, file or episode index is invalid."""
+
+
+@dataclass(frozen=True)
+class SuiteTraffic:
+    """The traffic a suite's episodes run with: a density of
+    :data:`agc_env.config.TRAFFIC_DENSITIES` (counts from the town's lane length and
+    sidewalk area) and optionally fixed counts of moving cars and pedestrians. The env
+    uses it wherever its config leaves ``traffic.density`` / ``cars`` / ``pedestrians``
+    unset (see :func:`agc_env.traffic.episode_traffic`)."""
+
+    density: str = "moderate"
+    cars: int | None = None
+    pedestrians: int | None = None
+
+    def __post_init__(self):
+        from agc_env.config import ConfigError, TrafficConfig
+
+        try:  # the env's own checks, with the suite's words
+            TrafficConfig(density=self.density, cars=self.cars, pedestrians=self.pedestrians)
+        except ConfigError as e:
+            raise SuiteError(f"bad suite traffic: {e}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The suite file's ``traffic`` field (unset counts left out)."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> SuiteTraffic:
+        if not isinstance(d, dict) or set(d) - {"density", "cars", "pedestrians"}:
+            raise SuiteError(
+                f"bad suite traffic {d!r}: want an object with 'density' and optionally"
+                " 'cars', 'pedestrians'"
+            )
+        return cls(**d)
+
+    @classmethod
+    def parse(cls, text: str) -> SuiteTraffic:
+        """From a command line: a density name (``light``), ``N`` (N cars and N
+        pedestrians) or ``CARS,PEDESTRIANS``."""
+        from agc_env.config import TRAFFIC_DENSITIES
+
+        t = str(text).strip().lower()
+        if t in TRAFFIC_DENSITIES:
+            return cls(t)
+        parts = [p.strip() for p in t.split(",")]
+        if len(parts) in (1, 2) and all(p.isdigit() for p in parts):
+            cars, peds = int(parts[0]), int(parts[-1])
+            return cls("moderate", cars, peds)
+        raise SuiteError(
+            f"bad traffic {text!r}: use a density ({', '.join(TRAFFIC_DENSITIES)}), N for N"
+            " cars and N pedestrians, or CARS,PEDESTRIANS"
+        )
 
 
 @dataclass
@@ -91,6 +147,8 @@ class Scenario:
         seed: the seed the task was drawn with.
         properties: what the generator measured about the task (road distance, target
             in view, distractor counts, occlusion, ...; see :func:`agc_env.tasks.measure_task`).
+        traffic: the suite's traffic density (None: the env config's, "moderate" by
+            default); a suite file holds it once for all its scenarios.
     """
 
     id: str
@@ -106,6 +164,7 @@ class Scenario:
     instruction: str = ""
     seed: int = 0
     properties: dict[str, Any] = field(default_factory=dict)
+    traffic: SuiteTraffic | None = None
 
     @property
     def vehicles(self) -> list[Vehicle]:
@@ -142,6 +201,10 @@ class Scenario:
         d = dataclasses.asdict(self)
         d["target"] = _vehicle_to_dict(self.target)
         d["distractors"] = [_vehicle_to_dict(v) for v in self.distractors]
+        if self.traffic is None:
+            del d["traffic"]  # (the dict of a scenario without it is as before)
+        else:
+            d["traffic"] = self.traffic.to_dict()
         return d
 
     @classmethod
@@ -161,7 +224,12 @@ class Scenario:
                 instruction=str(d.get("instruction", "")),
                 seed=int(d.get("seed", 0)),
                 properties=dict(d.get("properties") or {}),
+                traffic=(
+                    SuiteTraffic.from_dict(d["traffic"]) if d.get("traffic") is not None else None
+                ),
             )
+        except SuiteError as e:
+            raise SuiteError(f"invalid scenario {d.get('id', '?')!r}: {e}") from None
         except (KeyError, TypeError, ValueError) as e:
             raise SuiteError(f"invalid scenario {d.get('id', '?')!r}: {e!r}") from None
 
@@ -342,12 +410,15 @@ def make_suite(
     *,
     name: str | None = None,
     knobs: TaskKnobs | None = None,
+    traffic: SuiteTraffic | str | None = None,
     **overrides: Any,
 ) -> list[Scenario]:
     """``n`` generated tasks on ``town`` (a :func:`~agc_env.town.load_town` spec or a
     loaded town), drawn from ``seed`` with the ``difficulty`` preset
     (:data:`agc_env.tasks.DIFFICULTIES`) and any knob ``overrides``
     (:class:`agc_env.tasks.TaskKnobs` field names), or with ``knobs`` given in full.
+    ``traffic`` (a :class:`SuiteTraffic` or what :meth:`SuiteTraffic.parse` reads) is the
+    suite's traffic density; it draws nothing, so the tasks are the same without it.
 
     Raises :class:`SuiteError` if the town cannot be loaded or the knobs not met.
     """
@@ -356,6 +427,8 @@ def make_suite(
 
     if int(n) < 1:
         raise SuiteError(f"a suite needs at least 1 task, got n={n}")
+    if isinstance(traffic, str):
+        traffic = SuiteTraffic.parse(traffic)
     try:
         if isinstance(town, Town):
             spec, loaded = town_spec_of(town), town
@@ -369,7 +442,7 @@ def make_suite(
         elif overrides:
             knobs = TaskKnobs.from_dict({**knobs.to_dict(), **overrides})
         label = name or (Path(spec).stem if spec.lower().endswith(".xodr") else spec)
-        return generate_tasks(
+        tasks = generate_tasks(
             loaded,
             town_spec=spec,
             n=int(n),
@@ -380,6 +453,7 @@ def make_suite(
             if knobs == DIFFICULTIES.get(difficulty)
             else f"{difficulty}+custom",
         )
+        return [dataclasses.replace(t, traffic=traffic) for t in tasks]
     except (TaskError, TownLoadError) as exc:
         raise SuiteError(str(exc)) from exc
 
@@ -433,7 +507,8 @@ def save_suite(
     """Write scenarios as a portable suite JSON that :func:`load_suite` reads back.
 
     Towns given by a file path are stored relative to the suite file with their SHA-256
-    (a map identical to a packaged one is stored by its built-in name).
+    (a map identical to a packaged one is stored by its built-in name). The scenarios'
+    traffic is stored once as the file's ``traffic`` field when they share it.
     """
     out = Path(path)
     towns: dict[str, dict[str, str]] = {}
@@ -455,13 +530,22 @@ def save_suite(
         rel = os.path.relpath(file.resolve(), out.resolve().parent)
         towns[key] = {"path": Path(rel).as_posix(), "sha256": digest}
         refs[sc.town] = key
+    shared = {sc.traffic for sc in scenarios}
+    common = shared.pop() if len(shared) == 1 else None
+    rows = []
+    for sc in scenarios:
+        row = {**sc.to_dict(), "town": refs.get(sc.town, sc.town)}
+        if common is not None:
+            del row["traffic"]  # the file's field holds it
+        rows.append(row)
     data = {
         "format": SUITE_FORMAT,
         "name": name or (scenarios[0].suite if scenarios else out.stem),
         "description": description,
         "towns": towns,
         "generator": generator or {},
-        "scenarios": [{**sc.to_dict(), "town": refs.get(sc.town, sc.town)} for sc in scenarios],
+        **({"traffic": common.to_dict()} if common is not None else {}),
+        "scenarios": rows,
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
@@ -494,9 +578,17 @@ def read_suite_file(path: str | os.PathLike) -> list[Scenario]:
                 f" (sha256 {digest[:12]}..., the suite was made on {expected[:12]}...)"
             )
         resolved[key] = str(file)
+    traffic = None
+    if data.get("traffic") is not None:
+        try:
+            traffic = SuiteTraffic.from_dict(data["traffic"])
+        except SuiteError as e:
+            raise SuiteError(f"suite file {path}: {e}") from None
     scenarios = []
     for d in data["scenarios"]:
         sc = Scenario.from_dict(d)
+        if sc.traffic is None and traffic is not None:
+            sc = dataclasses.replace(sc, traffic=traffic)
         town = resolved.get(sc.town, sc.town)
         if town == sc.town and not _is_builtin_town(town):
             raise SuiteError(

@@ -7,6 +7,7 @@ world frame and in SI units: commands are velocities in m/s and the car's pedals
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -20,7 +21,13 @@ from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
 from agc_env.sensors.appearance import Conditions, draw
 from agc_env.sensors.paint import repaint
 from agc_env.town import Town, Vehicle, load_town
-from agc_env.traffic import Traffic, TrafficObstacles, traffic_counts, without_parked
+from agc_env.traffic import (
+    Traffic,
+    TrafficObstacles,
+    episode_traffic,
+    traffic_counts,
+    without_parked,
+)
 from agc_env.traffic.traffic import ugv_box
 
 UGV_COLOR = (0, 168, 170)
@@ -65,6 +72,10 @@ class Simulation:
         drone (:class:`Drone`), raster, time, step_count, frames (latest camera frames
         and their capture times, by agent), traffic (:class:`~agc_env.traffic.Traffic`
         or None when ``config.traffic`` puts no cars and no pedestrians in the town).
+        ``config.traffic`` is the traffic the episode runs with: the suite's density
+        (``scenario.traffic``) unless the given config sets its own; ``traffic_source``
+        says which (``"config"``, ``"suite"``, ``"default"``), ``traffic_counts`` the
+        cars and pedestrians it makes.
 
     With moving cars and ``traffic.parked_turnover > 0`` the town's parked cars belong
     to the traffic: the static world (raster, scene, physics, drone heights) is then
@@ -91,7 +102,9 @@ class Simulation:
         self.fwd_cam = ForwardCamera(self.config.ugv_camera)
         self._base_effects = {"uav": self.down_cam.effects, "ugv": self.fwd_cam.effects}
         self._raster: TownRaster | None = None
-        tc = self.config.traffic
+        # the suite's traffic density unless the config sets one (config records it)
+        tc, self.traffic_source = episode_traffic(self.config.traffic, self.scenario.traffic)
+        self.config = dataclasses.replace(self.config, traffic=tc)
         self.traffic_counts = traffic_counts(tc, self.town)
         self.manage_parked = bool(
             self.traffic_counts[0] > 0 and tc.parked_turnover > 0 and self.town.parked
@@ -301,6 +314,14 @@ class Simulation:
             kind="car",
             id="ugv",
         )
+
+    def traffic_info(self) -> dict:
+        """The traffic this episode runs with: ``density``, ``cars``, ``pedestrians`` (the
+        moving cars and pedestrians it makes) and ``source`` (``"config"``, ``"suite"``
+        or ``"default"``; see :func:`agc_env.traffic.episode_traffic`)."""
+        cars, pedestrians = self.traffic_counts
+        return {"density": self.config.traffic.density, "cars": int(cars),
+                "pedestrians": int(pedestrians), "source": self.traffic_source}  # fmt: skip
 
     def traffic_vehicles(self, keep=None) -> list[Vehicle]:
         """The traffic's cars and pedestrians now, as drawables (pedestrians have kind

@@ -407,6 +407,7 @@ def _loop(
     config["env"] = jsonable(sim.config.to_dict())  # as run, cameras switched off included
     config["env_applied"] = jsonable(env_options)
     config["appearance"] = jsonable(sim.appearance.to_dict())  # the conditions drawn
+    config["traffic"] = sim.traffic_info()  # the suite's density unless env.traffic.* set
     record = spec.base_record(
         episode_id=sim.scenario.id,
         config=config,

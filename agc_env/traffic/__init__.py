@@ -17,7 +17,13 @@ road and vehicle model apart from its graphics).
 from agc_env.traffic.cars import Box, Fleet
 from agc_env.traffic.lanes import LaneNetwork
 from agc_env.traffic.pedestrians import Crowd
-from agc_env.traffic.traffic import Traffic, TrafficObstacles, traffic_counts, without_parked
+from agc_env.traffic.traffic import (
+    Traffic,
+    TrafficObstacles,
+    episode_traffic,
+    traffic_counts,
+    without_parked,
+)
 from agc_env.traffic.walkways import WalkNetwork
 
 __all__ = [
@@ -28,6 +34,7 @@ __all__ = [
     "Traffic",
     "TrafficObstacles",
     "WalkNetwork",
+    "episode_traffic",
     "traffic_counts",
     "without_parked",
 ]

@@ -38,11 +38,30 @@ LOW = 3.5  # m: below this the drone checks the traffic's boxes
 _KEY_BASE = -(10**7)  # contact keys of the agents' bodies (clear of other obstacles)
 
 
+DEFAULT_DENSITY = "moderate"  # of a suite that names none
+
+
+def episode_traffic(config: TrafficConfig, suite=None) -> tuple[TrafficConfig, str]:
+    """The traffic an episode runs with, and where it came from (``"config"``,
+    ``"suite"`` or ``"default"``): ``config``'s when it sets ``density``; else each count
+    the config sets, the rest from ``suite`` (a :class:`~agc_env.scenario.SuiteTraffic`
+    or None) and its density, or from :data:`DEFAULT_DENSITY` without one. The result
+    always names its density."""
+    if config.density is not None:
+        return config, "config"
+    if suite is None:
+        return dataclasses.replace(config, density=DEFAULT_DENSITY), "default"
+    cars = config.cars if config.cars is not None else suite.cars
+    peds = config.pedestrians if config.pedestrians is not None else suite.pedestrians
+    source = "config" if config.cars is not None and config.pedestrians is not None else "suite"
+    return dataclasses.replace(config, density=suite.density, cars=cars, pedestrians=peds), source
+
+
 def traffic_counts(config: TrafficConfig, town: Town) -> tuple[int, int]:
     """Moving cars and pedestrians ``config`` puts in ``town``: the given counts, else
-    the density times the town's driving-lane length outside junctions (cars per km)
-    and sidewalk area (pedestrians per 1000 m^2)."""
-    cars_km, peds_k = TRAFFIC_DENSITIES[config.density]
+    the density (:data:`DEFAULT_DENSITY` if None) times the town's driving-lane length
+    outside junctions (cars per km) and sidewalk area (pedestrians per 1000 m^2)."""
+    cars_km, peds_k = TRAFFIC_DENSITIES[config.density or DEFAULT_DENSITY]
     cars = config.cars
     if cars is None:
         lane_m = sum(

@@ -322,6 +322,10 @@ def test_ablate_traffic_sweeps_the_density(tmp_path):
     traffic = sorted((r["method"], r["config"]["env"]["traffic"]["cars"]) for r in records)
     assert traffic == [("agc-vln@traffic=0", 0), ("agc-vln@traffic=heavy", None),
                        ("ugv-fpv@traffic=0", 0), ("ugv-fpv@traffic=heavy", None)]  # fmt: skip
+    used = {r["method"]: r["config"]["traffic"] for r in records}  # the density as run
+    assert used["agc-vln@traffic=0"] == {"density": "moderate", "cars": 0, "pedestrians": 0,
+                                         "source": "config"}  # fmt: skip
+    assert used["agc-vln@traffic=heavy"]["density"] == "heavy"
     summary = (out / "summary.md").read_text()
     assert "### traffic: SR_joint of each method" in summary
     assert "| agc-vln@traffic=heavy | UGV |" in summary  # collisions by kind
