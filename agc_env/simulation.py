@@ -8,6 +8,7 @@ world frame and in SI units: commands are velocities in m/s and the car's pedals
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -171,7 +172,10 @@ class Simulation:
                 self.time_budget,
                 manage_parked=self.manage_parked,
             )
-            obstacles = TrafficObstacles(self.heights, self.traffic, lambda: self.time)
+            # the clock by weak reference: a closure over self would make the simulation
+            # (and its cameras' frame buffers) garbage only for the cycle collector
+            sim = weakref.ref(self)
+            obstacles = TrafficObstacles(self.heights, self.traffic, lambda: sim().time)
         ux, uy, uz, uyaw = self.scenario.uav_start
         self.drone = Drone(
             ux,

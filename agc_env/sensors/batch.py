@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from agc_env import cache
+from agc_env.memo import SharedCache
 from agc_env.sensors.content import code_fingerprint, town_key
 from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.models import Part, Trees, building_parts, deck_parts, vehicle_parts
@@ -543,7 +544,9 @@ class Scene:
     )
     _last: frozenset = field(default=frozenset(), repr=False, compare=False)
 
-    _cache: ClassVar[collections.OrderedDict] = collections.OrderedDict()
+    # a town's scenes while a camera holds them, and its last two (the fixed look's, on
+    # which every other lighting's is built, and the latest lighting's)
+    _cache: ClassVar[SharedCache[Scene]] = SharedCache(2)
     _lock: ClassVar[threading.Lock] = threading.Lock()
 
     @functools.cached_property
@@ -640,23 +643,16 @@ class Scene:
     def for_town(cls, town: Town, lighting: Lighting = DEFAULT) -> Scene:
         """The compiled scene of ``town`` lit by ``lighting``, built on first use and
         cached (another lighting re-lights the compiled arrays, it compiles nothing)."""
-        key = (town_key(town), lighting)
-        with cls._lock:
-            hit = cls._cache.get(key)
-            if hit is not None:
-                cls._cache.move_to_end(key)
-                return hit
-        if lighting != DEFAULT:
+
+        def build() -> Scene:
+            if lighting == DEFAULT:
+                return cls(_compiled_town(town), Trees.of(town), parked=_parked(town))
             base = cls.for_town(town)
             scene = cls(base.batch.relit(lighting), base.trees, lighting, base.parked)
             scene.__dict__["grid"] = base.grid
-        else:
-            scene = cls(_compiled_town(town), Trees.of(town), parked=_parked(town))
-        with cls._lock:
-            cls._cache[key] = scene
-            while len(cls._cache) > 6:
-                cls._cache.popitem(last=False)
-        return scene
+            return scene
+
+        return cls._cache.get((town_key(town), lighting), build)
 
 
 def _compiled_town(town: Town) -> Batch:

@@ -22,9 +22,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from agc_env.sensors.batch import Scene
 from agc_env.sensors.effects import Effect, FrameContext, SensorNoise, apply
 from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.raster import TownRaster
+from agc_env.town.model import Town
 
 FRAME_POOL = 4  # earlier frames a camera keeps to reuse their memory once released
 
@@ -95,6 +97,7 @@ class Camera:
         self.velocity: tuple | None = None
         self._memo = FrameMemo()
         self._buffers: dict[int, np.ndarray] = {}
+        self._held: dict[str, tuple] = {}  # see _hold
         self._frames: list[np.ndarray] = []
 
     def _scratch(self, size: tuple[int, int], channels: int = 3) -> np.ndarray:
@@ -128,8 +131,20 @@ class Camera:
         """Drop the memo of the last clean frame (the scene's look has changed)."""
         self._memo = FrameMemo()
 
+    def _hold(self, name: str, source, make):
+        """``make()`` for ``(source, self.lighting)``, held by this camera until either
+        changes: the shared caches (:mod:`agc_env.memo`) keep what a camera holds and
+        let go of what no camera does."""
+        held = self._held.get(name)
+        if held is None or held[0] is not source or held[1] != self.lighting:
+            held = self._held[name] = (source, self.lighting, make())
+        return held[2]
+
     def _lit(self, raster: TownRaster) -> TownRaster:
-        return raster.with_lighting(self.lighting)
+        return self._hold("raster", raster, lambda: raster.with_lighting(self.lighting))
+
+    def _scene(self, town: Town) -> Scene:
+        return self._hold("scene", town, lambda: Scene.for_town(town, self.lighting))
 
     def _finish(self, img: np.ndarray, pose, rng: np.random.Generator | None) -> np.ndarray:
         if not self.effects:

@@ -21,7 +21,6 @@ import numpy as np
 
 from agc_env.config import DownwardCameraConfig
 from agc_env.sensors import palette
-from agc_env.sensors.batch import Scene
 from agc_env.sensors.camera import Camera
 from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
@@ -148,7 +147,7 @@ class DownwardCamera(Camera):
         img = self._aligned_ground(raster, index, pose)
         if img is None:
             img = self._warped_ground(raster, index, pose)
-        scene = Scene.for_town(town, self.lighting)
+        scene = self._scene(town)
         self._darken_shadows(img, pose, vehicles, scene)
         paint_scene(img, self.view(pose), scene, vehicles, self.footprint(pose))
         return img

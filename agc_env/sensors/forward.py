@@ -18,7 +18,6 @@ import numpy as np
 
 from agc_env.config import ForwardCameraConfig
 from agc_env.sensors import palette
-from agc_env.sensors.batch import Scene
 from agc_env.sensors.camera import Camera
 from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
@@ -193,7 +192,7 @@ class ForwardCamera(Camera):
             img = self._new_frame()
             r_far = self._draw_ground(img, raster, car_pose)  # fills the rows from r_far
             img[:r_far] = sky[:r_far]
-            scene = Scene.for_town(town, self.lighting)
+            scene = self._scene(town)
             paint_scene(img, self.view(car_pose), scene, others, self.region(car_pose))
             self._memo.put(raster, town, others, car_pose, img)
         return self._finish(img, car_pose, rng)

@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 
 from agc_env import cache
+from agc_env.memo import SharedCache
 from agc_env.pages import lazy_zeros
 from agc_env.sensors import palette
 from agc_env.sensors.content import code_fingerprint, ground_key, town_key
@@ -45,8 +46,8 @@ _SCALE = 1 << SHIFT
 PAD = 16  # raster sizes are multiples of PAD so that the first pyramid levels are exact 2x
 MIN_LEVEL_PX = 64  # stop the pyramid when a side would drop below this
 TILE = 512  # tile side, pixels, at every level
-CACHE_SIZE = 6
-LIGHTINGS = 3  # lit pyramids kept per ground (the last lightings used)
+KEEP_TOWNS = 2  # grounds and rasters kept when no env holds them (see agc_env.memo)
+KEEP_LIGHTINGS = 1  # lit pyramids kept per ground when no camera holds them
 LEVEL_BUDGET = 32 * 2**20  # bytes of tiles one level array holds at most (see _Level)
 
 # label ids of the ground classes, in drawing order (later overwrites earlier)
@@ -169,8 +170,7 @@ class TownRaster:
         lighting: the light the static shadows are cast by.
     """
 
-    _cache: collections.OrderedDict = collections.OrderedDict()
-    _lock = threading.Lock()
+    _cache: SharedCache[TownRaster] = SharedCache(KEEP_TOWNS)
 
     def __init__(self, ground: _Ground, town: Town, lighting: Lighting = DEFAULT):
         self.ground = ground
@@ -200,19 +200,9 @@ class TownRaster:
     @classmethod
     def for_town(cls, town: Town, res: float = 0.1, lighting: Lighting = DEFAULT) -> TownRaster:
         """The raster of ``town`` at ``res`` m/px lit by ``lighting``, cached (in memory
-        per town content, and its ground tiles on disk)."""
+        per town content while an env holds it, and its ground tiles on disk)."""
         key = (town_key(town), float(res), lighting)
-        with cls._lock:
-            hit = cls._cache.get(key)
-            if hit is not None:
-                cls._cache.move_to_end(key)
-                return hit
-        raster = _Ground.for_town(town, float(res)).lit(town, lighting)
-        with cls._lock:
-            cls._cache[key] = raster
-            while len(cls._cache) > CACHE_SIZE:
-                cls._cache.popitem(last=False)
-        return raster
+        return cls._cache.get(key, lambda: _Ground.for_town(town, float(res)).lit(town, lighting))
 
     @classmethod
     def build(
@@ -435,8 +425,7 @@ class _Turned:
 class _Ground:
     """Level 0 of a town's ground layer (no shadows), labels in alpha, built by tiles."""
 
-    _cache: collections.OrderedDict = collections.OrderedDict()
-    _lock = threading.Lock()
+    _cache: SharedCache[_Ground] = SharedCache(KEEP_TOWNS)
 
     def __init__(self, town: Town, res: float, tile: int = TILE, disk: bool = True):
         bx0, by0, bx1, by1 = town.bounds
@@ -451,7 +440,7 @@ class _Ground:
         self._town = town
         self._geometry: _GroundGeometry | None = None
         self._lock = threading.RLock()
-        self._lit: collections.OrderedDict = collections.OrderedDict()
+        self._lit: SharedCache[TownRaster] = SharedCache(KEEP_LIGHTINGS)
         self._dir: Path | None = None
         self.disk = disk
         if disk:
@@ -461,27 +450,13 @@ class _Ground:
 
     @classmethod
     def for_town(cls, town: Town, res: float) -> _Ground:
-        key = (ground_key(town), res)
-        with cls._lock:
-            hit = cls._cache.get(key)
-            if hit is None:
-                hit = cls._cache[key] = cls(town, res)
-                while len(cls._cache) > CACHE_SIZE:
-                    cls._cache.popitem(last=False)
-            cls._cache.move_to_end(key)
-            return hit
+        return cls._cache.get((ground_key(town), res), lambda: cls(town, res))
 
     def lit(self, town: Town, lighting: Lighting) -> TownRaster:
-        """This ground lit by ``lighting`` (the last few lightings are kept)."""
+        """This ground lit by ``lighting``: one raster per lighting while a camera holds
+        it (and the last one used)."""
         key = (town_key(town), lighting)
-        with self._lock:
-            hit = self._lit.get(key)
-            if hit is None:
-                hit = self._lit[key] = TownRaster(self, town, lighting)
-                while len(self._lit) > LIGHTINGS:
-                    self._lit.popitem(last=False)
-            self._lit.move_to_end(key)
-            return hit
+        return self._lit.get(key, lambda: TownRaster(self, town, lighting))
 
     def built_bytes(self) -> int:
         return self.level.built_bytes()

@@ -127,3 +127,38 @@ def test_closed_envs_are_garbage_collected():
     del e, aec
     gc.collect()
     assert [r() for r in refs] == [None] * len(refs)
+
+
+def test_a_closed_env_is_freed_at_once_with_its_frame_buffers():
+    """Reference counting alone frees a closed env's simulation and cameras (no cycle
+    waits for the collector while holding the frame buffers), and the lit rasters and
+    scenes of earlier seeds' light go with them."""
+    from agc_env.sensors import TownRaster
+    from agc_env.sensors.batch import Scene
+
+    gc.collect()
+    gc.disable()
+    try:
+        refs, lights = [], set()
+        for seed in (1, 2, 3, 4):
+            e = make(episodes=0, config_overrides={"appearance": "varied"})
+            e.reset(seed=seed)
+            e.step({a: e.action_space(a).sample() for a in e.agents})
+            refs += [weakref.ref(e.sim), weakref.ref(e.sim.down_cam), weakref.ref(e.sim.fwd_cam)]
+            lights.add(e.sim.down_cam.lighting)
+            e.close()
+            del e
+        assert [r() for r in refs] == [None] * len(refs)
+    finally:
+        gc.enable()
+    gc.collect()
+    assert len(lights) == 4
+    # of the four lights drawn, only the last one's raster and scene stay (as recent)
+    lit = {
+        id(r)
+        for g in TownRaster._cache.values()
+        for r in g.ground._lit.values()
+        if r.lighting in lights
+    }
+    assert len(lit) <= 1
+    assert len([s for s in Scene._cache.values() if s.lighting in lights]) <= 1
