@@ -13,11 +13,35 @@ reproducible from the episode's seed.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+
+SCRATCH_ARRAYS = 12  # work arrays kept per thread (a slot of each camera size or two)
+_scratch = threading.local()
+
+
+def scratch(shape: tuple[int, ...], slot: str) -> np.ndarray:
+    """A reusable uint8 work array of ``shape`` for an effect's intermediate result, one
+    per ``(shape, slot)`` and thread; its content is undefined, and it is never handed
+    out of the effect (the frame an effect returns is its input or a fresh array).
+
+    A fresh array the size of a frame costs about a thousand page faults on first
+    write: with several per frame, the effects' intermediate arrays cost more than
+    the passes that fill them. Effects run one after the other, so the ones that use
+    the same slot never overlap."""
+    pool: dict = _scratch.__dict__.setdefault("pool", {})
+    key = (tuple(int(n) for n in shape), slot)
+    buf = pool.pop(key, None)
+    if buf is None:
+        buf = np.empty(key[0], np.uint8)
+        while len(pool) >= SCRATCH_ARRAYS:
+            pool.pop(next(iter(pool)))  # the least recently used
+    pool[key] = buf
+    return buf
 
 
 @dataclass(frozen=True)

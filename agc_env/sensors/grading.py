@@ -1,10 +1,18 @@
 """Colour grading: exposure, white balance, dusk light, wet darkening and haze by
-altitude as one per-channel tone curve (one ``cv2.LUT`` per frame).
+altitude as one per-channel tone curve, applied in one or two passes per frame.
 
 Every one of these maps a pixel's value per channel independently of its neighbours, so
-they compose into a single 256-entry table per channel: the cheapest image-space pass
-there is. The table is rebuilt only when its inputs change (the downward camera's haze
-depends on its altitude).
+they compose into a single 256-entry table per channel (:func:`tone_table`, the
+reference). Applied, the curve is split in two: the wet darkening, a power the same
+for every channel (one ``cv2.LUT`` with a single table, rain only), then the rest,
+affine per channel (haze and flat light blend towards a constant, exposure and white
+balance are gains): one ``cv2.transform`` with a diagonal 3x4 matrix. Together they
+cost a third of a per-channel ``cv2.LUT`` without rain and two thirds with it (cv2's
+per-channel table is not vectorised). The transform computes in float32, so a value
+within float32 rounding of a half level can round the other way, and the wet table
+rounds to whole levels before the gains: at most 1 level from the reference curve
+without rain and 2 with it (tested on every value). The curves are rebuilt only when
+their inputs change (the downward camera's haze depends on its altitude).
 """
 
 from __future__ import annotations
@@ -60,7 +68,9 @@ def haze_by_altitude(fog: float, altitude: float) -> float:
 def tone_table(
     exposure: float, kelvin: float, dusk: float, wet: float, flat: float, haze: float
 ) -> np.ndarray:
-    """The (256, 1, 3) uint8 table of :class:`ColorGrade` (see its attributes)."""
+    """The (256, 1, 3) uint8 table of :class:`ColorGrade` (see its attributes): the
+    reference curve, which :func:`wet_table` and :func:`tone_affine` apply in two
+    passes."""
     x = np.arange(256, dtype=np.float64)[:, None] / 255.0
     x = np.repeat(x, 3, axis=1)
     if wet > 0:  # wet surfaces are darker, the dark ones most (less diffuse reflection)
@@ -74,6 +84,36 @@ def tone_table(
     x = x * 2.0 ** (exposure - 0.9 * dusk)
     x = np.clip(x, 0.0, 1.0)
     return np.rint(x * 255.0).astype(np.uint8).reshape(256, 1, 3)
+
+
+@functools.lru_cache(maxsize=16)
+def wet_table(wet: float) -> np.ndarray:
+    """The (256,) uint8 table of the wet darkening of :func:`tone_table` (every channel
+    alike)."""
+    x = np.arange(256, dtype=np.float64) / 255.0
+    return np.rint(x ** (1.0 + 0.45 * wet) * (1.0 - 0.12 * wet) * 255.0).astype(np.uint8)
+
+
+@functools.lru_cache(maxsize=64)
+def tone_affine(
+    exposure: float, kelvin: float, dusk: float, flat: float, haze: float
+) -> np.ndarray:
+    """The (3, 4) float32 matrix of the rest of :func:`tone_table` after the wet
+    darkening, ``y = a x + b`` per channel on 0..255, as ``cv2.transform`` takes it
+    (saturated to 0..255 as the table is clipped)."""
+    a, b = np.ones(3), np.zeros(3)  # y / 255 = a x / 255 + b
+    if haze > 0:
+        a, b = a * (1.0 - haze), b * (1.0 - haze) + np.asarray(palette.HAZE, float) / 255.0 * haze
+    if flat > 0:
+        k = 1.0 - 0.3 * flat
+        a, b = a * k, 0.42 + (b - 0.42) * k
+    kelvin_eff = kelvin + (DUSK_K - kelvin) * dusk
+    g = white_balance_gains(kelvin_eff) * 2.0 ** (exposure - 0.9 * dusk)
+    a, b = a * g, b * g
+    m = np.zeros((3, 4))
+    m[[0, 1, 2], [0, 1, 2]] = a
+    m[:, 3] = 255.0 * b
+    return m.astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -98,11 +138,13 @@ class ColorGrade:
     flat: float = 0.0
     fog: float = 0.0
 
-    def table(self, ctx: FrameContext) -> np.ndarray:
+    def _args(self, ctx: FrameContext) -> tuple[float, ...]:
+        """The curve's inputs, quantised (the cached curves are reused across frames):
+        exposure, kelvin, dusk, wet, flat, haze."""
         haze = 0.0
         if self.fog > 0 and ctx.camera == "downward":
             haze = round(haze_by_altitude(self.fog, float(ctx.pose[2])), 3)
-        return tone_table(
+        return (
             round(self.exposure, 3),
             round(self.kelvin, 0),
             round(self.dusk, 3),
@@ -111,5 +153,12 @@ class ColorGrade:
             haze,
         )
 
+    def table(self, ctx: FrameContext) -> np.ndarray:
+        """The (256, 1, 3) uint8 table of the frame's curve (:func:`tone_table`)."""
+        return tone_table(*self._args(ctx))
+
     def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
-        return cv2.LUT(image, self.table(ctx), dst=image)
+        exposure, kelvin, dusk, wet, flat, haze = self._args(ctx)
+        if wet > 0:
+            cv2.LUT(image, wet_table(wet), dst=image)
+        return cv2.transform(image, tone_affine(exposure, kelvin, dusk, flat, haze), dst=image)

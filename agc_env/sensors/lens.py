@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from agc_env.sensors.effects import FrameContext
+from agc_env.sensors.effects import FrameContext, scratch
 
 MIN_BLUR_PX = 1.0  # blur shorter than this is not drawn
 
@@ -86,13 +86,13 @@ class MotionBlur:
 
 @functools.lru_cache(maxsize=8)
 def _vignette_mask(h: int, w: int, strength: float) -> np.ndarray:
-    """(h, w, 3) uint8 light kept: a cos^4-like falloff, ``1 - strength`` in the corners."""
+    """(h, w) uint8 light kept: a cos^4-like falloff, ``1 - strength`` in the corners (one
+    channel kept, three merged per frame: a merge costs a tenth of the multiply)."""
     norm = (w / 2) ** 2 + (h / 2) ** 2
     du = ((np.arange(w, dtype=np.float32) + 0.5 - w / 2) ** 2 / norm)[None, :]
     dv = ((np.arange(h, dtype=np.float32) + 0.5 - h / 2) ** 2 / norm)[:, None]
     r2 = du + dv
-    m = np.rint(255 * (1.0 - strength * r2 * np.sqrt(r2))).astype(np.uint8)
-    return cv2.merge([m, m, m])
+    return np.rint(255 * (1.0 - strength * r2 * np.sqrt(r2))).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -106,36 +106,44 @@ class Vignetting:
             return image
         # (strength quantised: the masks of a few strengths are kept)
         mask = _vignette_mask(image.shape[0], image.shape[1], round(self.strength * 40) / 40)
-        return cv2.multiply(image, mask, image, scale=1 / 255.0)
+        mask3 = cv2.merge([mask, mask, mask], scratch(image.shape, "rgb"))
+        return cv2.multiply(image, mask3, image, scale=1 / 255.0)
 
 
-NOISE_SCALE = 32  # the noise bank holds standard normal values times this (int16)
-NOISE_PAD = 64  # the bank is this much larger than the frame: frames crop it at random
+NOISE_SCALE = 32  # the noise bank holds standard normal values times this
+NOISE_BLOCK = (480, 640)  # rows, columns: a frame is noised in blocks of at most this
+NOISE_PAD = 64  # the bank is this much larger than a block: blocks crop it at random
 
 
-@functools.lru_cache(maxsize=4)
-def _noise_bank(shape: tuple[int, ...]) -> np.ndarray:
-    """Standard normal noise (int16, times :data:`NOISE_SCALE`) a little larger than
-    ``shape``, the same in every process (seeded): frames crop it at random offsets."""
-    h, w, c = shape
-    rng = np.random.default_rng(20261217)
-    z = rng.standard_normal((h + NOISE_PAD, w + NOISE_PAD, c), dtype=np.float32)
-    return np.rint(np.clip(z, -4, 4) * NOISE_SCALE).astype(np.int16)
+@functools.lru_cache(maxsize=1)
+def _noise_bank() -> tuple[np.ndarray, np.ndarray]:
+    """Standard normal noise times :data:`NOISE_SCALE` (clipped to +-4 sigma, so +-128),
+    :data:`NOISE_PAD` larger than a :data:`NOISE_BLOCK`, as its positive and its negative
+    part (each uint8, 0..128). The same in every process (seeded) and shared by every
+    camera: 2 x 1 MB, where a bank of each camera's frame size held 23 MB."""
+    h, w = NOISE_BLOCK[0] + NOISE_PAD, NOISE_BLOCK[1] + NOISE_PAD
+    z = np.random.default_rng(20261217).standard_normal((h, w, 3), dtype=np.float32)
+    z = np.rint(np.clip(z, -4, 4) * NOISE_SCALE)
+    return np.clip(z, 0, None).astype(np.uint8), np.clip(-z, 0, None).astype(np.uint8)
 
 
-@functools.lru_cache(maxsize=4)
-def _noise_bank_parts(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_noise_bank` as its positive and negative parts, each uint8 (|z| <= 128)."""
-    bank = _noise_bank(shape)
-    return np.clip(bank, 0, None).astype(np.uint8), np.clip(-bank, 0, None).astype(np.uint8)
+def noise_blocks(h: int, w: int, rng: np.random.Generator) -> list[tuple[int, int, int, int]]:
+    """The blocks of an ``h`` x ``w`` frame and the bank offset of each, drawn from
+    ``rng``: ``(row, column, bank row, bank column)`` of each block's first pixel. Every
+    block of every frame crops the bank at its own offset (one of 4,096), so the noise
+    neither repeats across a frame nor from frame to frame."""
+    bh, bw = NOISE_BLOCK
+    corners = [(r, c) for r in range(0, h, bh) for c in range(0, w, bw)]
+    offsets = rng.integers(0, NOISE_PAD, (len(corners), 2)).tolist()
+    return [(r, c, i, j) for (r, c), (i, j) in zip(corners, offsets)]
 
 
 @dataclass(frozen=True)
 class ShotNoise:
     """Photon (shot) noise: standard deviation ``std`` grey levels at mid-grey, growing
-    as the square root of the signal. Drawn per frame from ``ctx.rng`` as a random
-    crop of a bank of normal noise made once per frame size, which costs a few passes
-    instead of a fresh normal draw per pixel."""
+    as the square root of the signal. Drawn per frame from ``ctx.rng`` as random crops
+    of a bank of normal noise made once (:func:`noise_blocks`), which costs a few
+    passes instead of a fresh normal draw per pixel."""
 
     std: float
 
@@ -148,19 +156,23 @@ class ShotNoise:
     def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
         if self.std <= 0:
             return image
-        up, down = _noise_bank_parts(image.shape)
+        up, down = _noise_bank()
         rng = ctx.rng if ctx.rng is not None else np.random.default_rng(0)
-        i, j = (int(a) for a in rng.integers(0, NOISE_PAD, 2))
         h, w = image.shape[:2]
-        sigma = cv2.LUT(image, self._sigma_table)
+        sigma = cv2.LUT(image, self._sigma_table, dst=scratch(image.shape, "sigma"))
         scale = 1.0 / (4 * NOISE_SCALE)
+        bh, bw = NOISE_BLOCK
+        block = scratch((min(h, bh), min(w, bw), 3), "noise")
         # image + noise x sigma, saturated: the positive and the negative part of the
         # noise in two uint8 passes each (the same pixels as one int16 pass, at two thirds
         # of its cost; cv2 rounds a product half to even, symmetric in its sign)
-        cv2.add(image, cv2.multiply(up[i : i + h, j : j + w], sigma, scale=scale), image)
-        return cv2.subtract(
-            image, cv2.multiply(down[i : i + h, j : j + w], sigma, scale=scale), image
-        )
+        for r, c, i, j in noise_blocks(h, w, rng):
+            part, s = image[r : r + bh, c : c + bw], sigma[r : r + bh, c : c + bw]
+            ph, pw = part.shape[:2]
+            n = block[:ph, :pw]
+            cv2.add(part, cv2.multiply(up[i : i + ph, j : j + pw], s, n, scale=scale), part)
+            cv2.subtract(part, cv2.multiply(down[i : i + ph, j : j + pw], s, n, scale=scale), part)
+        return image
 
 
 @dataclass(frozen=True)
@@ -172,7 +184,7 @@ class Jpeg:
     def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
         if self.quality <= 0:
             return image
-        bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+        bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR, scratch(image.shape, "rgb"))
         ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(self.quality)])
         if not ok:
             raise RuntimeError("JPEG encoding failed")

@@ -6,7 +6,9 @@ blend by depth (``ForwardCamera.set_weather``); the rest are image-space effects
 (``effect(image, ctx) -> image``, :mod:`agc_env.sensors.effects`). Ground-attached
 patterns (clouds, puddles) are periodic world-space textures sampled through the
 camera's ground mapping, so they stay put on the ground (clouds drift with the wind)
-as the camera moves; each costs one single-channel warp of the output size.
+as the camera moves. Both are soft (a texture pixel covers 2-60 frame pixels), so they
+are sampled on a coarser grid of the frame (:func:`_ground_layer`) and interpolated up:
+a single-channel warp of a quarter (puddles) or a sixty-fourth (clouds) of the frame.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import cv2
 import numpy as np
 
 from agc_env.sensors import palette
-from agc_env.sensors.effects import FrameContext
+from agc_env.sensors.effects import FrameContext, scratch
 from agc_env.sensors.forward import fog_factor
 from agc_env.sensors.grading import FOG_EXTINCTION
 
@@ -96,12 +98,42 @@ def _warp(tiled: np.ndarray, m: np.ndarray, size: tuple[int, int]) -> np.ndarray
     )
 
 
+def _ground_layer(
+    tiled: np.ndarray, ctx: FrameContext, size, metres_per_px: float, shift, step: int
+) -> np.ndarray:
+    """A ground-attached periodic texture (``tiled``, :data:`TILES` copies a side, of
+    ``metres_per_px``, shifted by ``shift`` m) as the downward frame of ``size`` sees it,
+    sampled every ``step`` frame pixels: the (ceil(h / step), ceil(w / step)) uint8 grid
+    that ``cv2.resize(..., (w, h), interpolation=cv2.INTER_LINEAR)`` brings to the frame
+    (its pixel centres are where that resize puts them)."""
+    h, w = size
+    sh, sw = -(-h // step), -(-w // step)
+    fx, fy = w / sw, h / sh
+    # small pixel (u', v') -> frame pixel ((u' + 0.5) fx - 0.5, (v' + 0.5) fy - 0.5)
+    up = np.array([[fx, 0.0, 0.5 * fx - 0.5], [0.0, fy, 0.5 * fy - 0.5], [0.0, 0.0, 1.0]])
+    m = _ground_to_texture(ctx, (h, w), metres_per_px, shift) @ up
+    return _warp(tiled, m, (sh, sw))
+
+
+CLOUD_STEP = 8  # frame pixels per sample of the cloud shadows (a texture pixel is 15-60)
+PUDDLE_STEP = 2  # and of the puddles (a texture pixel is 2-8)
+
+
+@functools.lru_cache(maxsize=256)
+def _scalar_lut(k: float) -> np.ndarray:
+    """The 256-entry table of ``cv2.multiply(x, (k, k, k))`` on uint8: the same values
+    as that product, in one ``cv2.LUT`` pass at less than half its cost."""
+    x = np.arange(256, dtype=np.uint8).reshape(256, 1, 1).repeat(3, axis=2)
+    return cv2.multiply(x, (k, k, k))[:, 0, 0].copy()
+
+
 def _multiply_rows(image: np.ndarray, r0: int, keep: np.ndarray) -> None:
     """``image[r0:] *= keep / 255`` with ``keep`` one value per row or per pixel."""
     part = image[r0:]
     if keep.ndim == 1:
         keep = np.repeat(keep[:, None], part.shape[1], axis=1)
-    cv2.multiply(part, cv2.merge([keep, keep, keep]), part, scale=1 / 255.0)
+    keep3 = cv2.merge([keep, keep, keep], scratch(part.shape, "rgb"))
+    cv2.multiply(part, keep3, part, scale=1 / 255.0)
 
 
 @dataclass(frozen=True)
@@ -147,13 +179,18 @@ class CloudShadows:
             return image
         h, w = image.shape[:2]
         if ctx.camera == "downward":
-            m = _ground_to_texture(ctx, (h, w), self._metres_per_px, self._shift(ctx.time))
-            _multiply_rows(image, 0, _warp(self.tiled, m, (h, w)))
+            small = _ground_layer(
+                self.tiled, ctx, (h, w), self._metres_per_px, self._shift(ctx.time), CLOUD_STEP
+            )
+            keep = cv2.resize(
+                small, (w, h), scratch((h, w), "mask"), interpolation=cv2.INTER_LINEAR
+            )
+            _multiply_rows(image, 0, keep)
         else:
             keep = self.keep_at(float(ctx.pose[0]), float(ctx.pose[1]), ctx.time)
             if keep < 255:
                 part = image[h // 2 :]
-                cv2.multiply(part, (keep / 255.0,) * 3, part)
+                cv2.LUT(part, _scalar_lut(keep / 255.0), dst=part)
         return image
 
 
@@ -176,11 +213,14 @@ class WetGround:
     def tiled(self) -> np.ndarray:
         return cv2.repeat(self.texture, TILES, TILES)
 
-    @functools.lru_cache(maxsize=4)  # noqa: B019 (a handful of frame sizes per camera)
-    def _sky_image(self, shape: tuple[int, ...]) -> np.ndarray:
-        out = np.empty(shape, np.uint8)
-        out[:] = np.asarray(self.sky, np.uint8)
-        return out
+    @functools.cached_property
+    def _blend_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """The puddles' light kept ``255 (1 - a)`` (256,) and sky added ``a sky``
+        (256, 1, 3) per puddle value, ``a = k alpha / 255`` (uint8 tables)."""
+        a = np.arange(256) * (0.45 * min(1.0, 0.4 + self.rain) / 255.0)
+        keep = np.rint(255.0 * (1.0 - a)).astype(np.uint8)
+        add = np.rint(a[:, None] * np.asarray(self.sky, float)[None]).astype(np.uint8)
+        return keep, add.reshape(256, 1, 3)
 
     @functools.lru_cache(maxsize=4)  # noqa: B019 (a handful of frame sizes per camera)
     def _sheen(self, h: int, w: int, f: float) -> tuple[np.ndarray, np.ndarray]:
@@ -202,24 +242,28 @@ class WetGround:
             part = image[h // 2 :]
             cv2.add(part, add, part)
             return image
-        m = _ground_to_texture(ctx, (h, w), 0.5, (0.0, 0.0))
-        puddle = _warp(self.tiled, m, (h, w))
+        puddle = _ground_layer(self.tiled, ctx, (h, w), 0.5, (0.0, 0.0), PUDDLE_STEP)
+        sh, sw = puddle.shape
         # puddles lie on dark, grey ground (asphalt, flat roofs), not on grass or trees:
-        # that mask at a quarter of the resolution (it is as soft as the puddles)
-        small = cv2.resize(image, (max(1, w // 4), max(1, h // 4)), interpolation=cv2.INTER_AREA)
+        # that mask from a quarter of the resolution (it is as soft as the puddles; sampled,
+        # not averaged: an area average costs 8 times as much)
+        small = cv2.resize(image, (-(-w // 4), -(-h // 4)), interpolation=cv2.INTER_AREA)
         r, g, b = cv2.split(small)
         hi, lo = cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b)
         ground = cv2.min(
             cv2.compare(cv2.subtract(hi, lo), 24, cv2.CMP_LT), cv2.compare(hi, 125, cv2.CMP_LT)
         )
-        ground = cv2.resize(ground, (w, h), interpolation=cv2.INTER_LINEAR)
+        ground = cv2.resize(ground, (sw, sh), interpolation=cv2.INTER_LINEAR)
+        # image + a (sky - image) = image (1 - a) + a sky, a = k alpha / 255: both terms on
+        # the coarse grid (by table), brought up to the frame, one product and one sum
         alpha = cv2.min(puddle, ground)
-        a3 = cv2.merge([alpha, alpha, alpha])
-        k = 0.45 * min(1.0, 0.4 + self.rain) / 255.0
-        # image + a (sky - image), a = k alpha
-        cv2.subtract(image, cv2.multiply(image, a3, scale=k), image)
-        cv2.add(image, cv2.multiply(a3, self._sky_image(image.shape), scale=k), image)
-        return image
+        keep_lut, add_lut = self._blend_tables
+        keep = cv2.LUT(alpha, keep_lut)
+        add = cv2.LUT(cv2.merge([alpha, alpha, alpha]), add_lut)
+        keep = cv2.resize(keep, (w, h), scratch((h, w), "mask"), interpolation=cv2.INTER_LINEAR)
+        _multiply_rows(image, 0, keep)
+        add = cv2.resize(add, (w, h), scratch(image.shape, "rgb"), interpolation=cv2.INTER_LINEAR)
+        return cv2.add(image, add, image)
 
 
 @dataclass(frozen=True)
@@ -250,7 +294,9 @@ class RainDrops:
             return image
         h, w = image.shape[:2]
         small = cv2.resize(image, (max(1, w // 12), max(1, h // 12)), interpolation=cv2.INTER_AREA)
-        blurred = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+        blurred = cv2.resize(
+            small, (w, h), scratch(image.shape, "rgb"), interpolation=cv2.INTER_LINEAR
+        )
         cv2.add(blurred, (14, 14, 14, 0), blurred)  # a drop gathers light from around it
         cv2.copyTo(blurred, self.mask(h, w), image)
         return image

@@ -46,3 +46,29 @@ def test_cloud_shadows_cover_about_their_share_of_the_ground():
     clouds = CloudShadows(cover=0.3, darken=0.4, seed=3)
     shaded = (clouds.texture < 255 - 0.2 * 255).mean()
     assert 0.15 < shaded < 0.4
+
+
+def test_the_grade_in_two_passes_is_within_a_level_or_two_of_its_reference_table():
+    import cv2
+
+    x = np.arange(256, dtype=np.uint8)
+    every_value = np.stack([x, x, x], axis=-1)[None]
+    rng = np.random.default_rng(1)
+    for wet, bound in ((0.0, 1), (1.0, 2)):
+        differ = 0
+        for _ in range(200):
+            grade = ColorGrade(
+                exposure=rng.uniform(-1, 1),
+                kelvin=rng.uniform(4000, 9000),
+                dusk=rng.uniform(0, 1) * (rng.random() < 0.3),
+                wet=wet * rng.uniform(0.05, 1),
+                flat=rng.uniform(0, 1),
+                fog=rng.uniform(0, 0.8) * (rng.random() < 0.5),
+            )
+            c = ctx(z=rng.uniform(20, 120))
+            got = grade(every_value.copy(), c).astype(int)
+            want = cv2.LUT(every_value, grade.table(c)).astype(int)
+            assert np.abs(got - want).max() <= bound
+            differ += int((got != want).sum())
+        # without rain the two are the same but for float32 rounding at a half level
+        assert differ / (200 * 768) < (0.001 if wet == 0 else 0.25)

@@ -62,15 +62,22 @@ def test_jpeg_compresses_deterministically():
 
 
 def test_shot_noise_is_the_banks_noise_times_sigma_saturated():
-    from agc_env.sensors.lens import NOISE_PAD, NOISE_SCALE, _noise_bank
+    from agc_env.sensors.lens import NOISE_BLOCK, NOISE_SCALE, _noise_bank, noise_blocks
 
     rng = np.random.default_rng(3)
-    img = rng.integers(0, 256, (40, 56, 3), dtype=np.uint8)
+    h, w = NOISE_BLOCK[0] + 40, NOISE_BLOCK[1] + 56  # 2 x 2 blocks, the last ones partial
+    img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
     img[:4], img[4:8] = 255, 0  # saturation both ways
     noise = ShotNoise(9.0)
     out = noise(img.copy(), ctx("downward", (0, 0, 30, 0), seed=5))
-    i, j = np.random.default_rng(5).integers(0, NOISE_PAD, 2)
-    z = _noise_bank(img.shape)[i : i + 40, j : j + 56].astype(float)
+    up, down = _noise_bank()
+    bank = up.astype(float) - down
+    z = np.zeros(img.shape)
+    blocks = noise_blocks(h, w, np.random.default_rng(5))
+    assert len(blocks) == 4 and len({(i, j) for _, _, i, j in blocks}) == 4
+    for r, c, i, j in blocks:
+        part = z[r : r + NOISE_BLOCK[0], c : c + NOISE_BLOCK[1]]
+        part[:] = bank[i : i + part.shape[0], j : j + part.shape[1]]
     sigma4 = np.clip(np.rint(4 * 9.0 * np.sqrt(img / 128.0)), 0, 255)
     want = np.clip(img + np.rint(z * sigma4 / (4 * NOISE_SCALE)), 0, 255)
     assert np.array_equal(out, want.astype(np.uint8))
