@@ -74,6 +74,12 @@ class PathProgress:
         self._seg_len = seg
         self._vertex_arc = np.concatenate([[0.0], np.cumsum(seg)])
         self.length = float(self._vertex_arc[-1])
+        # the same as plain floats: the per-step projection handles three segments, for
+        # which Python arithmetic is several times faster than numpy calls
+        self._v = self._vertices.tolist()
+        self._arcs = self._vertex_arc.tolist()
+        self._lens = seg.tolist()
+        self._wps = self.waypoints.tolist()
         self.index = 0
         self.arc = 0.0
         self.cross_track = 0.0
@@ -82,35 +88,38 @@ class PathProgress:
     def done(self) -> bool:
         return self.index >= len(self.waypoints)
 
-    def _project(self, xy: np.ndarray) -> tuple[float, float]:
-        lo = max(0, self.index - 1)
-        hi = min(len(self._seg_len), self.index + 2)
-        a = self._vertices[lo:hi]
-        b = self._vertices[lo + 1 : hi + 1]
-        ab = b - a
-        den = np.maximum((ab**2).sum(1), 1e-12)
-        t = np.clip(((xy - a) * ab).sum(1) / den, 0.0, 1.0)
-        d = np.hypot(*(a + ab * t[:, None] - xy).T)
-        j = int(np.argmin(d))
-        return float(self._vertex_arc[lo + j] + t[j] * self._seg_len[lo + j]), float(d[j])
+    def _project(self, x: float, y: float) -> tuple[float, float]:
+        """Arc length and distance of the nearest point of the segments around the
+        next waypoint (the first of equally near ones)."""
+        best = (math.inf, 0.0)
+        v, arcs, lens = self._v, self._arcs, self._lens
+        for i in range(max(0, self.index - 1), min(len(lens), self.index + 2)):
+            (ax, ay), (bx, by) = v[i], v[i + 1]
+            abx, aby = bx - ax, by - ay
+            t = ((x - ax) * abx + (y - ay) * aby) / max(abx * abx + aby * aby, 1e-12)
+            t = min(max(t, 0.0), 1.0)
+            d = math.hypot(ax + abx * t - x, ay + aby * t - y)
+            if d < best[0]:
+                best = (d, arcs[i] + t * lens[i])
+        return best[1], best[0]
 
     def update(self, xy) -> int:
         """Move to position ``xy``; returns how many waypoints were reached by this move."""
-        xy = np.asarray(xy, dtype=float)[:2]
-        self.arc, self.cross_track = self._project(xy)
+        x, y = (float(a) for a in np.asarray(xy, dtype=float)[:2])
+        self.arc, self.cross_track = self._project(x, y)
         reached = 0
         while not self.done:
-            w = self.waypoints[self.index]
-            near = math.hypot(w[0] - xy[0], w[1] - xy[1]) <= self.reach_radius
+            wx, wy = self._wps[self.index]
+            near = math.hypot(wx - x, wy - y) <= self.reach_radius
             passed = (
-                self.arc >= self._vertex_arc[self.index + 1] - 1e-9
+                self.arc >= self._arcs[self.index + 1] - 1e-9
                 and self.cross_track <= 2 * self.reach_radius
             )
             if not (near or passed):
                 break
             self.index += 1
             reached += 1
-            self.arc, self.cross_track = self._project(xy)
+            self.arc, self.cross_track = self._project(x, y)
         return reached
 
     def skip(self) -> None:
@@ -148,23 +157,27 @@ def path_features(pose, progress: PathProgress, k: int = 5) -> np.ndarray:
     """
     x, y, _, yaw, vx, vy, _, wz = (float(v) for v in np.asarray(pose, dtype=float)[:8])
     c, s = math.cos(yaw), math.sin(yaw)
+    wps = progress._wps
+    last = len(wps) - 1
 
-    def body(pts: np.ndarray) -> np.ndarray:
-        d = np.atleast_2d(pts) - (x, y)
-        return np.column_stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c])
+    def body(p) -> tuple[float, float]:
+        dx, dy = p[0] - x, p[1] - y
+        return dx * c + dy * s, -dx * s + dy * c
 
-    goal = body(progress.waypoints[-1])[0]
-    ahead = body(progress.upcoming(k))
-    nxt = ahead[0]
-    err = math.atan2(nxt[1], nxt[0])
-    out = np.concatenate(
-        [
-            goal / PATH_GOAL_SCALE,
-            [math.hypot(*goal) / PATH_GOAL_SCALE],
-            [(vx * c + vy * s) / PATH_SPEED_SCALE, (-vx * s + vy * c) / PATH_SPEED_SCALE],
-            [wz / PATH_YAW_RATE_SCALE],
-            [math.sin(err), math.cos(err), math.hypot(*nxt) / PATH_WAYPOINT_SCALE],
-            (ahead / PATH_WAYPOINT_SCALE).ravel(),
-        ]
-    )
-    return np.clip(out, -1.0, 1.0).astype(np.float32)
+    gx, gy = body(wps[-1])
+    ahead = [body(wps[min(i, last)]) for i in range(progress.index, progress.index + k)]
+    nx, ny = ahead[0]
+    err = math.atan2(ny, nx)
+    out = [
+        gx / PATH_GOAL_SCALE,
+        gy / PATH_GOAL_SCALE,
+        math.hypot(gx, gy) / PATH_GOAL_SCALE,
+        (vx * c + vy * s) / PATH_SPEED_SCALE,
+        (-vx * s + vy * c) / PATH_SPEED_SCALE,
+        wz / PATH_YAW_RATE_SCALE,
+        math.sin(err),
+        math.cos(err),
+        math.hypot(nx, ny) / PATH_WAYPOINT_SCALE,
+    ]
+    out += [a / PATH_WAYPOINT_SCALE for p in ahead for a in p]
+    return np.clip(np.array(out), -1.0, 1.0).astype(np.float32)

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from agc_env.config import DownwardCameraConfig, ForwardCameraConfig
 from agc_env.sensors import DownwardCamera, ForwardCamera, TownRaster
 from agc_env.sensors.raster import LABEL
 from agc_env.town import load_town
@@ -70,3 +71,45 @@ def test_forward_view_along_a_lane(town, raster):
     road = img[-40:, 400:560].reshape(-1, 3).astype(float).mean(0)
     assert sky[2] > sky[0] + 30  # blue above
     assert road.max() < 110 and np.ptp(road) < 15  # grey asphalt just ahead
+
+
+# Mean absolute difference (0-255, over pixels and channels) between an RL-size frame and
+# the full-size frame of the same pose shrunk with cv2.INTER_AREA, over the poses of the
+# test. Measured before the RL-size level of detail (d139b37): downward 64 px 12.6 mean /
+# 18.3 worst pose, 84 px 11.0 / 14.9; forward 64 px 5.2 / 6.7, 84 px 4.6 / 5.7 (most of
+# it is a small frame's sampling against an area average). The bounds are those plus 5 %.
+RL_LOOK_BOUNDS = {  # (camera, size) -> (mean, worst pose)
+    ("downward", 64): (13.3, 19.2),
+    ("downward", 84): (11.6, 15.7),
+    ("forward", 64): (5.5, 7.0),
+    ("forward", 84): (4.9, 6.0),
+}
+
+
+@pytest.mark.parametrize("size", [64, 84])
+def test_rl_size_frames_look_like_the_full_frame_shrunk(town, raster, size):
+    """The cameras draw RL-size frames directly, with less detail where it is below a
+    pixel; a frame must stay close to the full-size frame (ten times larger) shrunk."""
+    big = 10 * size
+    cams = {
+        "downward": (
+            DownwardCamera(DownwardCameraConfig(width=size, height=size)),
+            DownwardCamera(DownwardCameraConfig(width=big, height=big)),
+        ),
+        "forward": (
+            ForwardCamera(ForwardCameraConfig(width=size, height=size)),
+            ForwardCamera(ForwardCameraConfig(width=big, height=big)),
+        ),
+    }
+    poses = [lane_pose(town, k) for k in (0, 12, 30, 48)]
+    diffs = {"downward": [], "forward": []}
+    for x, y, yaw in poses:
+        cases = [("downward", (x, y, z, yaw)) for z in (30.0, 60.0, 120.0)]
+        for name, pose in [*cases, ("forward", (x, y, yaw))]:
+            small, large = cams[name]
+            a = small.render(raster, town, [], pose)
+            b = cv2.resize(large.render(raster, town, [], pose), (size, size), cv2.INTER_AREA)
+            diffs[name].append(float(np.abs(a.astype(float) - b).mean()))
+    for name, d in diffs.items():
+        mean, worst = RL_LOOK_BOUNDS[(name, size)]
+        assert np.mean(d) <= mean and max(d) <= worst, (name, size, d)
