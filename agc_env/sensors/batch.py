@@ -166,6 +166,17 @@ class _Fixed:
         self.vindex = np.arange(nv)
         self.sindex = np.arange(len(counts))
         self.decal_t = np.ascontiguousarray(b.decal_quad.transpose(2, 1, 0))  # (3, 4, D)
+        # (V,) the largest decal on each face (m^2; 0: none), which bounds its image size
+        self.decal_area = np.zeros(nv)
+        if len(b.decal_face):
+            (ax, ay, az), (bx, by, bz) = (
+                (self.decal_t[:, 2] - self.decal_t[:, 0]),
+                (self.decal_t[:, 3] - self.decal_t[:, 1]),
+            )
+            cross = (ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
+            area = 0.5 * np.sqrt(cross[0] ** 2 + cross[1] ** 2 + cross[2] ** 2)
+            starts = np.flatnonzero(np.diff(b.decal_face, prepend=-1))  # (sorted by face)
+            self.decal_area[b.decal_face[starts]] = np.maximum.reduceat(area, starts)
 
     @classmethod
     def concat(cls, parts: list[_Fixed], groups: list[int]) -> _Fixed:
@@ -181,6 +192,7 @@ class _Fixed:
             [f.both_t[:, : f.nv] for f in parts] + [f.both_t[:, f.nv :] for f in parts], axis=1
         )
         names = ("ax", "ay", "sx", "sy", "seg_len2", "nb", "counts", "top_z", "convex_v", "extent")
+        names += ("decal_area",)
         for name in names:
             setattr(out, name, np.concatenate([getattr(f, name) for f in parts]))
         out.normal_t = np.concatenate([f.normal_t for f in parts], axis=1)

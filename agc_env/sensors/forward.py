@@ -48,6 +48,7 @@ class ForwardCamera(Camera):
         self.mount_up = float(self.config.mount_up)
         self._sky_img: np.ndarray | None = None
         self._ground: tuple | None = None  # row bands and per-row haze, built on first use
+        self._maps: tuple | None = None  # the bands' fixed maps for a raster (_band_maps)
         self.haze = fog_factor
         self.sky = (palette.SKY_TOP, palette.SKY_HORIZON)
 
@@ -56,7 +57,7 @@ class ForwardCamera(Camera):
         factor towards ``palette.HAZE``, for objects and ground) and sky colours (zenith,
         horizon)."""
         self.haze, self.sky = haze, (tuple(sky[0]), tuple(sky[1]))
-        self._sky_img = self._ground = None
+        self._sky_img = self._ground = self._maps = None
         self.forget()
 
     # -- geometry ---------------------------------------------------------------------------
@@ -154,20 +155,32 @@ class ForwardCamera(Camera):
         )
 
     @staticmethod
-    def _to_level(raster: TownRaster, a: np.ndarray, level_res: float) -> np.ndarray:
+    def _to_level(
+        raster: TownRaster, a: np.ndarray, level_res: float, to_raster: np.ndarray | None = None
+    ) -> np.ndarray:
         """:meth:`_ground_rays` ``a`` as a map from output pixel indices to pixel indices
-        of the raster level with resolution ``level_res``."""
-        x0, y1 = raster.origin
-        # world -> raster continuous -> raster index; output index -> continuous (+0.5)
-        to_raster = np.array(
-            [
-                [1 / level_res, 0, -x0 / level_res - 0.5],
-                [0, -1 / level_res, y1 / level_res - 0.5],
-                [0, 0, 1],
-            ]
-        )
-        from_index = np.array([[1, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])
-        return to_raster @ a @ from_index
+        of the raster level with resolution ``level_res`` (``to_raster``: its world to
+        raster map, if known)."""
+        if to_raster is None:
+            to_raster = _world_to_level(raster, level_res)
+        return to_raster @ a @ _FROM_INDEX
+
+    def _band_maps(self, raster: TownRaster) -> list[tuple]:
+        """Per ground band, what does not change with the pose: the raster level, its
+        world to level map, the band's row shift and corners (built once per raster)."""
+        key = (*(float(a) for a in raster.origin), raster.level_res(0))
+        if self._maps is not None and self._maps[0] == key:
+            return self._maps[1]
+        maps = []
+        for r0, r1, gsd in self._ground[0]:
+            index = raster.pick(gsd)
+            shift = np.array([[1, 0, 0], [0, 1, r0], [0, 0, 1]], float)
+            corners = np.array(
+                [[0, 0, 1], [self.width, 0, 1], [0, r1 - r0, 1], [self.width, r1 - r0, 1]], float
+            )
+            maps.append((index, _world_to_level(raster, raster.level_res(index)), shift, corners))
+        self._maps = (key, maps)
+        return maps
 
     # -- rendering -------------------------------------------------------------------------
 
@@ -251,13 +264,8 @@ class ForwardCamera(Camera):
         r_far = bands[0][0]
         buf = self._scratch((self.height - r_far, self.width), 4)
         rays = self._ground_rays(car_pose)
-        for r0, r1, gsd in bands:
-            index = raster.pick(gsd)
-            hm = self._to_level(raster, rays, raster.level_res(index))
-            shift = np.array([[1, 0, 0], [0, 1, r0], [0, 0, 1]], float)
-            corners = np.array(
-                [[0, 0, 1], [self.width, 0, 1], [0, r1 - r0, 1], [self.width, r1 - r0, 1]], float
-            )
+        for (r0, r1, _), (index, to_raster, shift, corners) in zip(bands, self._band_maps(raster)):
+            hm = self._to_level(raster, rays, raster.level_res(index), to_raster)
             corners = corners @ (hm @ shift).T
             src = corners[:, :2] / corners[:, 2:]
             (c0, s0), (c1, s1) = np.floor(src.min(axis=0)), np.ceil(src.max(axis=0))
@@ -276,6 +284,22 @@ class ForwardCamera(Camera):
         cv2.multiply(part, keep[r_far:], part, scale=1 / 255.0)
         cv2.add(part, add[r_far:], part)
         return r_far
+
+
+_FROM_INDEX = np.array([[1, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])  # output index -> continuous
+
+
+def _world_to_level(raster: TownRaster, level_res: float) -> np.ndarray:
+    """3x3 map from world (x, y) to pixel indices of the raster level of ``level_res``."""
+    x0, y1 = raster.origin
+    # world -> raster continuous -> raster index
+    return np.array(
+        [
+            [1 / level_res, 0, -x0 / level_res - 0.5],
+            [0, -1 / level_res, y1 / level_res - 0.5],
+            [0, 0, 1],
+        ]
+    )
 
 
 def _contains(v: Vehicle, x: float, y: float) -> bool:

@@ -316,8 +316,20 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
             _keys(fx.group_of[crossing], srank[fx.solid_of[crossing]], face_key[crossing], 0),
         )
     if len(b.decal_face):
-        dsel = drawn & (~front | (area >= view.min_decal_face_px))
-        _plan_decals(view, b, ops, dsel, fog_k, srank, face_key)
+        dsel = drawn & (~front | (area >= view.min_decal_face_px)) & (fx.decal_area > 0)
+        # a face in front whose decals are all too small to draw keeps none: a decal on
+        # a face, all of it at depth >= zmin, covers at most area * f^2 * rho / zmin^2 px
+        # (rho: the largest ray length / depth at the face's corners); twice that
+        # leaves room for decals standing a little off their face
+        j = np.flatnonzero(dsel & front)
+        if len(j):
+            corners = np.stack([j, nx[j], j + nv, nx[j] + nv])
+            cx, cy, cz = x[corners], y[corners], z[corners]
+            rho = (np.sqrt(cx * cx + cy * cy + cz * cz) / cz).max(axis=0)
+            most = 2 * fx.decal_area[j] * view.f**2 * rho / cz.min(axis=0) ** 2
+            dsel[j[most < view.min_decal_px]] = False
+        if dsel.any():
+            _plan_decals(view, b, ops, dsel, fog_k, srank, face_key)
 
     # tops (the camera is above them), with the roof rims
     sel = np.flatnonzero(vis_solid & b.has_top & (C[2] > fx.top_z))
@@ -432,6 +444,9 @@ _RINGS = (
     (palette.TREE_LIGHT, 0.42, 0.4),
 )
 _RING_MIN = (_SCALE // 2, 2 * _SCALE, 4 * _SCALE)  # per ring, fixed-point px
+_RING_SIZE = np.array([ring[1] for ring in _RINGS])  # radius / the crown's
+_RING_OFFSET = np.array([ring[2] for ring in _RINGS])  # centre towards the sun / radius
+_RING_MIN_FX = np.array(_RING_MIN)
 
 
 @functools.lru_cache(maxsize=8)
@@ -449,25 +464,27 @@ _DISC_STEP = np.select(
 )  # degrees between a disc's vertices, by radius in whole pixels
 
 
-def _add_discs(ops: _Ops, cu, cv, radii, cols, line: int, keys: np.ndarray) -> None:
+def _add_discs(ops: _Ops, cu, cv, radii, cols, line, keys: np.ndarray) -> None:
     """Filled discs as convex polygons, like cv2.circle draws them (a polygon with a
     vertex every 90, 30 or 18 degrees below 3, 10 or 15 px radius) but with a vertex
     every 10 degrees up to 40 px (5 above, as cv2), which looks the same and is cheaper.
-    Centres ``cu, cv`` and ``radii`` in fixed point."""
+    Centres ``cu, cv`` and ``radii`` in fixed point; ``line`` the cv2 line type (of
+    each, or of all)."""
+    line = np.broadcast_to(line, radii.shape)
     step = _DISC_STEP[np.minimum((radii + _SCALE // 2) >> SHIFT, len(_DISC_STEP) - 1)]
     steps = np.unique(step).tolist()
     for d in steps:
         cos, sin = _unit_circle(d)
         if len(steps) == 1:
-            cu_, cv_, r_, c_, k_ = cu, cv, radii, cols, keys
+            cu_, cv_, r_, c_, k_, l_ = cu, cv, radii, cols, keys, line
         else:
             idx = np.flatnonzero(step == d)
-            cu_, cv_, r_, c_, k_ = cu[idx], cv[idx], radii[idx], cols[idx], keys[idx]
+            cu_, cv_, r_, c_, k_, l_ = cu[idx], cv[idx], radii[idx], cols[idx], keys[idx], line[idx]
         poly = np.empty((len(r_), len(cos), 2), np.int32)
         rr = r_[:, None].astype(float)
         poly[..., 0] = np.rint(cu_[:, None] + rr * cos)
         poly[..., 1] = np.rint(cv_[:, None] + rr * sin)
-        ops.add(_FCP, list(poly), c_.tolist(), line, k_)
+        ops.add(_FCP, list(poly), c_.tolist(), l_.tolist(), k_)
 
 
 def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
@@ -514,16 +531,16 @@ def _plan_trees(view: View, trees: Trees, ops: _Ops, item0: int) -> np.ndarray:
     k = v.fog(dist[idx]) if v.fog is not None else None
     fogged = _fog_palette([*(ring[0] for ring in _RINGS), palette.TRUNK], k, n)
     items = item0 + np.arange(n)
-    for ring, ((_, fr, off), min_r) in enumerate(zip(_RINGS, _RING_MIN)):
-        o = off * rad
-        cu = np.rint((np.clip(u + du * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
-        cv = np.rint((np.clip(w + dw * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
-        rr = np.rint(rad * fr * _SCALE).astype(np.int64)
-        big = np.flatnonzero(rr >= min_r)
-        cols = fogged[ring][big]
-        line = cv2.LINE_AA if ring == 0 else cv2.LINE_8
-        keys = _keys(items[big], 0, 0, ring + 1)
-        _add_discs(ops, cu[big], cv[big], rr[big], cols, line, keys)
+    # the three rings of every tree at once: arrays (ring, tree)
+    o = _RING_OFFSET[:, None] * rad
+    cu = np.rint((np.clip(u + du * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
+    cv = np.rint((np.clip(w + dw * o, -_LIMIT, _LIMIT) - 0.5) * _SCALE).astype(np.int64)
+    rr = np.rint(rad * _RING_SIZE[:, None] * _SCALE).astype(np.int64)
+    big = rr >= _RING_MIN_FX[:, None]
+    ring, tree = np.nonzero(big)
+    line = np.where(ring == 0, cv2.LINE_AA, cv2.LINE_8)
+    keys = _keys(items[tree], 0, 0, ring + 1)
+    _add_discs(ops, cu[big], cv[big], rr[big], fogged[ring, tree], line, keys)
     if v.trunks:
         side = v.R[0, :2] / max(np.linalg.norm(v.R[0, :2]), 1e-9)
         base = np.column_stack([trees.x[idx], trees.y[idx]])
@@ -561,10 +578,16 @@ def _add_tiny_trees(view: View, ops: _Ops, cc: np.ndarray, rad: np.ndarray, dist
         ops.add(_FP, [list(poly)], [list(dark)], cv2.LINE_8, _keys(item, 0, 0, 0))
         return
     level = np.round(np.asarray(view.fog(dist), float) * 8).astype(np.int64)
-    for q in np.unique(level).tolist():
-        j = np.flatnonzero(level == q)
-        col = _fog_color(dark, np.array([q / 8]), 1)[0].tolist()
-        ops.add(_FP, [list(poly[j])], [col], cv2.LINE_8, _keys(item, 0, 0, q))
+    # one call per haze level, in the order of the levels (their sort keys)
+    order = np.argsort(level, kind="stable")
+    level = level[order]
+    starts = np.flatnonzero(np.diff(level, prepend=-1))
+    q = level[starts]
+    cols = _fog_palette([dark], q / 8, len(q))[0].tolist()
+    polys = list(poly[order])
+    ends = [*starts[1:].tolist(), len(order)]
+    pts = [polys[a:b] for a, b in zip(starts.tolist(), ends)]
+    ops.add(_FP, pts, cols, cv2.LINE_8, _keys(item, 0, 0, q))
 
 
 def paint_batch(img: np.ndarray, view: View, batch: Batch, trees: Trees) -> None:
