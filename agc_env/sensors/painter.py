@@ -30,6 +30,7 @@ _SCALE = 1 << SHIFT
 SMALL_FACE_PX = 30.0  # faces smaller than this (px^2) are drawn without anti-aliasing
 TINY_PX = 6.0  # objects smaller than this across (px) are drawn as their tops only
 TINY_TREE_PX = 2.5  # trees with a smaller crown radius (px) are one unshaded disc
+MIN_RIM_PX = 0.5  # roof rims narrower than this in the image (px) are not drawn
 
 
 @dataclass
@@ -344,7 +345,10 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
         convex = b.convex[sel]
         # a top with a rim drawn over its edge needs no anti-aliasing (which doubles the
         # cost of a large polygon, and roofs are the largest ones)
-        rimmed = b.has_outline[sel] & view.details & ~tiny[sel]
+        # (a rim under half a pixel wide is left out: drawn a pixel wide, it would
+        # outline every roof of a small frame)
+        rim_px = b.outline_width[sel] * view.f / np.maximum(pct[2, i0s], 1e-3)
+        rimmed = b.has_outline[sel] & view.details & ~tiny[sel] & (rim_px >= MIN_RIM_PX)
         line = np.where(rimmed, cv2.LINE_8, cv2.LINE_AA)
         for kind, m in ((_FCP, tops_whole & convex), (_FP, tops_whole & ~convex)):
             j = np.flatnonzero(m)
@@ -360,8 +364,7 @@ def _plan_batch(view: View, b: Batch, ops: _Ops) -> tuple[np.ndarray, np.ndarray
         j = np.flatnonzero(tops_whole & rimmed)
         if len(j):
             s_out = sel[j]
-            depth = np.maximum(pct[2, i0s[j]], 1e-3)
-            th = np.maximum(1, np.rint(b.outline_width[s_out] * view.f / depth)).astype(int)
+            th = np.maximum(1, np.rint(rim_px[j])).astype(int)
             ops.add(
                 _PL,
                 [[ft[i0:i1]] for i0, i1 in zip(i0s[j].tolist(), i1s[j].tolist())],
