@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from agc_env import cache
+from agc_env.memo import SharedCache
 from agc_env.sensors.content import code_fingerprint, town_key
 from agc_env.sensors.lighting import DEFAULT, Lighting
 from agc_env.sensors.models import Part, Trees, building_parts, deck_parts, vehicle_parts
@@ -166,6 +167,17 @@ class _Fixed:
         self.vindex = np.arange(nv)
         self.sindex = np.arange(len(counts))
         self.decal_t = np.ascontiguousarray(b.decal_quad.transpose(2, 1, 0))  # (3, 4, D)
+        # (V,) the largest decal on each face (m^2; 0: none), which bounds its image size
+        self.decal_area = np.zeros(nv)
+        if len(b.decal_face):
+            (ax, ay, az), (bx, by, bz) = (
+                (self.decal_t[:, 2] - self.decal_t[:, 0]),
+                (self.decal_t[:, 3] - self.decal_t[:, 1]),
+            )
+            cross = (ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
+            area = 0.5 * np.sqrt(cross[0] ** 2 + cross[1] ** 2 + cross[2] ** 2)
+            starts = np.flatnonzero(np.diff(b.decal_face, prepend=-1))  # (sorted by face)
+            self.decal_area[b.decal_face[starts]] = np.maximum.reduceat(area, starts)
 
     @classmethod
     def concat(cls, parts: list[_Fixed], groups: list[int]) -> _Fixed:
@@ -181,6 +193,7 @@ class _Fixed:
             [f.both_t[:, : f.nv] for f in parts] + [f.both_t[:, f.nv :] for f in parts], axis=1
         )
         names = ("ax", "ay", "sx", "sy", "seg_len2", "nb", "counts", "top_z", "convex_v", "extent")
+        names += ("decal_area",)
         for name in names:
             setattr(out, name, np.concatenate([getattr(f, name) for f in parts]))
         out.normal_t = np.concatenate([f.normal_t for f in parts], axis=1)
@@ -543,7 +556,9 @@ class Scene:
     )
     _last: frozenset = field(default=frozenset(), repr=False, compare=False)
 
-    _cache: ClassVar[collections.OrderedDict] = collections.OrderedDict()
+    # a town's scenes while a camera holds them, and its last two (the fixed look's, on
+    # which every other lighting's is built, and the latest lighting's)
+    _cache: ClassVar[SharedCache[Scene]] = SharedCache(2)
     _lock: ClassVar[threading.Lock] = threading.Lock()
 
     @functools.cached_property
@@ -640,23 +655,16 @@ class Scene:
     def for_town(cls, town: Town, lighting: Lighting = DEFAULT) -> Scene:
         """The compiled scene of ``town`` lit by ``lighting``, built on first use and
         cached (another lighting re-lights the compiled arrays, it compiles nothing)."""
-        key = (town_key(town), lighting)
-        with cls._lock:
-            hit = cls._cache.get(key)
-            if hit is not None:
-                cls._cache.move_to_end(key)
-                return hit
-        if lighting != DEFAULT:
+
+        def build() -> Scene:
+            if lighting == DEFAULT:
+                return cls(_compiled_town(town), Trees.of(town), parked=_parked(town))
             base = cls.for_town(town)
             scene = cls(base.batch.relit(lighting), base.trees, lighting, base.parked)
             scene.__dict__["grid"] = base.grid
-        else:
-            scene = cls(_compiled_town(town), Trees.of(town), parked=_parked(town))
-        with cls._lock:
-            cls._cache[key] = scene
-            while len(cls._cache) > 6:
-                cls._cache.popitem(last=False)
-        return scene
+            return scene
+
+        return cls._cache.get((town_key(town), lighting), build)
 
 
 def _compiled_town(town: Town) -> Batch:
