@@ -427,13 +427,18 @@ def movers_batch(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> B
     )
 
 
+def is_mover(v: Vehicle) -> bool:
+    """Whether ``v`` is one of the vehicles :mod:`agc_env.traffic` moves (:data:`MOVER_IDS`)."""
+    return isinstance(v.id, str) and v.id.startswith(MOVER_IDS)
+
+
 def _batches_of(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> list[Batch]:
     """Batches of ``vehicles``: one each (cached by pose), the traffic's together at the
     end (:data:`MOVER_IDS`)."""
-    movers = [v for v in vehicles if isinstance(v.id, str) and v.id.startswith(MOVER_IDS)]
+    movers = [v for v in vehicles if is_mover(v)]
     if not movers:
         return [_batch_of(v, lighting) for v in vehicles]
-    out = [_batch_of(v, lighting) for v in vehicles if not v.id.startswith(MOVER_IDS)]
+    out = [_batch_of(v, lighting) for v in vehicles if not is_mover(v)]
     return [*out, movers_batch(movers, lighting)]
 
 

@@ -21,11 +21,11 @@ import numpy as np
 
 from agc_env.config import DownwardCameraConfig
 from agc_env.sensors import palette
-from agc_env.sensors.batch import Scene
+from agc_env.sensors.batch import Scene, is_mover
 from agc_env.sensors.camera import Camera
 from agc_env.sensors.painter import View, paint_scene
 from agc_env.sensors.raster import TownRaster
-from agc_env.sensors.shadows import darken_convex, shadow_outline
+from agc_env.sensors.shadows import darken_convex, shadow_outline, shadow_outlines
 from agc_env.town.model import Town, Vehicle
 
 MIN_ALTITUDE = 0.2  # metres; the camera never renders from below this height
@@ -255,12 +255,20 @@ class DownwardCamera(Camera):
         ]
         if not seen:
             return
-        hulls = [shadow_outline(v, light) for v in seen]
+        # the scenario's vehicles and the UGV one by one (cached by pose), then the
+        # traffic's (new poses every frame) all at once; in this order, as drawn before
+        movers = [v for v in seen if is_mover(v)]
+        hulls = [shadow_outline(v, light) for v in seen if not is_mover(v)]
+        counts = [len(h) for h in hulls]
+        if movers:
+            pts, n = shadow_outlines(movers, light)
+            hulls.append(pts)
+            counts += n.tolist()
         uv = self.world_to_pixel(pose, np.concatenate(hulls))
         k = 0
-        for h in hulls:
-            darken_convex(img, uv[k : k + len(h)], light.shadow_darken)
-            k += len(h)
+        for n in counts:
+            darken_convex(img, uv[k : k + n], light.shadow_darken)
+            k += n
 
     def _in_view(self, pose, vehicles: list[Vehicle]) -> list[Vehicle]:
         fp = self.footprint(pose)

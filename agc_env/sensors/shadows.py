@@ -102,6 +102,45 @@ def shadow_outline(v: Vehicle, lighting: Lighting = DEFAULT) -> np.ndarray:
         return _convex_hull(np.concatenate(vehicle_shadow(v, lighting)[:2]))
 
 
+_CORNERS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])  # Vehicle.corners
+
+
+def shadow_outlines(vehicles, lighting: Lighting = DEFAULT) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`shadow_outline` of many vehicles at once (the traffic moves dozens of them
+    every frame, so the per-vehicle cache never hits): their vertices one after the
+    other ``(M, 2)`` and the count of each ``(N,)``. A box swept along the sun's offset
+    ``d`` is its corners where an edge facing away from ``d`` meets one facing ``d``
+    twice (at the corner and at the corner plus ``d``), the others once (plus ``d`` on
+    the side facing it); each hull starts at its lowest x (then y), counter-clockwise,
+    as :func:`_convex_hull` orders it, so the frames are the same."""
+    a = np.array([(v.x, v.y, v.yaw, v.length, v.width, v.height) for v in vehicles], float)
+    a = a.reshape(-1, 6)
+    n = len(a)
+    c, s = np.cos(a[:, 2])[:, None], np.sin(a[:, 2])[:, None]
+    lx, ly = _CORNERS[:, 0] * (a[:, 3:4] / 2), _CORNERS[:, 1] * (a[:, 4:5] / 2)
+    fp = np.stack([lx * c - ly * s + a[:, 0:1], lx * s + ly * c + a[:, 1:2]], axis=-1)
+    d = lighting.shadow_offset((VEHICLE_SHADOW_HEIGHT * a[:, 5])[:, None])  # (N, 2)
+    top = fp + d[:, None, :]
+    edge = np.roll(fp, -1, axis=1) - fp  # edge k: corner k -> k + 1
+    facing = (edge[..., 1] * d[:, None, 0] - edge[..., 0] * d[:, None, 1]) > 0  # normal . d
+    arrive = np.roll(facing, 1, axis=1)  # the edge into corner k
+    # per corner up to two points: (corner or corner + d, then the other one)
+    first = np.where(arrive[..., None], top, fp)
+    second = np.where(arrive[..., None], fp, top)
+    both = arrive != facing
+    pts = np.stack([first, second], axis=2).reshape(n, 8, 2)
+    keep = np.stack([np.ones_like(both), both], axis=2).reshape(n, 8)
+    # start at the lexicographically smallest vertex (x, then y)
+    key = np.where(keep, pts[..., 0], np.inf)
+    lo = key.min(axis=1, keepdims=True)
+    key2 = np.where(keep & (key == lo), pts[..., 1], np.inf)
+    start = np.argmin(key2, axis=1)
+    order = (start[:, None] + np.arange(8)) % 8
+    pts = np.take_along_axis(pts, order[..., None], axis=1)
+    keep = np.take_along_axis(keep, order, axis=1)
+    return pts[keep], keep.sum(axis=1)
+
+
 @functools.lru_cache(maxsize=8)
 def _keep_lut(amount: float) -> np.ndarray:
     m = np.arange(256, dtype=np.uint8)
