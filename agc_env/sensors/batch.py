@@ -582,7 +582,11 @@ class Scene:
                 while len(self._subsets) > SUBSETS:
                     self._subsets.popitem(last=False)
         x0, y0, x1, y1 = box
-        vs = [v for v in vehicles if x0 <= v.x <= x1 and y0 <= v.y <= y1 and not self.is_parked(v)]
+        vs = [  # (the traffic's are never the town's parked vehicles: no hashing them)
+            v
+            for v in vehicles
+            if x0 <= v.x <= x1 and y0 <= v.y <= y1 and (is_mover(v) or not self.is_parked(v))
+        ]
         return self._with_vehicles(hit, base, vs), trees
 
     def is_parked(self, v: Vehicle) -> bool:
