@@ -27,13 +27,102 @@ from perf_doc import machine, write_section  # noqa: E402
 
 
 def median_time(fn, n: int) -> float:
-    """Median wall time of ``n`` calls of ``fn``, seconds."""
+    """Median processor time of ``n`` calls of ``fn``, seconds (the wall time of a shared
+    machine measures the other jobs)."""
     times = []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return float(np.median(times))
+
+
+def reference_warp_ms() -> float:
+    """One cv2.warpAffine to 1280x960 from a Town10HD-sized raster, ms of processor time on
+    one thread (cv2's threads would add up in processor time)."""
+    import cv2
+
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        src = np.zeros((3120, 3264, 4), np.uint8)
+        m = np.array([[0.5, 0.0, 10.0], [0.0, 0.5, 10.0]])
+        return median_time(lambda: cv2.warpAffine(src, m, (1280, 960)), 20) * 1e3
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def parts(frames: int = 15) -> dict[str, float]:
+    """Where 30 cars' and 30 pedestrians' cost goes, in processor time: one decision of
+    each model (us), and the extra drawing of each camera (ms; the traffic in view at a
+    new pose every frame, as in an episode, against the same frame without it,
+    interleaved)."""
+    import dataclasses
+
+    from agc_env.simulation import _ahead, _near_footprint
+    from agc_env.traffic.traffic import ugv_box
+
+    env = make_env(1 / 3, 30, 30)
+    env.reset(seed=0)
+    steps_per_second(env, 600)
+    sim = env.sim
+    traffic = sim.traffic
+    ugv = ugv_box(sim.car)
+    fleet, crowd = traffic.fleet, traffic.crowd
+    keep = {id(fleet.net): fleet.net, id(crowd.walk): crowd.walk}  # shared, not copied
+
+    def decide_cars():
+        f = copy.deepcopy(fleet, dict(keep))
+        t = time.process_time()
+        f.update(traffic.T, ugv, crowd.stops())
+        return time.process_time() - t
+
+    def decide_peds():
+        c = copy.deepcopy(crowd, dict(keep))
+        t = time.process_time()
+        c.update(traffic.T_people, ugv, fleet)
+        return time.process_time() - t
+
+    out = {
+        "cars_us": float(np.median([decide_cars() for _ in range(60)])) * 1e6,
+        "peds_us": float(np.median([decide_peds() for _ in range(60)])) * 1e6,
+        "every": traffic.every,
+        "ped_every": traffic.ped_every,
+        "T": traffic.T,
+        "T_people": traffic.T_people,
+    }
+    x, y, z = sim.drone.position
+    pose = (x, y, z, sim.drone.yaw)
+    base = [*sim.static_vehicles, sim.ugv_vehicle()]
+    moves = iter(range(10**9))  # a new pose per frame: cameras reuse a frame for a still pose
+
+    def down(extra):
+        k = next(moves) * 1e-3
+        return sim.down_cam.render(sim.raster, sim.scene_town, base + extra, (x + k, *pose[1:]))
+
+    def fwd(extra):
+        k = next(moves) * 1e-3
+        cx, cy, cyaw = sim.car.pose
+        return sim.fwd_cam.render(sim.raster, sim.scene_town, base[:-1] + extra, (cx + k, cy, cyaw))
+
+    def moved(vehicles):  # the traffic a little further on: nothing cached fits it
+        k = next(moves) * 1e-4
+        return [dataclasses.replace(v, x=v.x + k) for v in vehicles]
+
+    seen = {
+        "down": sim.traffic_vehicles(_near_footprint(sim.down_cam.footprint(pose), 4.0)),
+        "fwd": sim.traffic_vehicles(_ahead(sim.car.pose, sim.fwd_cam.fov)),
+    }
+    for name, frame in (("down", down), ("fwd", fwd)):
+        pairs = []
+        for _ in range(frames):
+            with_them = moved(seen[name])
+            bare = median_time(lambda fr=frame: fr([]), 1)
+            pairs.append((bare, median_time(lambda fr=frame, f=with_them: fr(f), 1)))
+        without, with_them = np.median(pairs, axis=0) * 1e3
+        out[f"{name}_ms"] = (float(without), float(with_them))
+        out[f"{name}_seen"] = len(seen[name])
+    return out
 
 
 def make_env(cams: float, cars: int | None, pedestrians: int | None, density="moderate"):
@@ -82,9 +171,25 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=6000, help="env steps per case and round")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument(
+        "--parts", action="store_true", help="only where the cost goes, as warps (printed)"
+    )
     args = ap.parse_args(argv)
-
-    import cv2
+    if args.parts:
+        load_before = os.getloadavg()[0]
+        warp_ms = reference_warp_ms()
+        got = parts()
+        print(
+            f"load average {load_before:.1f} / {os.getloadavg()[0]:.1f}; one warp {warp_ms:.2f} ms"
+        )
+        for key, value in got.items():
+            print(key, value)
+        print(f"cars decision {got['cars_us'] / 1e3 / warp_ms:.3f} warps")
+        print(f"pedestrians decision {got['peds_us'] / 1e3 / warp_ms:.3f} warps")
+        for name in ("down", "fwd"):
+            a, b = got[f"{name}_ms"]
+            print(f"{name} extra {(b - a) / warp_ms:.3f} warps ({b - a:.2f} ms)")
+        return 0
 
     from agc_env.town import load_town
     from agc_env.traffic import LaneNetwork, WalkNetwork
@@ -102,9 +207,7 @@ def main(argv=None) -> int:
     # reference operations, to read the numbers on another machine
     a, b = np.ones(30), np.ones(30)
     add_us = median_time(lambda: a + b, 2000) * 1e6
-    src = np.zeros((3120, 3264, 4), np.uint8)
-    m = np.array([[0.5, 0.0, 10.0], [0.0, 0.5, 10.0]])
-    warp_ms = median_time(lambda: cv2.warpAffine(src, m, (1280, 960)), 20) * 1e3
+    warp_ms = reference_warp_ms()
 
     cases = {
         "off": (0, 0, "off"),
@@ -128,53 +231,10 @@ def main(argv=None) -> int:
         rows.append((name, cost(name, 1 / 3), cost(name, 0.0)))
 
     # where the cost goes: one decision of each model, the cameras' extra drawing
-    env = make_env(1 / 3, 30, 30)
-    env.reset(seed=0)
-    steps_per_second(env, 600)
-    sim = env.sim
-    traffic = sim.traffic
-    from agc_env.traffic.traffic import ugv_box
-
-    ugv = ugv_box(sim.car)
-    fleet, crowd = traffic.fleet, traffic.crowd
-
-    keep = {id(fleet.net): fleet.net, id(crowd.walk): crowd.walk}  # shared, not copied
-
-    def decide_cars():
-        f = copy.deepcopy(fleet, dict(keep))
-        t = time.perf_counter()
-        f.update(traffic.T, ugv, crowd.stops())
-        return time.perf_counter() - t
-
-    def decide_peds():
-        c = copy.deepcopy(crowd, dict(keep))
-        t = time.perf_counter()
-        c.update(traffic.T_people, ugv, fleet)
-        return time.perf_counter() - t
-
-    cars_us = float(np.median([decide_cars() for _ in range(60)])) * 1e6
-    peds_us = float(np.median([decide_peds() for _ in range(60)])) * 1e6
-    x, y, z = sim.drone.position
-    pose = (x, y, z, sim.drone.yaw)
-    base = [*sim.static_vehicles, sim.ugv_vehicle()]
-    moves = iter(range(10**9))  # a new pose per frame: cameras reuse a frame for a still pose
-
-    def down(extra):
-        k = next(moves) * 1e-3
-        return sim.down_cam.render(sim.raster, sim.scene_town, base + extra, (x + k, *pose[1:]))
-
-    def fwd(extra):
-        k = next(moves) * 1e-3
-        cx, cy, cyaw = sim.car.pose
-        return sim.fwd_cam.render(sim.raster, sim.scene_town, base[:-1] + extra, (cx + k, cy, cyaw))
-
-    from agc_env.simulation import _ahead, _near_footprint
-
-    seen_down = sim.traffic_vehicles(_near_footprint(sim.down_cam.footprint(pose), 4.0))
-    seen_fwd = sim.traffic_vehicles(_ahead(sim.car.pose, sim.fwd_cam.fov))
-    down_ms = [median_time(lambda e=e: down(e), 15) * 1e3 for e in ([], seen_down)]
-    fwd_ms = [median_time(lambda e=e: fwd(e), 15) * 1e3 for e in ([], seen_fwd)]
-    per_step_model = cars_us / traffic.every + peds_us / traffic.ped_every
+    got = parts()
+    cars_us, peds_us = got["cars_us"], got["peds_us"]
+    down_ms, fwd_ms = got["down_ms"], got["fwd_ms"]
+    per_step_model = cars_us / got["every"] + peds_us / got["ped_every"]
     per_step_draw = ((down_ms[1] - down_ms[0]) + (fwd_ms[1] - fwd_ms[0])) * 1e3 / 60
 
     flow = {name: traffic_flow(make_env(0.0, *spec)) for name, spec in cases.items()
@@ -187,7 +247,8 @@ def main(argv=None) -> int:
             f"Machine: {machine()}; 1-minute load average {load_before:.1f} before, "
             f"{load_after:.1f} after (2 cores: above 2, other jobs share them and every "
             f"figure is inflated). Reference operations in this run: a numpy add of 30 "
-            f"floats {add_us:.2f} us, one cv2.warpAffine to 1280x960 {warp_ms:.1f} ms.",
+            f"floats {add_us:.2f} us, one cv2.warpAffine to 1280x960 {warp_ms:.1f} ms (processor "
+            "time, one thread, as every figure below).",
             "",
             "Env steps/s on Town10HD episode 0, medians of "
             f"{args.rounds} interleaved rounds of {args.steps:,} steps; in brackets the cost "
@@ -199,8 +260,9 @@ def main(argv=None) -> int:
             *[f"| {k} | {a} | {b} |" for k, a, b in rows],
             "",
             "Where it goes (30 cars and 30 pedestrians; the cars decide at "
-            f"{1 / traffic.T:g} Hz, every {traffic.every} physics steps, the pedestrians "
-            f"at {1 / traffic.T_people:g} Hz):",
+            f"{1 / got['T']:g} Hz, every {got['every']} physics steps, the pedestrians "
+            f"at {1 / got['T_people']:g} Hz; frames with the traffic in view at a new pose "
+            "each, as in an episode):",
             "",
             "| part | cost |",
             "|---|---|",
@@ -209,9 +271,9 @@ def main(argv=None) -> int:
             f"| one decision of the pedestrians | {peds_us:,.0f} us "
             f"({peds_us / add_us:,.0f} numpy adds) |",
             f"| both, per physics step | {per_step_model:.0f} us |",
-            f"| downward frame, {len(seen_down)} traffic objects in view | "
+            f"| downward frame, {got['down_seen']} traffic objects in view | "
             f"{down_ms[0]:.1f} -> {down_ms[1]:.1f} ms |",
-            f"| forward frame, {len(seen_fwd)} traffic objects in view | "
+            f"| forward frame, {got['fwd_seen']} traffic objects in view | "
             f"{fwd_ms[0]:.1f} -> {fwd_ms[1]:.1f} ms |",
             f"| extra drawing per step at 1/3 Hz | {per_step_draw:.0f} us |",
             f"| lane network of Town10HD, built once per process | {lanes_ms:.0f} ms |",

@@ -202,7 +202,7 @@ class Fleet:
         statics_e: list[tuple[int, float, float]] = []
         blocked = set()
         for v in statics:
-            for lane, (a, b, _) in net.intrusions(v.x, v.y, v.yaw, v.length, v.width).items():
+            for lane, (a, b, _) in net.still_intrusions(v.x, v.y, v.yaw, v.length, v.width).items():
                 statics_e.append((lane, a, b))
                 blocked.add(lane)
         self.live = net.live(blocked)
@@ -293,12 +293,9 @@ class Fleet:
         """The spot of a parked car: the nearest live lane, outside junctions, running
         its way within 5 m, with room for the manoeuvre on that lane."""
         net = self.net
-        lane, s, lateral, heading, _ = net.paths.project((v.x, v.y))
         # each lane's nearest point only: a segment whose foot is clamped to its end
         # gives a wrong arc length and offset (the car would jump to them on pulling out)
-        order = np.lexsort((np.abs(lateral), lane))
-        first = order[np.r_[True, lane[order][1:] != lane[order][:-1]]]
-        lane, s, lateral, heading = lane[first], s[first], lateral[first], heading[first]
+        lane, s, lateral, heading = net.nearest_per_lane(v.x, v.y)
         turn = np.abs((heading - v.yaw + math.pi) % (2 * math.pi) - math.pi)
         ok = (turn < math.radians(30)) & (np.abs(lateral) < 5.0) & self.live[lane]
         ok &= ~net.junction[lane]
@@ -349,7 +346,7 @@ class Fleet:
         for _, (lane, a, b) in self._sticking_out:
             taken.setdefault(lane, []).append((a, b))
         if avoid is not None:
-            for lane, (a, b, _) in net.intrusions(
+            for lane, (a, b, _) in net.still_intrusions(
                 avoid.x, avoid.y, avoid.yaw, avoid.length + 2 * _SPAWN_CLEAR, avoid.width + 4.0
             ).items():
                 taken.setdefault(lane, []).append((a, b))
@@ -496,7 +493,7 @@ class Fleet:
             self._spot_intrusions = [
                 (k, (lane, a, b))
                 for k, sp in enumerate(self.spots)
-                for lane, (a, b, _) in self.net.intrusions(
+                for lane, (a, b, _) in self.net.still_intrusions(
                     sp.vehicle.x, sp.vehicle.y, sp.vehicle.yaw, sp.vehicle.length, sp.vehicle.width
                 ).items()
             ]

@@ -274,6 +274,33 @@ class LaneNetwork:
             table = self._beside[(a, b)] = (s_a, np.maximum.accumulate(s_b))
         return np.interp(s, *table)
 
+    def still_intrusions(
+        self, x: float, y: float, yaw: float, length: float, width: float
+    ) -> dict[int, tuple[float, float, float]]:
+        """:meth:`intrusions` of a box that never moves (a parked car, a scenario's truck,
+        the UGV's start), cached by the box: every episode on the town asks for the same
+        ones (don't change the dict)."""
+        cache = self.__dict__.setdefault("_still", {})
+        key = (float(x), float(y), float(yaw), float(length), float(width))
+        hit = cache.get(key)
+        if hit is None:
+            hit = cache[key] = self.intrusions(*key)
+        return hit
+
+    def nearest_per_lane(self, x: float, y: float) -> tuple[np.ndarray, ...]:
+        """Each lane's point nearest to ``(x, y)``: ``(lane, s, lateral, heading)`` arrays
+        (one entry per lane; a segment whose foot is clamped to its end is never a lane's
+        nearest when another is nearer), cached per point (don't change the arrays)."""
+        cache = self.__dict__.setdefault("_nearest", {})
+        key = (float(x), float(y))
+        hit = cache.get(key)
+        if hit is None:
+            lane, s, lateral, heading, _ = self.paths.project(key)
+            order = np.lexsort((np.abs(lateral), lane))
+            first = order[np.r_[True, lane[order][1:] != lane[order][:-1]]]
+            hit = cache[key] = (lane[first], s[first], lateral[first], heading[first])
+        return hit
+
     def intrusions(
         self,
         x: float,
