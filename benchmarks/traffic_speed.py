@@ -52,6 +52,41 @@ def reference_warp_ms() -> float:
         cv2.setNumThreads(threads)
 
 
+def profile_rows(steps: int, top: int = 14) -> list[tuple[str, float, float]]:
+    """What 30 cars and 30 pedestrians add to the env step with both cameras at 1/3 Hz,
+    by function: cProfile (processor time) of ``steps`` steps with and without them;
+    rows ``(function, extra own time per step in us, extra calls per step)``, largest
+    first."""
+    import cProfile
+    import pstats
+
+    import agc_env
+
+    cams = {"uav_camera.rate_hz": 1 / 3, "ugv_camera.rate_hz": 1 / 3}
+    own: dict[int, dict[str, tuple[float, float]]] = {}
+    for n in (30, 0):
+        env = agc_env.parallel_env(
+            appearance="fixed",
+            config_overrides={**cams, "traffic.cars": n, "traffic.pedestrians": n},
+        )
+        steps_per_second(env, 300)  # warm: raster tiles, scene, networks
+        prof = cProfile.Profile(time.process_time)
+        prof.enable()
+        steps_per_second(env, steps)
+        prof.disable()
+        stats = pstats.Stats(prof).stats  # (file, line, name) -> (cc, nc, tt, ct, callers)
+        own[n] = {}
+        for (file, line, name), (_, calls, tt, _, _) in stats.items():
+            where = f"{Path(file).name}:{line}({name})" if line else name
+            own[n][where] = (tt, calls)
+    rows = []
+    for where, (tt, calls) in own[30].items():
+        tt0, calls0 = own[0].get(where, (0.0, 0))
+        rows.append((where, (tt - tt0) / steps * 1e6, (calls - calls0) / steps))
+    rows.sort(key=lambda r: -r[1])
+    return rows[:top]
+
+
 def parts(frames: int = 15) -> dict[str, float]:
     """Where 30 cars' and 30 pedestrians' cost goes, in processor time: one decision of
     each model (us), and the extra drawing of each camera (ms; the traffic in view at a
@@ -174,7 +209,19 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--parts", action="store_true", help="only where the cost goes, as warps (printed)"
     )
+    ap.add_argument(
+        "--profile", action="store_true", help="only what the traffic adds, by function (printed)"
+    )
     args = ap.parse_args(argv)
+    if args.profile:
+        load_before = os.getloadavg()[0]
+        rows = profile_rows(min(args.steps, 6000))
+        print(f"load average {load_before:.1f} / {os.getloadavg()[0]:.1f}")
+        print("| function (own time) | extra per step | extra calls per step |")
+        print("|---|---|---|")
+        for where, us, calls in rows:
+            print(f"| `{where}` | {us:.1f} us | {calls:.2f} |")
+        return 0
     if args.parts:
         load_before = os.getloadavg()[0]
         warp_ms = reference_warp_ms()
