@@ -440,13 +440,18 @@ def movers_batch(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> B
     )
 
 
+def is_mover(v: Vehicle) -> bool:
+    """Whether ``v`` is one of the vehicles :mod:`agc_env.traffic` moves (:data:`MOVER_IDS`)."""
+    return isinstance(v.id, str) and v.id.startswith(MOVER_IDS)
+
+
 def _batches_of(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> list[Batch]:
     """Batches of ``vehicles``: one each (cached by pose), the traffic's together at the
     end (:data:`MOVER_IDS`)."""
-    movers = [v for v in vehicles if isinstance(v.id, str) and v.id.startswith(MOVER_IDS)]
+    movers = [v for v in vehicles if is_mover(v)]
     if not movers:
         return [_batch_of(v, lighting) for v in vehicles]
-    out = [_batch_of(v, lighting) for v in vehicles if not v.id.startswith(MOVER_IDS)]
+    out = [_batch_of(v, lighting) for v in vehicles if not is_mover(v)]
     return [*out, movers_batch(movers, lighting)]
 
 
@@ -592,7 +597,11 @@ class Scene:
                 while len(self._subsets) > SUBSETS:
                     self._subsets.popitem(last=False)
         x0, y0, x1, y1 = box
-        vs = [v for v in vehicles if x0 <= v.x <= x1 and y0 <= v.y <= y1 and not self.is_parked(v)]
+        vs = [  # (the traffic's are never the town's parked vehicles: no hashing them)
+            v
+            for v in vehicles
+            if x0 <= v.x <= x1 and y0 <= v.y <= y1 and (is_mover(v) or not self.is_parked(v))
+        ]
         return self._with_vehicles(hit, base, vs), trees
 
     def is_parked(self, v: Vehicle) -> bool:
