@@ -7,14 +7,22 @@ already composited; the env by steps per second with both cameras every step, th
 ``fixed`` look against weather on.
 
     python benchmarks/appearance_cost.py   # writes the "appearance" section of docs/performance.md
+    python benchmarks/appearance_cost.py --varied --baseline /path/to/other/checkout
+        # what a `varied` frame's effects cost, per effect, this checkout against another
+        # (the "appearance-varied" section)
 
 ``python benchmarks/env_speed.py`` runs it too.
 """
 
 from __future__ import annotations
 
+import collections
+import json
+import os
 import time
+from pathlib import Path
 
+import cv2
 import numpy as np
 
 import agc_env
@@ -26,6 +34,7 @@ from agc_env.sensors.lighting import Lighting
 
 EVERY_STEP = {"uav_camera.rate_hz": 20, "ugv_camera.rate_hz": 20}
 STEPS = 60  # env steps per figure
+VARIED_SEEDS = 40  # draws of `varied` a frame's effects are averaged over
 
 
 def _effect_cases(sim) -> dict[str, tuple]:
@@ -125,6 +134,120 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
     return rows
 
 
+def varied_profile(seeds: int = VARIED_SEEDS, rounds: int = 2) -> dict[str, dict[str, float]]:
+    """What the effects of a ``varied`` frame cost, per camera and effect: each
+    effect's processor time per frame, averaged over the draws of seeds
+    ``0..seeds-1`` (an effect a draw does not have costs that draw nothing), in
+    cv2.warpAffines of the camera's output size (one before each frame, their median).
+    Each draw's chain runs on a copy of the same clean Town10HD frame, its generator
+    seeded by the draw's seed; ``rounds`` passes over the draws after one to warm up.
+    Returns camera label -> effect name -> warpAffines, with ``"all"`` their sum."""
+    from env_speed import reference_warp
+
+    env = agc_env.parallel_env(appearance="fixed")
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    clock = time.process_time
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    out = {}
+    try:
+        for cam, agent in ((sim.down_cam, "uav"), (sim.fwd_cam, "ugv")):
+            clean = sim.render_camera(agent)
+            pose = (*sim.drone.position, 0.0) if agent == "uav" else tuple(sim.car.pose)
+            warp = reference_warp(sim.raster, cam.width, cam.height, 1.0)
+            chains = [
+                draw(AppearanceConfig(), stream(s, "appearance")).effects(cam.kind)
+                for s in range(seeds)
+            ]
+            buf = np.empty_like(clean)
+            cost: dict[str, float] = collections.defaultdict(float)
+            warps = []
+            for r in range(rounds + 1):
+                for s, chain in enumerate(chains):
+                    c0 = clock()
+                    warp()
+                    warps.append(clock() - c0)
+                    np.copyto(buf, clean)
+                    img = buf
+                    rng = np.random.default_rng(s)
+                    ctx = FrameContext(cam.kind, pose, cam.f, rng, 10.0, (5, 2, 0, 0.3))
+                    for effect in chain:
+                        c0 = clock()
+                        img = effect(img, ctx)
+                        if r:
+                            cost[type(effect).__name__] += clock() - c0
+            w = float(np.median(warps[seeds:]))
+            per = {k: v / (rounds * seeds) / w for k, v in cost.items()}
+            out[f"{cam.kind} {cam.width}x{cam.height}"] = {**per, "all": sum(per.values())}
+    finally:
+        cv2.setNumThreads(threads)
+    return out
+
+
+def compare_varied(baseline: str, rounds: int = 2) -> str:
+    """:func:`varied_profile` of this checkout and of ``baseline`` (a checkout's root),
+    each in fresh processes, alternating (``rounds`` of each); the section's body."""
+    import subprocess
+    import sys
+
+    from env_speed import load
+    from perf_doc import machine
+
+    here = str(Path(__file__).resolve().parents[1])
+    runs: dict[str, list] = {"baseline": [], "this checkout": []}
+    loads = [load()]
+    for _ in range(rounds):
+        for label, root in (("baseline", baseline), ("this checkout", here)):
+            proc = subprocess.run(
+                [sys.executable, __file__, "--profile-json"],
+                capture_output=True,
+                text=True,
+                check=True,
+                env={**os.environ, "PYTHONPATH": root},
+            )
+            runs[label].append(json.loads(proc.stdout.strip().splitlines()[-1]))
+            loads.append(load())
+            print(label, runs[label][-1], flush=True)
+    rows = []
+    for cam in runs["baseline"][0]:
+        names = sorted(
+            {n for r in runs["baseline"] + runs["this checkout"] for n in r[cam]},
+            key=lambda n: (n == "all", -max(r[cam].get(n, 0) for r in runs["baseline"])),
+        )
+        for name in names:
+            before = np.mean([r[cam].get(name, 0.0) for r in runs["baseline"]])
+            after = np.mean([r[cam].get(name, 0.0) for r in runs["this checkout"]])
+            label = "**every effect of the frame**" if name == "all" else name
+            rows.append(f"| {cam} | {label} | {before:.2f} | {after:.2f} | {after / before:.2f} |")
+    return "\n".join(
+        [
+            "## A `varied` frame's effects, before and after"
+            " (`python benchmarks/appearance_cost.py --varied --baseline CHECKOUT`)",
+            "",
+            f"Machine: {machine()}; 1-minute load average {' / '.join(loads)} over the run."
+            f" Each effect's processor time per frame, averaged over the `varied` draws of"
+            f" seeds 0-{VARIED_SEEDS - 1} (an effect a draw lacks counts 0), in"
+            " cv2.warpAffines of the camera's output size; each checkout in"
+            f" {rounds} fresh processes, alternating, their mean. Baseline: `{baseline}`"
+            f" at {_head(baseline)}; this checkout at {_head(here)}.",
+            "",
+            "| camera | effect | baseline | this checkout | after / before |",
+            "|---|---|---|---|---|",
+            *rows,
+        ]
+    )
+
+
+def _head(root: str) -> str:
+    import subprocess
+
+    out = subprocess.run(
+        ["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    )
+    return out.stdout.strip() or "?"
+
+
 def _weather_only() -> AppearanceConfig:
     return AppearanceConfig("fixed", overcast=0.5, fog=0.35, rain=0.8)
 
@@ -169,11 +292,23 @@ def write(pairs: int = 15, write_doc: bool = True) -> str:
 if __name__ == "__main__":
     import argparse
     import sys
-    from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, default=15)
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--varied", action="store_true", help="a varied frame's effects, per effect")
+    ap.add_argument("--baseline", default=None, help="with --varied: the checkout to compare")
+    ap.add_argument("--profile-json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    write(args.pairs, not args.no_write)
+    if args.profile_json:
+        print(json.dumps(varied_profile()))
+    elif args.varied:
+        body = compare_varied(args.baseline or str(Path(__file__).resolve().parents[1]))
+        print(body)
+        if not args.no_write:
+            from perf_doc import write_section
+
+            write_section("appearance-varied", body)
+    else:
+        write(args.pairs, not args.no_write)

@@ -457,7 +457,7 @@ FIRST_ENV = """
 """
 
 TOWN = """
-    import json, os, time, warnings
+    import json, math, os, time, warnings
     warnings.simplefilter("ignore")  # the towns' load warnings
     import agc_env, agc_env.town.procedural  # imports are not the town's cost
     from agc_env.env import AirGroundEnv
@@ -489,6 +489,32 @@ TOWN = """
         "rss_mb": rss(),
     }))
 """
+
+FLIGHT = """
+    # After TOWN: the drone flies FLIGHT_S s along the town's long axis, towards its
+    # middle, at full speed, climbing from its start to FLIGHT_TOP m; the UGV drives;
+    # both cameras at their default rates. Resident memory each step, its peak.
+    if os.environ.get("ENV_SPEED_FLIGHT"):
+        seconds, top = (float(a) for a in os.environ["ENV_SPEED_FLIGHT"].split(","))
+        x, y, _ = env.sim.drone.position
+        east = (x0 + x1) / 2 > x
+        along_x = x1 - x0 >= y1 - y0
+        sign = 1.0 if (east if along_x else (y0 + y1) / 2 > y) else -1.0
+        vx, vy = (sign, 0.0) if along_x else (0.0, sign)
+        after_reset = peak = rss()
+        c = time.process_time()
+        for _ in range(int(round(seconds / env.config.dt))):
+            vz = 0.4 if env.sim.drone.position[2] < top else 0.0
+            env.step({"uav": [vx, vy, vz, 0.0], "ugv": [0.6, 0.0, 0.0]})
+            peak = max(peak, rss())
+        px, py, pz = env.sim.drone.position
+        print(json.dumps({
+            "rss_mb": after_reset, "flight_peak_mb": peak, "flight_end_mb": rss(),
+            "flight_cpu": time.process_time() - c, "flight_top_m": pz,
+            "flight_km": math.hypot(px - x, py - y) / 1e3,
+        }))
+"""
+FLIGHT_S, FLIGHT_TOP = 120.0, 90.0  # the highway flight of the towns' rows
 TOWNS = (  # (label, load_town spec): the shipped maps and a generated 100,000 m2 town
     ("Town10HD", "town10hd"),
     ("Town01", "town01"),
@@ -513,6 +539,10 @@ def town_rows() -> list[tuple[str, str]]:
         for i, (label, spec) in enumerate((*TOWNS, (f"highway {HIGHWAY_M / 1e3:.1f} km", highway))):
             env = {"AGC_VLN_CACHE": str(Path(tmp) / f"cache{i}"), "ENV_SPEED_TOWN": str(spec)}
             cold, warm = in_subprocess(TOWN, env), in_subprocess(TOWN, env)
+            flight = None
+            if spec == highway:  # a third process: the flight after the cached reset
+                env["ENV_SPEED_FLIGHT"] = f"{FLIGHT_S},{FLIGHT_TOP}"
+                flight = in_subprocess(TOWN + FLIGHT, env)
             name = (
                 f"{label} ({cold['extent_m'][0]:.0f} x {cold['extent_m'][1]:.0f} m, "
                 f"{cold['driving_m2']:,.0f} m2 driving, {cold['buildings']} buildings, "
@@ -535,6 +565,18 @@ def town_rows() -> list[tuple[str, str]]:
             rss = f"{cold['rss_mb']:.0f} MB / {warm['rss_mb']:.0f} MB"
             name = "  resident memory of that process, cold / cached (target <= 400 MB)"
             rows.append((name, rss))
+            if flight:
+                rows.append(
+                    (
+                        f"  a {FLIGHT_S:.0f} s flight from the cached reset: the drone at full"
+                        f" speed along the town ({flight['flight_km']:.2f} km), climbing to"
+                        f" {flight['flight_top_m']:.0f} m, the car driving, both cameras at"
+                        " their default rate: peak / final resident memory (target <= 400 MB)",
+                        f"{flight['flight_peak_mb']:.0f} MB / {flight['flight_end_mb']:.0f} MB"
+                        f" (after reset {flight['rss_mb']:.0f} MB; {flight['flight_cpu']:.0f}"
+                        " CPU s)",
+                    )
+                )
     return rows
 
 

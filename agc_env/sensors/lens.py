@@ -159,7 +159,7 @@ class ShotNoise:
         up, down = _noise_bank()
         rng = ctx.rng if ctx.rng is not None else np.random.default_rng(0)
         h, w = image.shape[:2]
-        sigma = cv2.LUT(image, self._sigma_table, dst=scratch(image.shape, "sigma"))
+        sigma = cv2.LUT(image, self._sigma_table, dst=scratch(image.shape, "rgb"))
         scale = 1.0 / (4 * NOISE_SCALE)
         bh, bw = NOISE_BLOCK
         block = scratch((min(h, bh), min(w, bw), 3), "noise")
