@@ -1,18 +1,17 @@
 """Colour grading: exposure, white balance, dusk light, wet darkening and haze by
-altitude as one per-channel tone curve, applied in one or two passes per frame.
+altitude as one per-channel tone curve, applied in one pass per frame.
 
 Every one of these maps a pixel's value per channel independently of its neighbours, so
-they compose into a single 256-entry table per channel (:func:`tone_table`, the
-reference). Applied, the curve is split in two: the wet darkening, a power the same
-for every channel (one ``cv2.LUT`` with a single table, rain only), then the rest,
-affine per channel (haze and flat light blend towards a constant, exposure and white
-balance are gains): one ``cv2.transform`` with a diagonal 3x4 matrix. Together they
-cost a third of a per-channel ``cv2.LUT`` without rain and two thirds with it (cv2's
-per-channel table is not vectorised). The transform computes in float32, so a value
-within float32 rounding of a half level can round the other way, and the wet table
-rounds to whole levels before the gains: at most 1 level from the reference curve
-without rain and 2 with it (tested on every value). The curves are rebuilt only when
-their inputs change (the downward camera's haze depends on its altitude).
+they compose into a single 256-entry table per channel (:func:`tone_table`, one
+``cv2.LUT``). Without rain the curve is affine per channel (haze and flat light blend
+towards a constant, exposure and white balance are gains), and one ``cv2.transform``
+with a diagonal 3x4 matrix (:func:`tone_affine`) applies it at 40 % of the table's
+cost (cv2's per-channel LUT is not vectorised). The transform computes in float32, so
+a value within float32 rounding of a half level can round the other way: at most 1
+level from the table, in about one value in 100,000 (tested on every value). With
+rain the wet darkening is a power: the table, as before (splitting it into a shared
+table and the transform costs the same and rounds twice). The curve is rebuilt only
+when its inputs change (the downward camera's haze depends on its altitude).
 """
 
 from __future__ import annotations
@@ -68,9 +67,7 @@ def haze_by_altitude(fog: float, altitude: float) -> float:
 def tone_table(
     exposure: float, kelvin: float, dusk: float, wet: float, flat: float, haze: float
 ) -> np.ndarray:
-    """The (256, 1, 3) uint8 table of :class:`ColorGrade` (see its attributes): the
-    reference curve, which :func:`wet_table` and :func:`tone_affine` apply in two
-    passes."""
+    """The (256, 1, 3) uint8 table of :class:`ColorGrade` (see its attributes)."""
     x = np.arange(256, dtype=np.float64)[:, None] / 255.0
     x = np.repeat(x, 3, axis=1)
     if wet > 0:  # wet surfaces are darker, the dark ones most (less diffuse reflection)
@@ -86,21 +83,13 @@ def tone_table(
     return np.rint(x * 255.0).astype(np.uint8).reshape(256, 1, 3)
 
 
-@functools.lru_cache(maxsize=16)
-def wet_table(wet: float) -> np.ndarray:
-    """The (256,) uint8 table of the wet darkening of :func:`tone_table` (every channel
-    alike)."""
-    x = np.arange(256, dtype=np.float64) / 255.0
-    return np.rint(x ** (1.0 + 0.45 * wet) * (1.0 - 0.12 * wet) * 255.0).astype(np.uint8)
-
-
 @functools.lru_cache(maxsize=64)
 def tone_affine(
     exposure: float, kelvin: float, dusk: float, flat: float, haze: float
 ) -> np.ndarray:
-    """The (3, 4) float32 matrix of the rest of :func:`tone_table` after the wet
-    darkening, ``y = a x + b`` per channel on 0..255, as ``cv2.transform`` takes it
-    (saturated to 0..255 as the table is clipped)."""
+    """The (3, 4) float32 matrix of :func:`tone_table` without rain (``wet = 0``),
+    ``y = a x + b`` per channel on 0..255, as ``cv2.transform`` takes it (saturated to
+    0..255 as the table is clipped)."""
     a, b = np.ones(3), np.zeros(3)  # y / 255 = a x / 255 + b
     if haze > 0:
         a, b = a * (1.0 - haze), b * (1.0 - haze) + np.asarray(palette.HAZE, float) / 255.0 * haze
@@ -159,6 +148,6 @@ class ColorGrade:
 
     def __call__(self, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
         exposure, kelvin, dusk, wet, flat, haze = self._args(ctx)
-        if wet > 0:
-            cv2.LUT(image, wet_table(wet), dst=image)
+        if wet > 0:  # the wet darkening is a power: the table
+            return cv2.LUT(image, tone_table(exposure, kelvin, dusk, wet, flat, haze), dst=image)
         return cv2.transform(image, tone_affine(exposure, kelvin, dusk, flat, haze), dst=image)

@@ -86,13 +86,13 @@ class MotionBlur:
 
 @functools.lru_cache(maxsize=8)
 def _vignette_mask(h: int, w: int, strength: float) -> np.ndarray:
-    """(h, w) uint8 light kept: a cos^4-like falloff, ``1 - strength`` in the corners (one
-    channel kept, three merged per frame: a merge costs a tenth of the multiply)."""
+    """(h, w, 3) uint8 light kept: a cos^4-like falloff, ``1 - strength`` in the corners."""
     norm = (w / 2) ** 2 + (h / 2) ** 2
     du = ((np.arange(w, dtype=np.float32) + 0.5 - w / 2) ** 2 / norm)[None, :]
     dv = ((np.arange(h, dtype=np.float32) + 0.5 - h / 2) ** 2 / norm)[:, None]
     r2 = du + dv
-    return np.rint(255 * (1.0 - strength * r2 * np.sqrt(r2))).astype(np.uint8)
+    m = np.rint(255 * (1.0 - strength * r2 * np.sqrt(r2))).astype(np.uint8)
+    return cv2.merge([m, m, m])
 
 
 @dataclass(frozen=True)
@@ -106,12 +106,11 @@ class Vignetting:
             return image
         # (strength quantised: the masks of a few strengths are kept)
         mask = _vignette_mask(image.shape[0], image.shape[1], round(self.strength * 40) / 40)
-        mask3 = cv2.merge([mask, mask, mask], scratch(image.shape, "rgb"))
-        return cv2.multiply(image, mask3, image, scale=1 / 255.0)
+        return cv2.multiply(image, mask, image, scale=1 / 255.0)
 
 
 NOISE_SCALE = 32  # the noise bank holds standard normal values times this
-NOISE_BLOCK = (480, 640)  # rows, columns: a frame is noised in blocks of at most this
+NOISE_BLOCK = (240, 1280)  # rows, columns: a frame is noised in blocks of at most this
 NOISE_PAD = 64  # the bank is this much larger than a block: blocks crop it at random
 
 
@@ -120,7 +119,9 @@ def _noise_bank() -> tuple[np.ndarray, np.ndarray]:
     """Standard normal noise times :data:`NOISE_SCALE` (clipped to +-4 sigma, so +-128),
     :data:`NOISE_PAD` larger than a :data:`NOISE_BLOCK`, as its positive and its negative
     part (each uint8, 0..128). The same in every process (seeded) and shared by every
-    camera: 2 x 1 MB, where a bank of each camera's frame size held 23 MB."""
+    camera: 2 x 1.2 MB, where a bank of each camera's frame size held 23 MB. Its blocks
+    are bands of whole rows of the frames of up to 1280 columns (a band of a frame is
+    contiguous memory, which cv2 processes fastest)."""
     h, w = NOISE_BLOCK[0] + NOISE_PAD, NOISE_BLOCK[1] + NOISE_PAD
     z = np.random.default_rng(20261217).standard_normal((h, w, 3), dtype=np.float32)
     z = np.rint(np.clip(z, -4, 4) * NOISE_SCALE)

@@ -48,13 +48,13 @@ def test_cloud_shadows_cover_about_their_share_of_the_ground():
     assert 0.15 < shaded < 0.4
 
 
-def test_the_grade_in_two_passes_is_within_a_level_or_two_of_its_reference_table():
+def test_the_grade_without_rain_is_its_table_but_for_float32_rounding_and_with_rain_it():
     import cv2
 
     x = np.arange(256, dtype=np.uint8)
     every_value = np.stack([x, x, x], axis=-1)[None]
     rng = np.random.default_rng(1)
-    for wet, bound in ((0.0, 1), (1.0, 2)):
+    for wet, bound in ((0.0, 1), (1.0, 0)):
         differ = 0
         for _ in range(200):
             grade = ColorGrade(
@@ -71,4 +71,4 @@ def test_the_grade_in_two_passes_is_within_a_level_or_two_of_its_reference_table
             assert np.abs(got - want).max() <= bound
             differ += int((got != want).sum())
         # without rain the two are the same but for float32 rounding at a half level
-        assert differ / (200 * 768) < (0.001 if wet == 0 else 0.25)
+        assert differ / (200 * 768) < 0.001
