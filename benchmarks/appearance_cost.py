@@ -185,6 +185,33 @@ def varied_profile(seeds: int = VARIED_SEEDS, rounds: int = 2) -> dict[str, dict
     return out
 
 
+def step_ratios(rounds: int = 3) -> dict[str, float]:
+    """Processor time of an env step with both cameras every step, ``varied`` (seed 0's
+    draw) and weather only against ``fixed``: the three envs in turn, ``rounds`` times,
+    each the median of its rounds."""
+    from env_speed import steps_per_second
+
+    configs = {
+        "fixed": AppearanceConfig("fixed"),
+        "varied": AppearanceConfig(),
+        "weather only": _weather_only(),
+    }
+    envs = {
+        k: agc_env.parallel_env(config_overrides={**EVERY_STEP, "appearance": cfg})
+        for k, cfg in configs.items()
+    }
+    costs: dict[str, list[float]] = {k: [] for k in envs}
+    for _ in range(rounds):
+        for k, env in envs.items():
+            costs[k].append(1.0 / steps_per_second(env, STEPS))
+    med = {k: float(np.median(v)) for k, v in costs.items()}
+    return {
+        "varied / fixed": med["varied"] / med["fixed"],
+        "weather only / fixed": med["weather only"] / med["fixed"],
+        "fixed, ms a step": 1e3 * med["fixed"],
+    }
+
+
 def compare_varied(baseline: str, rounds: int = 2) -> str:
     """:func:`varied_profile` of this checkout and of ``baseline`` (a checkout's root),
     each in fresh processes, alternating (``rounds`` of each); the section's body."""
@@ -211,6 +238,8 @@ def compare_varied(baseline: str, rounds: int = 2) -> str:
             print(label, runs[label][-1], flush=True)
     rows = []
     for cam in runs["baseline"][0]:
+        if cam == "env step":
+            continue
         names = sorted(
             {n for r in runs["baseline"] + runs["this checkout"] for n in r[cam]},
             key=lambda n: (n == "all", -max(r[cam].get(n, 0) for r in runs["baseline"])),
@@ -220,6 +249,11 @@ def compare_varied(baseline: str, rounds: int = 2) -> str:
             after = np.mean([r[cam].get(name, 0.0) for r in runs["this checkout"]])
             label = "**every effect of the frame**" if name == "all" else name
             rows.append(f"| {cam} | {label} | {before:.2f} | {after:.2f} | {after / before:.2f} |")
+    steps = []
+    for name in runs["baseline"][0]["env step"]:
+        before = np.mean([r["env step"][name] for r in runs["baseline"]])
+        after = np.mean([r["env step"][name] for r in runs["this checkout"]])
+        steps.append(f"| {name} | {before:.2f} | {after:.2f} |")
     return "\n".join(
         [
             "## A `varied` frame's effects, before and after"
@@ -235,6 +269,16 @@ def compare_varied(baseline: str, rounds: int = 2) -> str:
             "| camera | effect | baseline | this checkout | after / before |",
             "|---|---|---|---|---|",
             *rows,
+            "",
+            "An env step with both cameras every step (Town10HD episode 0, moderate"
+            " traffic, the drone flying and turning, the car driving), processor time in"
+            f" the same processes: the three looks in turn, {STEPS} steps each, three"
+            " times, each the median (weather only: overcast 0.5, fog 0.35, rain 0.8;"
+            " issue 11's target for it is 1.2).",
+            "",
+            "| env step | baseline | this checkout |",
+            "|---|---|---|",
+            *steps,
         ]
     )
 
@@ -302,7 +346,7 @@ if __name__ == "__main__":
     ap.add_argument("--profile-json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.profile_json:
-        print(json.dumps(varied_profile()))
+        print(json.dumps({**varied_profile(), "env step": step_ratios()}))
     elif args.varied:
         body = compare_varied(args.baseline or str(Path(__file__).resolve().parents[1]))
         print(body)
