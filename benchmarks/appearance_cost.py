@@ -134,6 +134,25 @@ def effect_rows(pairs: int = 15) -> list[tuple[str, str]]:
     return rows
 
 
+def _varied_frames(seeds: int):
+    """Per camera: (camera, a clean Town10HD frame, its pose, a warpAffine of its output
+    size, the effect chains of the ``varied`` draws of seeds ``0..seeds-1``)."""
+    from env_speed import reference_warp
+
+    env = agc_env.parallel_env(appearance="fixed")
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    for cam, agent in ((sim.down_cam, "uav"), (sim.fwd_cam, "ugv")):
+        clean = sim.render_camera(agent)
+        pose = (*sim.drone.position, 0.0) if agent == "uav" else tuple(sim.car.pose)
+        warp = reference_warp(sim.raster, cam.width, cam.height, 1.0)
+        chains = [
+            draw(AppearanceConfig(), stream(s, "appearance")).effects(cam.kind)
+            for s in range(seeds)
+        ]
+        yield cam, clean, pose, warp, chains
+
+
 def varied_profile(seeds: int = VARIED_SEEDS, rounds: int = 2) -> dict[str, dict[str, float]]:
     """What the effects of a ``varied`` frame cost, per camera and effect: each
     effect's processor time per frame, averaged over the draws of seeds
@@ -142,24 +161,12 @@ def varied_profile(seeds: int = VARIED_SEEDS, rounds: int = 2) -> dict[str, dict
     Each draw's chain runs on a copy of the same clean Town10HD frame, its generator
     seeded by the draw's seed; ``rounds`` passes over the draws after one to warm up.
     Returns camera label -> effect name -> warpAffines, with ``"all"`` their sum."""
-    from env_speed import reference_warp
-
-    env = agc_env.parallel_env(appearance="fixed")
-    env.reset(seed=0)
-    sim = env.unwrapped.sim
     clock = time.process_time
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     out = {}
     try:
-        for cam, agent in ((sim.down_cam, "uav"), (sim.fwd_cam, "ugv")):
-            clean = sim.render_camera(agent)
-            pose = (*sim.drone.position, 0.0) if agent == "uav" else tuple(sim.car.pose)
-            warp = reference_warp(sim.raster, cam.width, cam.height, 1.0)
-            chains = [
-                draw(AppearanceConfig(), stream(s, "appearance")).effects(cam.kind)
-                for s in range(seeds)
-            ]
+        for cam, clean, pose, warp, chains in _varied_frames(seeds):
             buf = np.empty_like(clean)
             cost: dict[str, float] = collections.defaultdict(float)
             warps = []
@@ -183,6 +190,91 @@ def varied_profile(seeds: int = VARIED_SEEDS, rounds: int = 2) -> dict[str, dict
     finally:
         cv2.setNumThreads(threads)
     return out
+
+
+def chain_comparison(baseline: str, seeds: int = 30, rounds: int = 2) -> str:
+    """The effects of ``varied`` frames in one process, this checkout's against the same
+    effects from ``baseline``'s modules (``grading``, ``lens``, ``weather`` loaded from
+    that checkout; the chains are the same draws, their classes swapped): per draw, the
+    two chains one after the other on copies of the same clean Town10HD frame (which
+    goes first alternates), the fastest of ``rounds``; a warpAffine of the output size
+    before each draw. The section's body."""
+    import dataclasses
+    import importlib.util
+    import sys
+
+    from env_speed import load
+    from perf_doc import machine
+
+    def module(name):
+        path = Path(baseline) / "agc_env" / "sensors" / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(f"baseline_{name}", path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod
+        spec.loader.exec_module(mod)
+        return mod
+
+    old = {name: module(name) for name in ("grading", "lens", "weather")}
+
+    def swapped(effect):
+        cls = getattr(old[type(effect).__module__.rsplit(".", 1)[-1]], type(effect).__name__)
+        fields = dataclasses.fields(effect)
+        return cls(**{f.name: getattr(effect, f.name) for f in fields if f.init and f.repr})
+
+    loads = [load()]
+    clock = time.process_time
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    rows = []
+    try:
+        for cam, clean, pose, warp, new in _varied_frames(seeds):
+            chains = {"baseline": [[swapped(e) for e in c] for c in new], "this": new}
+            buf = np.empty_like(clean)
+            cost: dict = {k: collections.defaultdict(list) for k in chains}
+            warps = []
+            for r in range(rounds + 1):
+                for s in range(seeds):
+                    c0 = clock()
+                    warp()
+                    warps.append(clock() - c0)
+                    for k in ("baseline", "this") if s % 2 else ("this", "baseline"):
+                        np.copyto(buf, clean)
+                        img = buf
+                        rng = np.random.default_rng(s)
+                        ctx = FrameContext(cam.kind, pose, cam.f, rng, 10.0, (5, 2, 0, 0.3))
+                        c0 = clock()
+                        for effect in chains[k][s]:
+                            img = effect(img, ctx)
+                        if r:
+                            cost[k][s].append(clock() - c0)
+            w = float(np.median(warps))
+            mean = {k: np.mean([min(v) for v in cost[k].values()]) / w for k in chains}
+            rows.append(
+                f"| {cam.kind} {cam.width}x{cam.height} | {mean['baseline']:.2f} |"
+                f" {mean['this']:.2f} | {mean['this'] / mean['baseline']:.2f} |"
+            )
+    finally:
+        cv2.setNumThreads(threads)
+    loads.append(load())
+    here = str(Path(__file__).resolve().parents[1])
+    return "\n".join(
+        [
+            "## A `varied` frame's effects, this checkout against another, in one process"
+            " (`python benchmarks/appearance_cost.py --chains --baseline CHECKOUT`)",
+            "",
+            f"Machine: {machine()}; 1-minute load average {' / '.join(loads)}. The effect"
+            f" chains of the `varied` draws of seeds 0-{seeds - 1}, each draw's two chains"
+            " one after the other on copies of the same clean Town10HD frame (the effect"
+            " modules of the baseline loaded from its checkout), the fastest of"
+            f" {rounds} rounds, their mean over the draws, in cv2.warpAffines of the output"
+            f" size. Baseline `{baseline}` at {_head(baseline)}; this checkout at"
+            f" {_head(here)}.",
+            "",
+            "| camera | baseline | this checkout | after / before |",
+            "|---|---|---|---|",
+            *rows,
+        ]
+    )
 
 
 def step_ratios(rounds: int = 3) -> dict[str, float]:
@@ -343,9 +435,17 @@ if __name__ == "__main__":
     ap.add_argument("--no-write", action="store_true", help="print only")
     ap.add_argument("--varied", action="store_true", help="a varied frame's effects, per effect")
     ap.add_argument("--baseline", default=None, help="with --varied: the checkout to compare")
+    ap.add_argument("--chains", action="store_true", help="varied chains against --baseline's")
     ap.add_argument("--profile-json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.profile_json:
+    if args.chains:
+        body = chain_comparison(args.baseline or str(Path(__file__).resolve().parents[1]))
+        print(body)
+        if not args.no_write:
+            from perf_doc import write_section
+
+            write_section("appearance-chains", body)
+    elif args.profile_json:
         print(json.dumps({**varied_profile(), "env step": step_ratios()}))
     elif args.varied:
         body = compare_varied(args.baseline or str(Path(__file__).resolve().parents[1]))
