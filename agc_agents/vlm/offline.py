@@ -136,7 +136,7 @@ def _cool(rgb: np.ndarray | None):
 
 _COLOR_RULES = {
     "red": lambda h, s, v, v_seen, rgb: ((h <= 7) | (h >= 170)) & (s >= 150) & (v >= 80),
-    "orange": lambda h, s, v, v_seen, rgb: (h >= 8) & (h <= 19) & (s >= 120) & (v >= 120),
+    "orange": lambda h, s, v, v_seen, rgb: (h >= 8) & (h <= 19) & (s >= 150) & (v >= 150),
     "brown": lambda h, s, v, v_seen, rgb: (h >= 5) & (h <= 22) & (s >= 90) & (v >= 45) & (v < 145),
     "yellow": lambda h, s, v, v_seen, rgb: (h >= 20) & (h <= 34) & (s >= 130) & (v >= 130),
     "green": lambda h, s, v, v_seen, rgb: (h >= 58) & (h <= 82) & (s >= 110) & (v >= 60),
