@@ -152,11 +152,12 @@ def differing(a: dict, b: dict) -> list[str]:
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
-def render(rows: list[tuple[str, dict]], episodes: str) -> str:
+def render(rows: list[tuple[str, dict]], episodes: str, what: str | None = None) -> str:
     methods = sorted({m for _, r in rows for m in r["warm_cpu_s"]})
     head = " | ".join(f"{m} (median)" for m in methods)
+    title = "What an episode costs" + (f": {what}" if what else "")
     lines = [
-        "## What an episode costs (`python benchmarks/bench_costs.py`)",
+        f"## {title} (`python benchmarks/bench_costs.py`)",
         "",
         f"Machine: {machine()}. The default methods on Town10HD episodes {episodes}, one "
         "run, offline VLM, 2 worker processes, through `run_benchmark`; checkouts "
@@ -201,6 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--baseline", type=Path, default=None, help="another checkout to compare")
     ap.add_argument("--rounds", type=int, default=1, help="alternations of the checkouts")
     ap.add_argument("--section", default="bench-costs", help="the docs/performance.md section")
+    ap.add_argument("--what", default=None, help="what the comparison is, for the heading")
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args(argv)
     episodes = parse_range(args.episodes)
@@ -215,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
             shown = {key: v for key, v in r.items() if key != "records"}
             print(f"{name}: {json.dumps(shown)}", flush=True)
             rows.append((name, r))
-    text = render(rows, args.episodes)
+    text = render(rows, args.episodes, args.what)
     if args.baseline is not None:
         diff = differing(rows[0][1]["records"], rows[1][1]["records"])
         text += (
