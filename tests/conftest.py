@@ -1,6 +1,8 @@
 """Session-wide test setup."""
 
+import asyncio
 import contextlib
+import inspect
 import sys
 
 import pytest
@@ -19,7 +21,8 @@ def _close_litellm_http_clients():
     for client in list(cache.cache_dict.values()):
         close = getattr(client, "close", None)
         if callable(close):
-            # an async client wants an event loop; it holds no socket here
             with contextlib.suppress(Exception):
-                close()
+                done = close()
+                if inspect.isawaitable(done):  # an async client's close
+                    asyncio.run(done)
     cache.flush_cache()

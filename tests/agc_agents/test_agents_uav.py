@@ -143,7 +143,7 @@ def test_search_sweeps_when_the_target_is_not_found_after_the_climb(search):
     budget = 60.0 if search == "none" else 100.0
     env = agc_env.parallel_env(
         suite="town10hd",
-        episode=3,
+        episodes=3,
         seed=0,
         time_budget=budget,
         config_overrides={"ugv_camera.rate_hz": 0},  # the UGV stays parked
