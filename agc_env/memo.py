@@ -62,9 +62,3 @@ class SharedCache(Generic[V]):
         """How many values are alive (held by a user or kept as recent)."""
         with self._lock:
             return len(self._live)
-
-    def clear(self) -> None:
-        """Forget the recent values (those still held elsewhere stay alive there)."""
-        with self._lock:
-            self._recent.clear()
-            self._live = weakref.WeakValueDictionary()

@@ -42,11 +42,6 @@ def test_keep_zero_keeps_only_what_is_held():
     assert len(cache) == 0
 
 
-def test_clear_and_bad_keep():
-    cache: SharedCache[Value] = SharedCache(keep=3)
-    cache.get(1, lambda: Value("x"))
-    cache.clear()
-    gc.collect()
-    assert len(cache) == 0
+def test_a_negative_keep_is_refused():
     with pytest.raises(ValueError):
         SharedCache(keep=-1)
