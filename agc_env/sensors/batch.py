@@ -597,15 +597,13 @@ class Scene:
                 while len(self._subsets) > SUBSETS:
                     self._subsets.popitem(last=False)
         x0, y0, x1, y1 = box
-        vs = [  # (the traffic's are never the town's parked vehicles: no hashing them)
-            v
-            for v in vehicles
-            if x0 <= v.x <= x1 and y0 <= v.y <= y1 and (is_mover(v) or not self.is_parked(v))
-        ]
+        vs = [v for v in vehicles if x0 <= v.x <= x1 and y0 <= v.y <= y1 and not self.is_parked(v)]
         return self._with_vehicles(hit, base, vs), trees
 
     def is_parked(self, v: Vehicle) -> bool:
         """Whether ``v`` is one of the town's parked vehicles (drawn from the scene)."""
+        if is_mover(v):  # the traffic's never are (and hashing dozens a frame costs)
+            return False
         try:
             return v in self.parked
         except TypeError:  # an unhashable field: not one of the town's

@@ -250,10 +250,8 @@ class DownwardCamera(Camera):
             return
         # (a shadow under a vehicle a few pixels long is not worth its cost)
         big = 4.0 * pose[2] / self.f  # metres: 4 px at the ground
-        seen = [  # (the traffic's are never the town's parked vehicles: no hashing them)
-            v
-            for v in self._in_view(pose, vehicles)
-            if v.length >= big and (is_mover(v) or not scene.is_parked(v))
+        seen = [
+            v for v in self._in_view(pose, vehicles) if v.length >= big and not scene.is_parked(v)
         ]
         if not seen:
             return
