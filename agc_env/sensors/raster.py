@@ -27,6 +27,7 @@ import collections
 import functools
 import math
 import threading
+import weakref
 from pathlib import Path
 
 import cv2
@@ -371,10 +372,12 @@ _ROTATE = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_9
 
 class _Turned:
     """A lit pyramid turned by ``q`` quarter turns counter-clockwise (``np.rot90``), in
-    RGB, filled tile by tile from the pyramid on demand."""
+    RGB, filled tile by tile from the pyramid on demand. It lives with its raster, which
+    it refers to weakly: a strong reference both ways would make every lit pyramid wait
+    for the cycle collector, and a new light per episode would pile them up."""
 
     def __init__(self, raster: TownRaster, q: int):
-        self.raster = raster
+        self.raster = weakref.proxy(raster)
         self.q = q
         self._levels = []
         for lv in raster._levels:

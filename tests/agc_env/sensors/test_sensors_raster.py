@@ -220,3 +220,26 @@ def test_a_level_past_its_budget_keeps_its_recent_tiles_and_the_same_frames(town
     assert whole.built_bytes() > 2 * 8 * tile  # the flight saw more than the budget
     assert bounded.built_bytes() <= 8 * tile + 4 * tile  # one view's tiles at most over it
     assert bounded.ground.built_bytes() <= 12 * tile < whole.ground.built_bytes()
+
+
+def test_a_lit_raster_with_turned_layers_is_freed_without_the_cycle_collector(town):
+    """Every episode of the varied look is a new light: its pyramid (and the turned copies
+    an axis-aligned view reads) must go as soon as nothing holds it, not wait for gc."""
+    import gc
+    import weakref
+
+    from agc_env.sensors.lighting import Lighting
+
+    plain = TownRaster.build(town, 0.1)
+    raster = plain.with_lighting(Lighting(sun_elevation_deg=30.0))
+    for q in range(4):
+        h, w = raster.turned(q).shape(0)
+        raster.turned(q).region(0, 0, h, 0, w)
+    ref = weakref.ref(raster)
+    gc.disable()
+    try:
+        del raster
+        plain.with_lighting(Lighting(sun_elevation_deg=40.0))  # the last light used now
+        assert ref() is None
+    finally:
+        gc.enable()
