@@ -153,6 +153,19 @@ def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
+def image_space(height: int, width: int) -> spaces.Box:
+    """``Box(0, 255, (height, width, 3), uint8)`` whose bounds are broadcast views of one
+    value each instead of four arrays of the image's size (about 15 MB for a 1280x960
+    camera; gymnasium's ``Box`` materialises ``low``, ``high`` and both ``bounded_*``).
+    It samples, checks, compares and pickles as the plain box does."""
+    box = spaces.Box(0, 255, (height, width, 3), np.uint8)
+    shape = box.shape
+    box.low = np.broadcast_to(np.uint8(0), shape)
+    box.high = np.broadcast_to(np.uint8(255), shape)
+    box.bounded_below = box.bounded_above = np.broadcast_to(np.True_, shape)
+    return box
+
+
 class AirGroundEnv(ParallelEnv, EzPickle):
     """The air-ground VLN environment; see the module docstring for the spaces."""
 
@@ -251,7 +264,7 @@ class AirGroundEnv(ParallelEnv, EzPickle):
         cam = self.config.uav_camera if agent == "uav" else self.config.ugv_camera
         inf = np.float32(np.inf)
         d = {
-            "image": spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8),
+            "image": image_space(cam.height, cam.width),
             "image_time": spaces.Box(-1.0, inf, (1,), np.float32),
             "pose": spaces.Box(-inf, inf, (POSE_DIM,), np.float32),
             "teammate": spaces.Box(-inf, inf, (POSE_DIM,), np.float32),

@@ -13,6 +13,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from agc_env.config import EnvConfig
+from agc_env.env import image_space
 from agc_env.episodes import Episodes
 from agc_env.gym.base import AirGroundView, _resize, _stackable
 from agc_env.gym.primitives import UAV_MOVES, uav_move
@@ -174,7 +175,7 @@ class UAVSearchEnv(AirGroundView):
         )
         w, h = self.image_size
         parts = {
-            "image": spaces.Box(0, 255, (h, w, 3), np.uint8),
+            "image": image_space(h, w),
             "vector": spaces.Box(-1.0, 1.0, (uav_vector_size(self.observe_goal),), np.float32),
         }
         self.observation_space = spaces.Dict(parts) if obs_mode == "dict" else parts[obs_mode]

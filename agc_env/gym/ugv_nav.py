@@ -11,6 +11,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from agc_env.config import EnvConfig
+from agc_env.env import image_space
 from agc_env.episodes import Episodes
 from agc_env.gym.base import AirGroundView, _resize, _stackable
 from agc_env.gym.paths import (
@@ -228,7 +229,7 @@ class UGVNavEnv(AirGroundView):
             config_overrides=config_overrides,
         )
         w, h = self.image_size
-        image = spaces.Box(0, 255, (h, w, 3), np.uint8)
+        image = image_space(h, w)
         parts = {
             "image": image,
             "map": image,

@@ -24,6 +24,7 @@ continuous raster coordinates; ``(0, 0)`` is the corner at ``origin = (x_min, y_
 from __future__ import annotations
 
 import collections
+import contextlib
 import functools
 import math
 import threading
@@ -49,7 +50,8 @@ MIN_LEVEL_PX = 64  # stop the pyramid when a side would drop below this
 TILE = 512  # tile side, pixels, at every level
 KEEP_TOWNS = 2  # grounds and rasters kept when no env holds them (see agc_env.memo)
 KEEP_LIGHTINGS = 1  # lit pyramids kept per ground when no camera holds them
-LEVEL_BUDGET = 32 * 2**20  # bytes of tiles one level array holds at most (see _Level)
+LEVEL_BUDGET = 32 * 2**20  # bytes of tiles a ground level holds at most (see TileBudget)
+PYRAMID_BUDGET = 64 * 2**20  # bytes of tiles one lit pyramid and its turned copies hold
 
 # label ids of the ground classes, in drawing order (later overwrites earlier)
 _CLASSES = (
@@ -77,21 +79,80 @@ STRIPE = 0.5  # zebra crosswalks: stripe width and gap, metres
 STRIPE_GAP = 0.6
 
 
-class _Level:
-    """One pyramid level as one lazily filled array (see the module docstring). It holds
-    at most about :data:`LEVEL_BUDGET` bytes of tiles: past that, before building more,
-    it keeps the tiles asked for most recently (half the budget, and all those of the
-    request at hand) in a new array and lets the old one go, so that a long flight over
-    a large town does not keep every tile it saw. Dropped tiles are rebuilt (or read
-    from disk) equal when asked again."""
+class TileBudget:
+    """At most about ``limit`` bytes of tiles over a group of :class:`_Level` arrays: a
+    lit raster's whole pyramid and its turned copies share one, a ground level has its
+    own. Past the limit, before building more, the group keeps the tiles asked for most
+    recently (half the limit, and all those of the request at hand, over all its levels)
+    and lets the others go, so that a long flight over a large town does not keep every
+    tile it saw, whichever levels its views read. Dropped tiles are rebuilt (or read from
+    disk) equal when asked again. Call under the owner's lock."""
 
-    def __init__(self, res: float, h: int, w: int, tile: int, channels: int = 4):
+    def __init__(self, limit: int):
+        self.limit = int(limit)
+        self.requests = 0  # one clock for the group: the order tiles were last asked for
+        self.levels: list[_Level] = []
+        self._since: int | None = None  # see request()
+
+    @contextlib.contextmanager
+    def request(self):
+        """One request that builds tiles of a level from another's (a turned layer from
+        the pyramid): every tile asked for inside it stays until it ends."""
+        outer = self._since
+        if outer is None:
+            self._since = self.requests + 1
+        try:
+            yield
+        finally:
+            self._since = outer
+
+    def built_bytes(self) -> int:
+        return sum(lv.built_bytes() for lv in self.levels)
+
+    def make_room(self, level: _Level, n_tiles: int) -> None:
+        """Let tiles go if ``n_tiles`` more of ``level`` would pass the limit."""
+        if self.built_bytes() + n_tiles * level.tile_bytes <= self.limit:
+            return
+        built = []  # (last asked for, level index, flat tile index) of every built tile
+        for k, lv in enumerate(self.levels):
+            flat = np.flatnonzero(lv.done)
+            built += zip(lv.used.ravel()[flat].tolist(), [k] * len(flat), flat.tolist())
+        built.sort(key=lambda t: -t[0])
+        keep: list[set[int]] = [set() for _ in self.levels]
+        room = self.limit // 2
+        first = self.requests if self._since is None else self._since
+        for used, k, flat in built:
+            lv = self.levels[k]
+            if used >= first or room >= lv.tile_bytes:  # the request at hand stays
+                keep[k].add(flat)
+                room -= lv.tile_bytes
+        for lv, kept in zip(self.levels, keep):
+            if len(kept) < int(lv.done.sum()):
+                lv.keep_only(kept)
+
+
+class _Level:
+    """One pyramid level as one lazily filled array (see the module docstring), its tiles
+    counted against a :class:`TileBudget` (its own of :data:`LEVEL_BUDGET` unless given
+    one to share)."""
+
+    def __init__(
+        self,
+        res: float,
+        h: int,
+        w: int,
+        tile: int,
+        channels: int = 4,
+        budget: TileBudget | None = None,
+    ):
         self.res = res
         self.array = lazy_zeros((h, w, channels), page_rows=True)
         self.tile = tile
+        self.tile_bytes = tile * tile * channels
         self.done = np.zeros((-(-h // tile), -(-w // tile)), bool)
         self.used = np.zeros(self.done.shape, np.int64)  # the request that last met a tile
-        self.requests = 0
+        self.budget = budget if budget is not None else TileBudget(LEVEL_BUDGET)
+        self.budget.levels.append(self)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -113,8 +174,8 @@ class _Level:
             return []
         t = self.tile
         i0, i1, j0, j1 = r0 // t, (r1 - 1) // t + 1, c0 // t, (c1 - 1) // t + 1
-        self.requests += 1
-        self.used[i0:i1, j0:j1] = self.requests
+        self.budget.requests += 1
+        self.used[i0:i1, j0:j1] = self.budget.requests
         block = self.done[i0:i1, j0:j1]
         if block.all():
             return []
@@ -124,29 +185,24 @@ class _Level:
         """:meth:`missing`, after making room for them within the budget (call under
         the owner's lock, then build them)."""
         todo = self.missing(r0, r1, c0, c1)
-        tile_bytes = self.tile * self.tile * self.array.shape[2]
-        if todo and self.built_bytes() + len(todo) * tile_bytes > LEVEL_BUDGET:
-            self._keep_recent(max(1, LEVEL_BUDGET // 2 // tile_bytes))
+        if todo:
+            self.budget.make_room(self, len(todo))
         return todo
 
-    def _keep_recent(self, n: int) -> None:
-        built = np.flatnonzero(self.done)
-        used = self.used.ravel()[built]
-        order = built[np.argsort(-used, kind="stable")]
-        keep = set(order[:n].tolist()) | set(built[used == self.requests].tolist())
+    def keep_only(self, flats: set[int]) -> None:
+        """Keep the built tiles of flat indices ``flats`` in a new array and let the old
+        one go (a reader holding it keeps it, and its tiles, until it lets go)."""
         array = lazy_zeros(self.array.shape, page_rows=True)
         done = np.zeros_like(self.done)
-        for flat in keep:
+        for flat in flats:
             i, j = divmod(flat, self.done.shape[1])
             a0, a1, b0, b1 = self.box(i, j)
             array[a0:a1, b0:b1] = self.array[a0:a1, b0:b1]
             done[i, j] = True
-        # a reader holding the old array keeps it (and its tiles) until it lets go
         self.array, self.done = array, done
 
     def built_bytes(self) -> int:
-        t = self.tile
-        return int(self.done.sum()) * t * t * self.array.shape[2]
+        return int(self.done.sum()) * self.tile_bytes
 
 
 def _levels_shape(h: int, w: int) -> list[tuple[int, int]]:
@@ -182,8 +238,9 @@ class TownRaster:
         self._shadows: _ShadowWindows | None = None
         self._lock = threading.RLock()
         h, w = ground.level.shape
+        self._budget = TileBudget(PYRAMID_BUDGET)
         self._levels = [
-            _Level(self.res * 2**k, lh, lw, ground.tile)
+            _Level(self.res * 2**k, lh, lw, ground.tile, budget=self._budget)
             for k, (lh, lw) in enumerate(_levels_shape(h, w))
         ]
         self._image: np.ndarray | None = None
@@ -384,7 +441,7 @@ class _Turned:
             h, w = lv.shape
             if q % 2:
                 h, w = w, h
-            self._levels.append(_Level(lv.res, h, w, lv.tile, channels=3))
+            self._levels.append(_Level(lv.res, h, w, lv.tile, channels=3, budget=lv.budget))
 
     def to_source(self, h: int, w: int, r0: int, r1: int, c0: int, c1: int) -> tuple:
         """The source rows and columns ``(r0, r1, c0, c1)`` under turned rows
@@ -406,7 +463,7 @@ class _Turned:
         if todo:
             src = self.raster._levels[index]
             h, w = src.shape
-            with self.raster._lock:
+            with self.raster._lock, lv.budget.request():
                 for i, j in lv.claim(r0, r1, c0, c1):
                     a0, a1, b0, b1 = lv.box(i, j)
                     s0, s1, t0, t1 = self.to_source(h, w, a0, a1, b0, b1)

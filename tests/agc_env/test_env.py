@@ -208,6 +208,25 @@ def test_spaces_are_built_once_as_pettingzoo_attributes():
         e.observation_space("car")
 
 
+
+def test_image_spaces_hold_no_arrays_of_the_image_size_and_act_as_plain_boxes():
+    import pickle
+
+    from gymnasium import spaces
+
+    e = agc_env.parallel_env()  # the full-size cameras: 1280x960 and 960x540
+    for agent in e.possible_agents:
+        box = e.observation_space(agent)["image"]
+        plain = spaces.Box(0, 255, box.shape, np.uint8)
+        for bound in (box.low, box.high, box.bounded_below, box.bounded_above):
+            assert bound.shape == box.shape and bound.strides == (0, 0, 0)
+        assert box == plain and plain == box and box.is_bounded()
+        frame = box.sample()
+        assert frame.shape == box.shape and frame.dtype == np.uint8 and box.contains(frame)
+        assert not box.contains(frame.astype(np.float32) + 300)
+        assert pickle.loads(pickle.dumps(box)) == plain
+    e.close()
+
 # -- actions ---------------------------------------------------------------------------------
 
 

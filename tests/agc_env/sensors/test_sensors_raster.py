@@ -198,13 +198,18 @@ def test_page_aligned_levels_draw_the_frames_of_a_contiguous_layout(town, monkey
         assert np.array_equal(a, b)
 
 
-def test_a_level_past_its_budget_keeps_its_recent_tiles_and_the_same_frames(town, monkeypatch):
-    """A long flight does not keep every tile it saw; the frames do not change."""
+def test_a_pyramid_past_its_budget_keeps_its_recent_tiles_and_the_same_frames(town, monkeypatch):
+    """A long flight does not keep every tile it saw, over all the levels and turned
+    copies of a lit pyramid together; the frames do not change."""
     from agc_env.config import DownwardCameraConfig
     from agc_env.sensors import DownwardCamera
     from agc_env.sensors import raster as raster_module
 
-    path = [(x, 0.6 * x, 20.0, 0.02 * x) for x in np.linspace(-90.0, 90.0, 16)]
+    # every other pose axis-aligned (yaw 0: the turned layers), the others turned a little
+    path = [
+        (x, 0.6 * x, 20.0 + 0.2 * k, 0.0 if k % 2 else 0.02 * x)
+        for k, x in enumerate(np.linspace(-90.0, 90.0, 16))
+    ]
 
     def fly(raster):
         cam = DownwardCamera(DownwardCameraConfig(width=320, height=240, fov_deg=90))
@@ -214,11 +219,14 @@ def test_a_level_past_its_budget_keeps_its_recent_tiles_and_the_same_frames(town
     want = fly(whole)
     tile = 256 * 256 * 4
     monkeypatch.setattr(raster_module, "LEVEL_BUDGET", 8 * tile)
+    monkeypatch.setattr(raster_module, "PYRAMID_BUDGET", 8 * tile)
     bounded = TownRaster.build(town, 0.1, tile=256)
     for a, b in zip(fly(bounded), want, strict=True):
         assert np.array_equal(a, b)
+    assert whole._turned and bounded._turned  # the aligned poses read turned layers
     assert whole.built_bytes() > 2 * 8 * tile  # the flight saw more than the budget
-    assert bounded.built_bytes() <= 8 * tile + 4 * tile  # one view's tiles at most over it
+    # at most the budget, and the tiles of the view at hand (pyramid and turned) over it
+    assert bounded.built_bytes() <= 2 * 8 * tile < whole.built_bytes()
     assert bounded.ground.built_bytes() <= 12 * tile < whole.ground.built_bytes()
 
 
