@@ -13,7 +13,9 @@ Each part is a ``<name>_section(args) -> markdown`` function registered in
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
+import json
 import os
 import signal
 import subprocess
@@ -234,17 +236,32 @@ TRACE_HEADER = (
 # -- env: resets and create/close cycles of the ParallelEnv ------------------------------------
 
 
-def env_section(args: argparse.Namespace) -> str:
-    """10,000 resets of one env and 2,000 create/reset/step/close cycles, default config
-    (full-size cameras, as the benchmark runs them), cycling through the suite's 50
-    episodes; RSS must stay flat and every closed env must be garbage-collected."""
+ACTIONS = {"uav": [0.3, 0.2, -0.1, 0.1], "ugv": [0.6, 0.1, 0.0]}
+
+
+def reset_loop(resets: int) -> dict:
+    """One ``parallel_env()``, ``resets`` x (``reset(seed=i)`` + 1 step)."""
     import agc_env
 
-    resets, cycles = args.resets, args.cycles
-    actions = {"uav": np.array([0.3, 0.2, -0.1, 0.1]), "ugv": np.array([0.6, 0.1, 0.0])}
-    load_before = load()
+    env = agc_env.parallel_env()
+    actions = {k: np.array(v) for k, v in ACTIONS.items()}
 
-    reset_trace = _reset_loop(agc_env.parallel_env(), resets, actions)
+    def one_reset(i: int) -> None:
+        # Every 100th reset runs another episode (the Simulation is rebuilt).
+        options = {"episode": (i // 100) % 50} if i % 100 == 0 else None
+        env.reset(seed=i, options=options)
+        env.step(actions)
+
+    trace = RssTrace.run(resets, warmup=min(resets // 10, 1000), body=one_reset, every=250)
+    env.close()
+    return {"trace": dataclasses.asdict(trace)}
+
+
+def cycle_loop(cycles: int) -> dict:
+    """``cycles`` x (a new env, reset, 2 steps, close), and how many closed envs live on."""
+    import agc_env
+
+    actions = {k: np.array(v) for k, v in ACTIONS.items()}
     refs: list[weakref.ref] = []
 
     def one_cycle(i: int) -> None:
@@ -256,16 +273,50 @@ def env_section(args: argparse.Namespace) -> str:
         refs.append(weakref.ref(e))
 
     # The warm-up covers all 50 episodes once (their obstacle maps and draw lists).
-    cycle_trace = RssTrace.run(cycles, warmup=min(50, cycles // 2), body=one_cycle, every=50)
+    trace = RssTrace.run(cycles, warmup=min(50, cycles // 2), body=one_cycle, every=50)
     alive_before_gc = sum(r() is not None for r in refs)
     gc.collect()
     alive = sum(r() is not None for r in refs)
+    return {"trace": dataclasses.asdict(trace), "alive_before_gc": alive_before_gc, "alive": alive}
+
+
+LOOPS = {"resets": reset_loop, "cycles": cycle_loop}
+
+
+def env_section(args: argparse.Namespace) -> str:
+    """10,000 resets of one env and 2,000 create/reset/step/close cycles, default config
+    (full-size cameras, as the benchmark runs them), cycling through the suite's 50
+    episodes; RSS must stay flat and every closed env must be garbage-collected. Each loop
+    runs in a process of its own (what one loop leaves does not count against the other),
+    both at once unless ``--serial``."""
+    resets, cycles = args.resets, args.cycles
+    load_before = load()
+    t0 = time.perf_counter()
+    script = str(Path(__file__).resolve())
+    runs = {}
+    for name, n in (("resets", resets), ("cycles", cycles)):
+        cmd = [sys.executable, script, "env", "--loop", name, f"--{name}", str(n)]
+        runs[name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        if args.serial:
+            runs[name].wait()
+    out = {}
+    for name, proc in runs.items():
+        stdout, _ = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"the {name} loop failed (exit {proc.returncode})")
+        out[name] = json.loads(stdout.strip().splitlines()[-1])
+    reset_trace = RssTrace(**out["resets"]["trace"])
+    cycle_trace = RssTrace(**out["cycles"]["trace"])
+    alive_before_gc, alive = out["cycles"]["alive_before_gc"], out["cycles"]["alive"]
+    minutes = (time.perf_counter() - t0) / 60
 
     bound = args.bound_mb
+    together = "one after the other" if args.serial else "side by side"
     lines = [
         "## Env lifecycles (`python benchmarks/soak.py env`)",
         "",
-        f"Machine: {machine()}; load average {load_before} before, {load()} after.",
+        f"Machine: {machine()}; load average {load_before} before, {load()} after;"
+        f" the two loops in processes of their own, {together}, {minutes:.0f} min in all.",
         "",
         f"- resets: one `parallel_env()` (default config: 1280x960 and 960x540 cameras), "
         f"{resets:,} x (`reset(seed=i)` + 1 step); every 100th reset switches to another "
@@ -284,18 +335,6 @@ def env_section(args: argparse.Namespace) -> str:
     return "\n".join(lines)
 
 
-def _reset_loop(env, resets: int, actions: dict) -> RssTrace:
-    def one_reset(i: int) -> None:
-        # Every 100th reset runs another episode (the Simulation is rebuilt).
-        options = {"episode": (i // 100) % 50} if i % 100 == 0 else None
-        env.reset(seed=i, options=options)
-        env.step(actions)
-
-    trace = RssTrace.run(resets, warmup=min(resets // 10, 1000), body=one_reset, every=250)
-    env.close()
-    return trace
-
-
 SECTIONS: dict[str, Callable[[argparse.Namespace], str]] = {
     "interrupts": interrupts_section,
     "env": env_section,
@@ -310,8 +349,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resets", type=int, default=10_000, help="env: resets of one env")
     ap.add_argument("--cycles", type=int, default=2_000, help="env: create/close cycles")
     ap.add_argument("--bound-mb", type=float, default=50.0, help="env: allowed RSS growth (MB)")
+    ap.add_argument("--serial", action="store_true", help="env: one loop after the other")
+    ap.add_argument("--loop", choices=sorted(LOOPS), help=argparse.SUPPRESS)  # a child's part
     ap.add_argument("--no-write", action="store_true", help="print, do not write the doc")
     args = ap.parse_args(argv)
+    if args.loop:
+        print(json.dumps(LOOPS[args.loop](getattr(args, args.loop))))
+        return 0
     body = SECTIONS[args.section](args)
     print(body)
     if not args.no_write:

@@ -91,7 +91,9 @@ class TileBudget:
     def __init__(self, limit: int):
         self.limit = int(limit)
         self.requests = 0  # one clock for the group: the order tiles were last asked for
-        self.levels: list[_Level] = []
+        # weakly: a level refers to its budget, and a cycle would keep a dropped pyramid
+        # (tens of MB of tiles) until the cycle collector runs
+        self._levels: list[weakref.ref[_Level]] = []
         self._since: int | None = None  # see request()
 
     @contextlib.contextmanager
@@ -106,6 +108,17 @@ class TileBudget:
         finally:
             self._since = outer
 
+    def add(self, level: _Level) -> None:
+        self._levels.append(weakref.ref(level))
+
+    @property
+    def levels(self) -> list[_Level]:
+        """The live levels of the group."""
+        alive = [lv for lv in (ref() for ref in self._levels) if lv is not None]
+        if len(alive) < len(self._levels):
+            self._levels = [weakref.ref(lv) for lv in alive]
+        return alive
+
     def built_bytes(self) -> int:
         return sum(lv.built_bytes() for lv in self.levels)
 
@@ -113,20 +126,21 @@ class TileBudget:
         """Let tiles go if ``n_tiles`` more of ``level`` would pass the limit."""
         if self.built_bytes() + n_tiles * level.tile_bytes <= self.limit:
             return
+        levels = self.levels
         built = []  # (last asked for, level index, flat tile index) of every built tile
-        for k, lv in enumerate(self.levels):
+        for k, lv in enumerate(levels):
             flat = np.flatnonzero(lv.done)
             built += zip(lv.used.ravel()[flat].tolist(), [k] * len(flat), flat.tolist())
         built.sort(key=lambda t: -t[0])
-        keep: list[set[int]] = [set() for _ in self.levels]
+        keep: list[set[int]] = [set() for _ in levels]
         room = self.limit // 2
         first = self.requests if self._since is None else self._since
         for used, k, flat in built:
-            lv = self.levels[k]
+            lv = levels[k]
             if used >= first or room >= lv.tile_bytes:  # the request at hand stays
                 keep[k].add(flat)
                 room -= lv.tile_bytes
-        for lv, kept in zip(self.levels, keep):
+        for lv, kept in zip(levels, keep):
             if len(kept) < int(lv.done.sum()):
                 lv.keep_only(kept)
 
@@ -152,7 +166,7 @@ class _Level:
         self.done = np.zeros((-(-h // tile), -(-w // tile)), bool)
         self.used = np.zeros(self.done.shape, np.int64)  # the request that last met a tile
         self.budget = budget if budget is not None else TileBudget(LEVEL_BUDGET)
-        self.budget.levels.append(self)
+        self.budget.add(self)
 
     @property
     def shape(self) -> tuple[int, int]:

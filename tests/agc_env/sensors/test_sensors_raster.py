@@ -243,11 +243,12 @@ def test_a_lit_raster_with_turned_layers_is_freed_without_the_cycle_collector(to
     for q in range(4):
         h, w = raster.turned(q).shape(0)
         raster.turned(q).region(0, 0, h, 0, w)
-    ref = weakref.ref(raster)
+    # the raster, a pyramid level and a turned level: their tiles go with them
+    refs = [weakref.ref(x) for x in (raster, raster._levels[0], raster.turned(1)._levels[0])]
     gc.disable()
     try:
         del raster
         plain.with_lighting(Lighting(sun_elevation_deg=40.0))  # the last light used now
-        assert ref() is None
+        assert [r() for r in refs] == [None, None, None]
     finally:
         gc.enable()
