@@ -40,6 +40,7 @@ import numpy as np
 from agc_agents.vlm.asphalt import estimate_asphalt
 
 _LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+_LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 _GREY_WEIGHTS = np.sqrt(0.299**2 + 0.587**2 + 0.114**2)  # noise std of grey / of a channel
 DENOISED = 3.0
 """Noise std (grey levels, at the working scale) left after denoising: about what the
@@ -196,8 +197,26 @@ def consensus_gains(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def estimate(image: np.ndarray, config: PhotometricConfig | None = None) -> Photometric:
-    """The camera condition of ``image`` (uint8 RGB), from the image alone."""
+@dataclass(frozen=True)
+class Readings:
+    """What :func:`estimate` reads in a frame, before any reference is applied: the
+    working copy (about 160 px wide, denoised and dehazed, float RGB) and its raw
+    estimates. :func:`estimate` turns them into a :class:`Photometric` against the
+    references of a :class:`PhotometricConfig`; ``benchmarks/vlm_calibrate.py`` measures
+    those references as the medians of these readings on frames of the reference look."""
+
+    small: np.ndarray  # dehazed, not clipped
+    noise_sigma: float
+    denoise: bool
+    dark_level: float  # the 0.5th percentile of the dark channel (before dehazing)
+    haze: float
+    airlight: np.ndarray
+    grey_gains: np.ndarray  # grey_pixel_gains of the dehazed copy (G = 1)
+    white_gains: np.ndarray  # white_patch_gains of the dehazed copy
+
+
+def read(image: np.ndarray, config: PhotometricConfig | None = None) -> Readings:
+    """The raw readings of ``image`` (uint8 RGB), from the image alone."""
     c = config or PhotometricConfig()
     img = np.ascontiguousarray(image)
     sigma = noise_sigma(img)
@@ -220,17 +239,33 @@ def estimate(image: np.ndarray, config: PhotometricConfig | None = None) -> Phot
         haze = min(haze, c.haze_max) if haze >= c.haze_tolerance else 0.0
     if haze > 0.0:
         f = (f - air * haze) / (1.0 - haze)
+    balanced = np.clip(f, 0, 255)
+    return Readings(
+        small=f,
+        noise_sigma=sigma,
+        denoise=denoise,
+        dark_level=d,
+        haze=haze,
+        airlight=air,
+        grey_gains=grey_pixel_gains(balanced)[0],
+        white_gains=white_patch_gains(balanced),
+    )
+
+
+def estimate(image: np.ndarray, config: PhotometricConfig | None = None) -> Photometric:
+    """The camera condition of ``image`` (uint8 RGB), from the image alone."""
+    c = config or PhotometricConfig()
+    r = read(image, c)
     wb = np.ones(3, np.float32)
     if c.white_balance:
-        balanced = np.clip(f, 0, 255)
-        grey = grey_pixel_gains(balanced)[0] / np.asarray(c.reference_grey, np.float32)
-        white = white_patch_gains(balanced) / np.asarray(c.reference_white, np.float32)
+        grey = r.grey_gains / np.asarray(c.reference_grey, np.float32)
+        white = r.white_gains / np.asarray(c.reference_white, np.float32)
         wb = consensus_gains(grey, white)
         wb = np.clip(wb, 1.0 - c.wb_max, 1.0 + c.wb_max)
     if np.all(np.abs(wb - 1.0) <= c.wb_tolerance):
         wb = np.ones(3, np.float32)
-    balanced = np.clip(f * wb, 0, 255)
-    white = float(np.percentile(balanced @ np.array([0.299, 0.587, 0.114], np.float32), 98))
+    balanced = np.clip(r.small * wb, 0, 255)
+    white = float(np.percentile(balanced @ _LUMA, 98))
     road = estimate_asphalt(balanced.astype(np.uint8))
     # Two references must agree: the light surfaces and the road. A frame of bright roofs
     # (or of a pale road) moves only one of them; the camera's exposure moves both.
@@ -245,10 +280,10 @@ def estimate(image: np.ndarray, config: PhotometricConfig | None = None) -> Phot
     gains = tuple(float(round(g, 4)) for g in wb * gain)
     return Photometric(
         gains=gains,  # type: ignore[arg-type]
-        haze=round(haze, 4),
-        airlight=tuple(float(a) for a in air),  # type: ignore[arg-type]
-        noise_sigma=sigma,
-        denoise=denoise,
+        haze=round(r.haze, 4),
+        airlight=tuple(float(a) for a in r.airlight),  # type: ignore[arg-type]
+        noise_sigma=r.noise_sigma,
+        denoise=r.denoise,
     )
 
 
