@@ -275,26 +275,28 @@ def starts(
     cache = _frames_file(frames_dir, meta) if frames_dir else None
     env = agc_env.parallel_env(suite=suite, episodes=0, seed=0, config_overrides=env_options)
     if cache is not None and cache.exists():
-        z = np.load(cache, allow_pickle=False)
+        # each z[...] decompresses the whole array again: read every array once (a view
+        # per episode of a fresh 185 MB image stack each time came to 9 GB for 50)
+        with np.load(cache, allow_pickle=False) as z:
+            data = {k: z[k] for k in ("images", "poses", "names", "truth", "roofs")}
+            others = np.split(z["others"], np.cumsum(z["n_others"])[:-1])
         env.reset(seed=0, options={"episode": 0})
         sim = env.unwrapped.sim  # town and camera: the same for every episode
-        split = np.cumsum(z["n_others"])[:-1]
-        others = np.split(z["others"], split)
         out = []
         for i in range(n):
-            g = z["truth"][i]
+            g = data["truth"][i]
             out.append(
                 Start(
                     i,
-                    z["images"][i],
-                    tuple(float(a) for a in z["poses"][i]),
+                    data["images"][i],
+                    tuple(float(a) for a in data["poses"][i]),
                     (float(g[0]), float(g[1])),
-                    str(z["names"][i]) or None,
+                    str(data["names"][i]) or None,
                     (float(g[2]), float(g[3])),
                     (float(g[4]), float(g[5])),
                     float(g[6]),
                     sim,
-                    z["roofs"][i],
+                    data["roofs"][i],
                     others[i],
                 )
             )
