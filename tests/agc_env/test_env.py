@@ -208,7 +208,6 @@ def test_spaces_are_built_once_as_pettingzoo_attributes():
         e.observation_space("car")
 
 
-
 def test_image_spaces_hold_no_arrays_of_the_image_size_and_act_as_plain_boxes():
     import pickle
 
@@ -226,6 +225,7 @@ def test_image_spaces_hold_no_arrays_of_the_image_size_and_act_as_plain_boxes():
         assert not box.contains(frame.astype(np.float32) + 300)
         assert pickle.loads(pickle.dumps(box)) == plain
     e.close()
+
 
 # -- actions ---------------------------------------------------------------------------------
 
