@@ -19,7 +19,10 @@ estimates each of these from the frame itself and undoes it (:func:`estimate`, t
 - haze / contrast loss: ``I = J (1 - a) + A a`` with airlight ``A``; the dark channel
   (He et al. 2009: haze-free views have pixels that are nearly black in some channel)
   gives ``a`` from the darkest 0.5 % of the frame beyond the black level a clear view
-  reaches (:attr:`PhotometricConfig.black_level`), ``A`` from the brightest ones;
+  reaches (:attr:`PhotometricConfig.black_level`), the brightness of ``A`` from the
+  brightest ones and its colour from the darkest (those are near-neutral black in a
+  clear view, so under haze they take the air's colour; white paint among the brightest
+  would tint the air and, undone, the whole frame);
 - exposure: a single gain bringing the brightest surfaces (the 98th percentile of
   luminance) to :attr:`PhotometricConfig.key` (white-patch exposure) and the road
   (the asphalt model's brightness) to :attr:`PhotometricConfig.asphalt_key`, applied
@@ -77,6 +80,14 @@ class PhotometricConfig:
             what lifts it above.
         haze_tolerance: contrast losses below this are left alone (fraction).
         haze_max: the largest contrast loss undone.
+        airlight_from_dark: take the airlight's colour from the darkest pixels (under
+            haze they show the air's colour: a clear view's darkest pixels are near black
+            and neutral) and only its brightness from the brightest ones, which white
+            paint and light roofs join (with False, the brightest pixels give both, as in
+            He et al.).
+        airlight_tint_max: the darkest pixels' colour is taken for the air's only if no
+            channel departs from their mean by more than this (fraction): air is near
+            neutral, a stronger tint is their own colour (tree shade, water).
     """
 
     noise_floor: float = 3.0
@@ -92,6 +103,8 @@ class PhotometricConfig:
     black_level: float = 32.0
     haze_tolerance: float = 0.05
     haze_max: float = 0.6
+    airlight_from_dark: bool = True
+    airlight_tint_max: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -237,6 +250,19 @@ def read(image: np.ndarray, config: PhotometricConfig | None = None) -> Readings
     if a_lum > c.black_level + 20.0:
         haze = max(0.0, (d - c.black_level) / (a_lum - c.black_level))
         haze = min(haze, c.haze_max) if haze >= c.haze_tolerance else 0.0
+    if haze > 0.0 and c.airlight_from_dark:
+        # The airlight's colour from the darkest pixels (a clear view's darkest are near
+        # black and neutral, so under haze they take the airlight's colour); the brightest
+        # ones, which white paint and roofs join, give only its brightness.
+        low = dark <= d
+        if low.any():
+            chroma = f[low].mean(axis=0) - c.black_level * (1.0 - haze)
+            if np.all(chroma > 0):
+                chroma = chroma / float(chroma.mean())
+                # air is near-neutral (haze, fog, glare); a tint beyond that is the dark
+                # pixels' own colour (tree shade, water), not the air's
+                if np.all(np.abs(chroma - 1.0) <= c.airlight_tint_max):
+                    air = (chroma * a_lum).astype(np.float32)
     if haze > 0.0:
         f = (f - air * haze) / (1.0 - haze)
     balanced = np.clip(f, 0, 255)

@@ -158,3 +158,37 @@ def test_a_grey_truck_is_not_called_white_under_any_light():
         near = [np.hypot(c.u - scene.target[0], c.v - scene.target[1]) for c in white]
         assert near and min(near) < 25, name  # white is seen at all
         assert all(np.hypot(c.u - u, c.v - v) > 25 for c in white), name
+
+
+def test_fog_is_undone_closer_to_the_clear_frame_with_the_airlight_from_the_darkest_pixels():
+    """The env's fog seen from 60 m (about 65 % contrast loss), on a procedural town no
+    suite uses: the frame undone with the air's colour from the darkest pixels is closer
+    to the clear frame than with the colour of the brightest ones (white paint and light
+    roofs join those and tint the whole undone frame): over the frames of three tasks (8
+    of 9 frames of three such towns were closer, the median error 9.5 -> 7.2 grey levels)."""
+    import agc_env
+    from agc_agents.vlm.photometric import PhotometricConfig
+    from agc_env.env import AirGroundEnv
+    from agc_env.scenario import make_suite
+
+    town = agc_env.load_town("procedural:9201")
+    errors = []  # per frame: mean absolute difference from the clear frame, grey levels
+    for scenario in make_suite(town, n=3, seed=9201, difficulty="easy"):
+        frames = {}
+        for name, fog in (("clear", 0.0), ("fog", 0.35)):
+            env = AirGroundEnv(
+                scenario=scenario,
+                config_overrides={"appearance": "fixed", "appearance.fog": fog},
+            )
+            obs, _ = env.reset(seed=0)
+            env.close()
+            frames[name] = obs["uav"]["image"]
+        assert estimate(frames["fog"]).haze > 0.4
+
+        row = []
+        for config in (PhotometricConfig(), PhotometricConfig(airlight_from_dark=False)):
+            undone = normalize(frames["fog"], config)[0].astype(np.float32)
+            row.append(float(np.abs(undone - frames["clear"]).mean()))
+        errors.append(row)
+    from_dark, from_bright = np.median(errors, axis=0)
+    assert from_dark < 0.95 * from_bright, errors
