@@ -85,6 +85,11 @@ class PhotometricConfig:
             and neutral) and only its brightness from the brightest ones, which white
             paint and light roofs join (with False, the brightest pixels give both, as in
             He et al.).
+        airlight_from_dark_min: the contrast loss from which the darkest pixels' colour
+            is the air's: a darkest pixel is ``J (1 - a) + A a``, its own light weighs
+            less than the air's from ``a = 0.5`` on. Below, and in a frame without
+            near-black pixels whose high dark channel reads as a light haze, their colour
+            is their own (or the camera's cast) and the brightest pixels' is kept.
         airlight_tint_max: the darkest pixels' colour is taken for the air's only if no
             channel departs from their mean by more than this (fraction): air is near
             neutral, a stronger tint is their own colour (tree shade, water).
@@ -104,6 +109,7 @@ class PhotometricConfig:
     haze_tolerance: float = 0.05
     haze_max: float = 0.6
     airlight_from_dark: bool = True
+    airlight_from_dark_min: float = 0.5
     airlight_tint_max: float = 0.2
 
 
@@ -250,7 +256,7 @@ def read(image: np.ndarray, config: PhotometricConfig | None = None) -> Readings
     if a_lum > c.black_level + 20.0:
         haze = max(0.0, (d - c.black_level) / (a_lum - c.black_level))
         haze = min(haze, c.haze_max) if haze >= c.haze_tolerance else 0.0
-    if haze > 0.0 and c.airlight_from_dark:
+    if haze >= c.airlight_from_dark_min and c.airlight_from_dark:
         # The airlight's colour from the darkest pixels (a clear view's darkest are near
         # black and neutral, so under haze they take the airlight's colour); the brightest
         # ones, which white paint and roofs join, give only its brightness.
