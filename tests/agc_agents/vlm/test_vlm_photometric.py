@@ -4,10 +4,13 @@ the asphalt model, shadow- and cast-tolerant colour words."""
 import numpy as np
 import vlm_synth
 
+import agc_env
 from agc_agents.vlm import OfflineVLM, prompts
 from agc_agents.vlm.asphalt import asphalt_mask, estimate_asphalt
 from agc_agents.vlm.offline import OfflineConfig, find_vehicles
-from agc_agents.vlm.photometric import estimate, noise_sigma, normalize
+from agc_agents.vlm.photometric import PhotometricConfig, estimate, noise_sigma, normalize
+from agc_env.env import AirGroundEnv
+from agc_env.scenario import make_suite
 
 
 def _scene():
@@ -166,11 +169,6 @@ def test_fog_is_undone_closer_to_the_clear_frame_with_the_airlight_from_the_dark
     to the clear frame than with the colour of the brightest ones (white paint and light
     roofs join those and tint the whole undone frame): over the frames of three tasks (8
     of 9 frames of three such towns were closer, the median error 9.5 -> 7.2 grey levels)."""
-    import agc_env
-    from agc_agents.vlm.photometric import PhotometricConfig
-    from agc_env.env import AirGroundEnv
-    from agc_env.scenario import make_suite
-
     town = agc_env.load_town("procedural:9201")
     errors = []  # per frame: mean absolute difference from the clear frame, grey levels
     for scenario in make_suite(town, n=3, seed=9201, difficulty="easy"):
