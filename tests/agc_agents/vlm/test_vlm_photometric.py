@@ -167,8 +167,8 @@ def test_fog_is_undone_closer_to_the_clear_frame_with_the_airlight_from_the_dark
     """The env's fog seen from 60 m (about 65 % contrast loss), on a procedural town no
     suite uses: the frame undone with the air's colour from the darkest pixels is closer
     to the clear frame than with the colour of the brightest ones (white paint and light
-    roofs join those and tint the whole undone frame): over the frames of three tasks (8
-    of 9 frames of three such towns were closer, the median error 9.5 -> 7.2 grey levels)."""
+    roofs join those and tint the whole undone frame): over the frames of three tasks
+    (``benchmarks/haze_undo.py`` measures it on more towns)."""
     town = agc_env.load_town("procedural:9201")
     errors = []  # per frame: mean absolute difference from the clear frame, grey levels
     for scenario in make_suite(town, n=3, seed=9201, difficulty="easy"):
