@@ -212,16 +212,22 @@ FACTORS["varied"] = Factor(
 )
 
 
-def env_factor(spec: str) -> Factor:
-    """``NAME:KEY=VALUE;KEY=VALUE`` -> a factor that renders with those env options."""
-    name, _, rest = spec.partition(":")
+def _options(spec: str) -> dict:
+    """``KEY=VALUE;KEY=VALUE`` -> a dict, each value read as JSON where it parses."""
     opts = {}
-    for item in filter(None, rest.split(";")):
+    for item in filter(None, spec.split(";")):
         k, _, v = item.partition("=")
         try:
             opts[k.strip()] = json.loads(v)
         except json.JSONDecodeError:
             opts[k.strip()] = v
+    return opts
+
+
+def env_factor(spec: str) -> Factor:
+    """``NAME:KEY=VALUE;KEY=VALUE`` -> a factor that renders with those env options."""
+    name, _, rest = spec.partition(":")
+    opts = _options(rest)
     if not name or not opts:
         raise ValueError(f"--env wants NAME:KEY=VALUE[;KEY=VALUE], got {spec!r}")
     return Factor(name, "env " + ", ".join(f"{k}={v}" for k, v in opts.items()), None, opts)
@@ -480,19 +486,26 @@ def evaluate(
     frames_dir: str | None = None,
     checkpoint: str | None = None,
     suite: str = "town10hd",
+    photometric: dict | None = None,
 ) -> dict[str, list[dict]]:
-    """Per factor, per episode: the scores of :func:`score`."""
+    """Per factor, per episode: the scores of :func:`score`. ``photometric``: fields of
+    the responder's ``PhotometricConfig`` to change (an A/B of its estimator)."""
     from agc_agents.vlm import OfflineVLM
     from agc_agents.vlm.offline import OfflineConfig
 
+    extra = {}
+    if photometric:
+        from agc_agents.vlm.photometric import PhotometricConfig
+
+        extra["photometric"] = PhotometricConfig(**photometric)
     vlms = {}
     for p in planners:
         try:
-            vlms[p] = OfflineVLM(OfflineConfig(planner=p), temperature=0.0)
+            vlms[p] = OfflineVLM(OfflineConfig(planner=p, **extra), temperature=0.0)
         except TypeError:  # a responder without planner modes
             vlms[p] = OfflineVLM(temperature=0.0)
     if "exact" not in vlms:
-        vlms = {"exact": OfflineVLM(temperature=0.0), **vlms}
+        vlms = {"exact": OfflineVLM(OfflineConfig(**extra), temperature=0.0), **vlms}
     cached: dict[str, list[Start]] = {}
     out: dict[str, list[dict]] = {}
     for f in factors:
@@ -651,6 +664,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=50, help="episodes (default: all 50)")
     ap.add_argument("--suite", default="town10hd", help="the episodes' suite")
     ap.add_argument("--planners", default="exact,patch")
+    ap.add_argument(
+        "--photometric",
+        default="",
+        metavar="KEY=VALUE;...",
+        help="change PhotometricConfig fields, e.g. 'reference_grey=[1,1,1]'",
+    )
     ap.add_argument("--json", default=None, help="write the per-episode rows here")
     ap.add_argument("--frames", default=None, help="a directory caching the rendered frames")
     ap.add_argument(
@@ -673,7 +692,16 @@ def main(argv: list[str] | None = None) -> int:
         saved = json.loads(Path(args.from_json).read_text())
     else:
         load, t0 = os.getloadavg(), time.perf_counter()
-        results = evaluate(chosen, args.n, planners, 0, args.frames, args.json, args.suite)
+        results = evaluate(
+            chosen,
+            args.n,
+            planners,
+            0,
+            args.frames,
+            args.json,
+            args.suite,
+            _options(args.photometric),
+        )
         saved = {
             "label": args.label or _commit(),
             "command": "python benchmarks/vlm_robustness.py " + " ".join(argv or sys.argv[1:]),
