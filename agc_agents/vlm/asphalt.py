@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from agc_agents.vlm.channels import channel_max, channel_min, channel_sum
+
 MIN_SPREAD = 0.015
 """The least chromaticity tolerance: about what sensor noise and JPEG's coarse colour
 planes scatter a grey pixel by."""
@@ -40,13 +42,8 @@ class AsphaltModel:
     found: bool = False
 
 
-def _value(rgb: np.ndarray) -> np.ndarray:
-    """The max channel (HSV value) of a uint8 RGB image."""
-    return cv2.max(cv2.max(rgb[..., 0], rgb[..., 1]), rgb[..., 2])
-
-
 def _chroma(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    s = f.sum(axis=-1) + 3.0
+    s = channel_sum(f) + 3.0
     return (f[..., 0] + 1.0) / s, (f[..., 2] + 1.0) / s
 
 
@@ -60,8 +57,8 @@ def estimate_asphalt(rgb: np.ndarray, max_value: float = 150.0) -> AsphaltModel:
     untextured ones a sixth; the heaviest cell of the (brightness, blue-red balance)
     histogram is asphalt, measured over the pixels near it."""
     f = rgb.reshape(-1, 3).astype(np.float32)
-    v = f.max(axis=1)
-    sat = (v - f.min(axis=1)) / np.maximum(v, 1.0)
+    v = channel_max(f)
+    sat = (v - channel_min(f)) / np.maximum(v, 1.0)
     green = f[:, 1] > np.maximum(f[:, 0], f[:, 2]) + 2.0  # vegetation, however dull
     prior = (sat < 0.3) & (v >= 15.0) & (v <= max_value) & ~green
     if prior.sum() < max(100, 0.03 * len(f)):
@@ -106,8 +103,8 @@ def asphalt_mask(rgb: np.ndarray, model: AsphaltModel) -> np.ndarray:
     warmer than it by more than three tolerances (sidewalks, paving and shoulders are
     warmer), no cooler than two, with more blue allowed in shade (lit by the sky)."""
     f = rgb.astype(np.float32)
-    v = _value(rgb).astype(np.float32)
-    sat = (v - f.min(axis=-1)) / np.maximum(v, 1.0)
+    v = channel_max(rgb).astype(np.float32)
+    sat = (v - channel_min(rgb).astype(np.float32)) / np.maximum(v, 1.0)
     r, b = _chroma(f)
     tilt = (b - r) - (model.b - model.r)
     tol = model.spread
@@ -133,7 +130,7 @@ def local_light(
     # Work at 160 px wide: illumination varies slowly.
     k = max(1, w // 160)
     size = (max(1, w // k), max(1, h // k))
-    v = cv2.resize(_value(rgb).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    v = cv2.resize(channel_max(rgb).astype(np.float32), size, interpolation=cv2.INTER_AREA)
     m = cv2.resize(road.astype(np.float32), size, interpolation=cv2.INTER_AREA)
     sigma = max(1.0, size[0] / 40.0)
     num = cv2.GaussianBlur(v * m, (0, 0), sigma)

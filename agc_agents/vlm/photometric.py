@@ -41,6 +41,7 @@ import cv2
 import numpy as np
 
 from agc_agents.vlm.asphalt import estimate_asphalt
+from agc_agents.vlm.channels import channel_max, channel_min
 
 _LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 _LUMA = np.array([0.299, 0.587, 0.114], np.float32)
@@ -174,14 +175,14 @@ def grey_pixel_gains(small: np.ndarray, iters: int = 4) -> tuple[np.ndarray, flo
     """White-balance gains (G = 1) from the frame's grey pixels, and the share of
     pixels that voted in the last round."""
     px = small.reshape(-1, 3).astype(np.float32)
-    hi = px.max(axis=1)
+    hi = channel_max(px)
     usable = (hi > 25.0) & (hi < 245.0)
     gains = np.ones(3, np.float32)
     share = 0.0
     for tol in (0.3, 0.2, 0.14, 0.1)[:iters]:
         c = px * gains
-        cmax = c.max(axis=1)
-        sat = (cmax - c.min(axis=1)) / np.maximum(cmax, 1.0)
+        cmax = channel_max(c)
+        sat = (cmax - channel_min(c)) / np.maximum(cmax, 1.0)
         sel = usable & (sat < tol)
         if sel.sum() < max(50, 0.02 * len(px)):
             break
@@ -196,8 +197,8 @@ def white_patch_gains(small: np.ndarray) -> np.ndarray:
     white paint, light concrete: the top 1 % by brightness of those with saturation
     under 0.25)."""
     px = small.reshape(-1, 3).astype(np.float32)
-    hi = px.max(axis=1)
-    cand = (hi - px.min(axis=1)) / np.maximum(hi, 1.0) < 0.25
+    hi = channel_max(px)
+    cand = (hi - channel_min(px)) / np.maximum(hi, 1.0) < 0.25
     if cand.sum() < 100:
         return np.ones(3, np.float32)
     sel = cand & (hi >= np.percentile(hi[cand], 99))
@@ -247,7 +248,7 @@ def read(image: np.ndarray, config: PhotometricConfig | None = None) -> Readings
         small = Photometric(noise_sigma=sigma, denoise=True).apply(small, scale=k)
     f = small.astype(np.float32)
     # Haze first (it adds a near-neutral offset the white balance would otherwise see).
-    dark = f.min(axis=2)
+    dark = channel_min(f)
     d = float(np.percentile(dark, 0.5))
     top = dark >= np.percentile(dark, 99.5)
     air = f[top].mean(axis=0) if top.any() else np.full(3, 255.0, np.float32)
