@@ -43,7 +43,6 @@ import numpy as np
 from agc_agents.vlm.asphalt import estimate_asphalt
 from agc_agents.vlm.channels import channel_max, channel_min
 
-_LAPLACE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 _LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 _GREY_WEIGHTS = np.sqrt(0.299**2 + 0.587**2 + 0.114**2)  # noise std of grey / of a channel
 DENOISED = 3.0
@@ -164,11 +163,20 @@ class Photometric:
 def noise_sigma(image: np.ndarray) -> float:
     """Per-channel noise std estimated from the Laplacian residual's median absolute
     value (edges and texture are a minority of pixels and do not move the median)."""
-    g = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY).astype(np.float32)
-    if min(g.shape) < 3:
+    g = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY).astype(np.int16)
+    h, w = g.shape
+    if min(h, w) < 3:
         return 0.0
-    r = cv2.filter2D(g, -1, _LAPLACE)[1:-1:3, 1:-1:3]  # every 9th response: plenty
-    return float(np.median(np.abs(r)) / 0.6745 / 6.0 / _GREY_WEIGHTS)
+
+    # The kernel's response at every third pixel of every third row (plenty), from the
+    # nine strided neighbour planes: integers throughout, so the same values as
+    # filtering the whole image and keeping those.
+    def at(dy: int, dx: int) -> np.ndarray:
+        return g[1 + dy : h - 1 + dy : 3, 1 + dx : w - 1 + dx : 3]
+
+    r = 4 * at(0, 0) - 2 * (at(-1, 0) + at(1, 0) + at(0, -1) + at(0, 1))
+    r += at(-1, -1) + at(-1, 1) + at(1, -1) + at(1, 1)
+    return float(np.median(np.abs(r).astype(np.float32)) / 0.6745 / 6.0 / _GREY_WEIGHTS)
 
 
 def grey_pixel_gains(small: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float]:

@@ -52,6 +52,26 @@ def test_noise_is_measured_and_filtered():
     assert p.denoise and noise_sigma(p.apply(noisy)) < 0.7 * noise_sigma(noisy)
 
 
+def test_the_noise_estimate_is_the_laplacian_filters_every_ninth_response():
+    """noise_sigma computes the 3x3 Laplacian only where it reads it; the value is that of
+    filtering the whole grey image and keeping every third pixel of every third row."""
+    import cv2
+
+    kernel = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    weights = np.sqrt(0.299**2 + 0.587**2 + 0.114**2)
+    rng = np.random.default_rng(1)
+    scene = _scene().image
+    images = [scene, np.clip(scene + rng.normal(0, 9, scene.shape), 0, 255).astype(np.uint8)]
+    images += [
+        rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for h, w in ((3, 3), (8, 7), (61, 90))
+    ]
+    for img in images:
+        g = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32)
+        r = cv2.filter2D(g, -1, kernel)[1:-1:3, 1:-1:3]
+        assert noise_sigma(img) == float(np.median(np.abs(r)) / 0.6745 / 6.0 / weights)
+    assert noise_sigma(np.zeros((2, 50, 3), np.uint8)) == 0.0
+
+
 def test_asphalt_model_follows_the_image():
     scene = _scene()
     clean = estimate_asphalt(scene.image)
