@@ -68,6 +68,10 @@ class PhotometricConfig:
             brought to it.
         wb_tolerance: channel gains within this of 1 are left alone (fraction).
         wb_max: the largest white-balance correction per channel (fraction).
+        wb_rounds: how many times the two estimators read the frame, each time through
+            the correction so far, until they agree it is neutral. A strong cast hides
+            part of itself: white paint under a warm light is too saturated to pass the
+            white patch's grey test, so one reading corrects only part of it.
         key: target luminance of the brightest 2 % of the frame (grey levels: white
             and light surfaces; a high percentile, so that a shadow over much of the
             frame does not read as under-exposure).
@@ -101,6 +105,7 @@ class PhotometricConfig:
     reference_white: tuple[float, float, float] = (0.96, 1.0, 1.07)
     wb_tolerance: float = 0.02
     wb_max: float = 0.3
+    wb_rounds: int = 1
     key: float = 186.0
     asphalt_key: float = 72.0
     exposure_tolerance: float = 0.08
@@ -299,10 +304,17 @@ def estimate(image: np.ndarray, config: PhotometricConfig | None = None) -> Phot
     r = read(image, c)
     wb = np.ones(3, np.float32)
     if c.white_balance:
-        grey = r.grey_gains / np.asarray(c.reference_grey, np.float32)
-        white = r.white_gains / np.asarray(c.reference_white, np.float32)
-        wb = consensus_gains(grey, white)
-        wb = np.clip(wb, 1.0 - c.wb_max, 1.0 + c.wb_max)
+        ref_grey = np.asarray(c.reference_grey, np.float32)
+        ref_white = np.asarray(c.reference_white, np.float32)
+        grey, white = r.grey_gains, r.white_gains
+        for k in range(max(1, c.wb_rounds)):
+            if k:  # read again through the correction so far
+                seen = np.clip(r.small * wb, 0, 255)
+                grey, white = grey_pixel_gains(seen)[0], white_patch_gains(seen)
+            step = consensus_gains(grey / ref_grey, white / ref_white)
+            if np.all(np.abs(step - 1.0) <= c.wb_tolerance):
+                break
+            wb = np.clip(wb * step, 1.0 - c.wb_max, 1.0 + c.wb_max).astype(np.float32)
     if np.all(np.abs(wb - 1.0) <= c.wb_tolerance):
         wb = np.ones(3, np.float32)
     balanced = np.clip(r.small * wb, 0, 255)

@@ -52,6 +52,24 @@ def test_noise_is_measured_and_filtered():
     assert p.denoise and noise_sigma(p.apply(noisy)) < 0.7 * noise_sigma(noisy)
 
 
+def test_reading_again_through_the_correction_undoes_more_of_a_strong_cast():
+    """One reading sees only part of a strong cast (its whites are too saturated for the
+    white patch); with wb_rounds the estimators read through the correction again and
+    come closer to the cast's inverse. A frame one reading calls neutral stays as it is."""
+    scene = _scene()
+    cast = (1.15, 1.0, 0.82)
+    img = _cast(scene.image, cast)
+
+    def balance(config):
+        g = estimate(img, config).gains
+        return np.array([g[0] / g[1], g[2] / g[1]])
+
+    truth = np.array([1.0 / cast[0], 1.0 / cast[2]])
+    once, rounds = balance(PhotometricConfig()), balance(PhotometricConfig(wb_rounds=8))
+    assert np.all(np.abs(rounds - truth) < np.abs(once - truth) - 0.03)
+    assert estimate(scene.image, PhotometricConfig(wb_rounds=8)) == estimate(scene.image)
+
+
 def test_the_noise_estimate_is_the_laplacian_filters_every_ninth_response():
     """noise_sigma computes the 3x3 Laplacian only where it reads it; the value is that of
     filtering the whole grey image and keeping every third pixel of every third row."""
