@@ -3,6 +3,7 @@
 import asyncio
 import contextlib
 import inspect
+import os
 import sys
 
 import pytest
@@ -26,3 +27,13 @@ def _close_litellm_http_clients():
                 if inspect.isawaitable(done):  # an async client's close
                     asyncio.run(done)
     cache.flush_cache()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_in_the_sessions_temp_dir(tmp_path_factory):
+    """stable-baselines3's learn() makes a log folder per call (``/tmp/SB3-<time>``,
+    left behind) unless ``SB3_LOGDIR`` names one: the session's temporary directory."""
+    folder = tmp_path_factory.mktemp("sb3-logs")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", os.fspath(folder))
+        yield
