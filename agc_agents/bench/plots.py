@@ -70,7 +70,8 @@ def plot_ablation(rows: Sequence[Any], axis: str, path: str | os.PathLike, title
             fontsize=8,
             color=JOINT_COLOR,
         )
-    ax.legend(fontsize=8, loc="upper right", ncols=3)
+    # beside the axes: inside, it covers the rates near 100 % it labels
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     return _save_sweep(plt, fig, ax, labels, "success rate (%)", axis, title, path)
 
 
