@@ -180,6 +180,7 @@ register(
         "appearance",
         "the look: fixed, each factor alone at its typical strength, the varied mix",
         _appearance_levels(),
+        methods=DEFAULT_METHODS,  # what the look costs differs by method: all of them
     )
 )
 register(

@@ -25,9 +25,17 @@ def test_the_levels_switch_one_factor_on_at_a_time():
         appearance_variants(["sunny"])
 
 
+def test_the_sweep_runs_every_method_of_the_default_bench():
+    from agc_agents.bench.ablations import get_axis
+    from agc_agents.bench.batch import DEFAULT_METHODS
+
+    assert get_axis("appearance").methods == DEFAULT_METHODS
+
+
 def test_ablate_appearance(tmp_path):
     out = tmp_path / "abl"
     common = ["--episodes", "0", "--runs", "1", "--set", "env.time_budget=4"]
+    common += ["--methods", "agc-vln"]  # the axis runs every method by default
     rc = main(
         ["ablate", "appearance", "--values", "fixed,fog", *common, "--executor", "serial"]
         + ["--no-progress", "--out", str(out)]
