@@ -223,6 +223,42 @@ def identical_runs(records: Iterable[EpisodeRecord]) -> list[dict[str, Any]]:
     return out
 
 
+def identical_levels(records: Iterable[EpisodeRecord]) -> list[dict[str, Any]]:
+    """Ablation levels whose runs repeat another level's exactly: for each team and axis,
+    a level whose every run (the same suite, episode and run index) has the outcome of
+    the same run at an earlier level. ``{"team", "axis", "level", "same_as", "runs"}``
+    each, levels in record order: the level changed nothing the team did, so its row
+    is not a second measurement."""
+    runs: dict[tuple[str, str], dict[Any, dict[tuple, str]]] = {}
+    for r in records:
+        axis = (r.variant or {}).get("axis")
+        if not axis or not r.ok:
+            continue
+        level = r.variant.get("value")
+        by_level = runs.setdefault((r.team, axis), {})
+        by_level.setdefault(level, {})[(r.suite, int(r.episode), int(r.run))] = outcome_fingerprint(
+            r
+        )
+    out = []
+    for (team, axis), by_level in runs.items():
+        seen: list[Any] = []
+        for level, outcomes in by_level.items():
+            same = next((o for o in seen if by_level[o] == outcomes), None)
+            if same is None:
+                seen.append(level)
+            else:
+                out.append(
+                    {
+                        "team": team,
+                        "axis": axis,
+                        "level": level,
+                        "same_as": same,
+                        "runs": len(outcomes),
+                    }  # fmt: skip
+                )
+    return out
+
+
 def _stat(
     ok: list[EpisodeRecord],
     distinct: list[EpisodeRecord],

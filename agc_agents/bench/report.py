@@ -23,7 +23,7 @@ from typing import Any
 from agc_agents.bench import published
 from agc_agents.bench.attribution import STAGES, attribution_table
 from agc_agents.bench.basis import row_basis
-from agc_agents.bench.metrics import MethodSummary, Stat, summarize
+from agc_agents.bench.metrics import MethodSummary, Stat, identical_levels, summarize
 from agc_agents.bench.records import EpisodeRecord, RunDir, jsonable
 
 TABLE_COLUMNS = (
@@ -202,6 +202,26 @@ def _csv_rows(
                     prow[k], prow[f"{k}_std"] = v, None
             rows.append(prow)
     return rows
+
+
+def identical_levels_markdown(records: Sequence[EpisodeRecord]) -> list[str]:
+    """Lines flagging ablation levels that repeat another level's runs exactly
+    (:func:`~agc_agents.bench.metrics.identical_levels`)."""
+    flagged = identical_levels(records)
+    if not flagged:
+        return []
+    lines = [
+        "",
+        "**Identical levels.** Every run of these levels repeats the same run of another "
+        "level exactly (trajectories, VLM use and logs): the level changed nothing the team "
+        "did, so its row is not a second measurement.",
+        "",
+    ]
+    for x in flagged:
+        lines.append(
+            f"- {x['team']}, {x['axis']}: `{x['level']}` = `{x['same_as']}` (all {x['runs']} runs)"
+        )
+    return lines
 
 
 def ablation_groups(
@@ -437,6 +457,7 @@ def build_report(
         "",
         table,
         *identical_runs_markdown(summaries),
+        *identical_levels_markdown(records),
         "",
         "## SR_joint by road distance (UGV start to goal, shortest drivable path)",
         "",

@@ -136,3 +136,34 @@ def test_identical_runs_are_one_draw(paper_like_records):
     assert s.NE.n == 5 and s.NE.std == pytest.approx(Stat.of(ne_distinct).std)
     # rates still count every run
     assert s.SR_joint == pytest.approx(5 / 7)
+
+
+def test_a_level_that_repeats_another_levels_runs_is_flagged(paper_like_records):
+    from dataclasses import replace
+
+    from agc_agents.bench.metrics import identical_levels
+    from agc_agents.bench.report import identical_levels_markdown
+
+    def level(value, records):
+        variant = {"axis": "appearance", "value": value}
+        return [replace(r, method=f"agc-vln@appearance={value}", variant=variant) for r in records]
+
+    fixed = level("fixed", paper_like_records)
+    blur = level("motion_blur", paper_like_records)  # the same outcomes, other labels
+    fog = level("fog", paper_like_records)
+    fog[1].agents = {**fog[1].agents, "ugv": replace(fog[1].agents["ugv"], final_distance=8.0)}
+    partial = level("rain", paper_like_records[:3])  # fewer runs: not the same level
+    flagged = identical_levels([*fixed, *blur, *fog, *partial])
+    assert flagged == [
+        {
+            "team": "agc-vln",
+            "axis": "appearance",
+            "level": "motion_blur",
+            "same_as": "fixed",
+            "runs": 4,
+        }  # fmt: skip
+    ]
+    lines = identical_levels_markdown([*fixed, *blur, *fog])
+    assert any("`motion_blur` = `fixed` (all 4 runs)" in line for line in lines)
+    assert identical_levels(fixed) == [] and identical_levels_markdown(fixed) == []
+    assert identical_levels(paper_like_records) == []  # not an ablation
