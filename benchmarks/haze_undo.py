@@ -24,11 +24,26 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
+def clear_and_foggy(scenario, fog: float) -> tuple[np.ndarray, np.ndarray]:
+    """The drone's first downward frame of ``scenario`` (the ``fixed`` look, reset seed 0),
+    clear and with ``appearance.fog = fog``."""
+    from agc_env.env import AirGroundEnv
+
+    frames = []
+    for f in (0.0, fog):
+        env = AirGroundEnv(
+            scenario=scenario, config_overrides={"appearance": "fixed", "appearance.fog": f}
+        )
+        obs, _ = env.reset(seed=0)
+        env.close()
+        frames.append(obs["uav"]["image"])
+    return frames[0], frames[1]
+
+
 def rows(seeds: list[int], tasks: int, fog: float) -> list[tuple[str, float, float, float]]:
     """``(frame, error uncorrected, from the darkest pixels, from the brightest)``."""
     import agc_env
     from agc_agents.vlm.photometric import PhotometricConfig, normalize
-    from agc_env.env import AirGroundEnv
     from agc_env.scenario import make_suite
 
     configs = (PhotometricConfig(), PhotometricConfig(airlight_from_dark=False))
@@ -36,16 +51,8 @@ def rows(seeds: list[int], tasks: int, fog: float) -> list[tuple[str, float, flo
     for seed in seeds:
         town = agc_env.load_town(f"procedural:{seed}")
         for k, scenario in enumerate(make_suite(town, n=tasks, seed=seed, difficulty="easy")):
-            frames = {}
-            for name, f in (("clear", 0.0), ("fog", fog)):
-                env = AirGroundEnv(
-                    scenario=scenario,
-                    config_overrides={"appearance": "fixed", "appearance.fog": f},
-                )
-                obs, _ = env.reset(seed=0)
-                env.close()
-                frames[name] = obs["uav"]["image"]
-            clear, foggy = frames["clear"].astype(np.float32), frames["fog"]
+            clear, foggy = clear_and_foggy(scenario, fog)
+            clear = clear.astype(np.float32)
             errors = [
                 float(np.abs(img.astype(np.float32) - clear).mean())
                 for img in (foggy, *(normalize(foggy, c)[0] for c in configs))

@@ -1,6 +1,9 @@
 """The offline responder's own robustness: camera condition estimated from the image,
 the asphalt model, shadow- and cast-tolerant colour words."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import vlm_synth
 
@@ -9,8 +12,10 @@ from agc_agents.vlm import OfflineVLM, prompts
 from agc_agents.vlm.asphalt import asphalt_mask, estimate_asphalt
 from agc_agents.vlm.offline import OfflineConfig, find_vehicles
 from agc_agents.vlm.photometric import PhotometricConfig, estimate, noise_sigma, normalize
-from agc_env.env import AirGroundEnv
 from agc_env.scenario import make_suite
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "benchmarks"))
+from haze_undo import clear_and_foggy  # noqa: E402  (the benchmark's frames)
 
 
 def _scene():
@@ -210,21 +215,13 @@ def test_fog_is_undone_closer_to_the_clear_frame_with_the_airlight_from_the_dark
     town = agc_env.load_town("procedural:9201")
     errors = []  # per frame: mean absolute difference from the clear frame, grey levels
     for scenario in make_suite(town, n=3, seed=9201, difficulty="easy"):
-        frames = {}
-        for name, fog in (("clear", 0.0), ("fog", 0.35)):
-            env = AirGroundEnv(
-                scenario=scenario,
-                config_overrides={"appearance": "fixed", "appearance.fog": fog},
-            )
-            obs, _ = env.reset(seed=0)
-            env.close()
-            frames[name] = obs["uav"]["image"]
-        assert estimate(frames["fog"]).haze > 0.4
+        clear, foggy = clear_and_foggy(scenario, 0.35)
+        assert estimate(foggy).haze > 0.4
 
         row = []
         for config in (PhotometricConfig(), PhotometricConfig(airlight_from_dark=False)):
-            undone = normalize(frames["fog"], config)[0].astype(np.float32)
-            row.append(float(np.abs(undone - frames["clear"]).mean()))
+            undone = normalize(foggy, config)[0].astype(np.float32)
+            row.append(float(np.abs(undone - clear).mean()))
         errors.append(row)
     from_dark, from_bright = np.median(errors, axis=0)
     assert from_dark < 0.95 * from_bright, errors
