@@ -234,11 +234,8 @@ def identical_levels(records: Iterable[EpisodeRecord]) -> list[dict[str, Any]]:
         axis = (r.variant or {}).get("axis")
         if not axis or not r.ok:
             continue
-        level = r.variant.get("value")
-        by_level = runs.setdefault((r.team, axis), {})
-        by_level.setdefault(level, {})[(r.suite, int(r.episode), int(r.run))] = outcome_fingerprint(
-            r
-        )
+        outcomes = runs.setdefault((r.team, axis), {}).setdefault(r.variant.get("value"), {})
+        outcomes[(r.suite, int(r.episode), int(r.run))] = outcome_fingerprint(r)
     out = []
     for (team, axis), by_level in runs.items():
         seen: list[Any] = []
@@ -247,15 +244,8 @@ def identical_levels(records: Iterable[EpisodeRecord]) -> list[dict[str, Any]]:
             if same is None:
                 seen.append(level)
             else:
-                out.append(
-                    {
-                        "team": team,
-                        "axis": axis,
-                        "level": level,
-                        "same_as": same,
-                        "runs": len(outcomes),
-                    }  # fmt: skip
-                )
+                row = dict(team=team, axis=axis, level=level, same_as=same, runs=len(outcomes))
+                out.append(row)
     return out
 
 
