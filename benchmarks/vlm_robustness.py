@@ -503,6 +503,9 @@ def evaluate(
         try:
             vlms[p] = OfflineVLM(OfflineConfig(planner=p, **extra), temperature=0.0)
         except TypeError:  # a responder without planner modes
+            if extra:  # its estimator cannot be changed: say so rather than measure another
+                msg = "--photometric: this checkout's OfflineConfig has no such fields"
+                raise SystemExit(msg) from None
             vlms[p] = OfflineVLM(temperature=0.0)
     if "exact" not in vlms:
         vlms = {"exact": OfflineVLM(OfflineConfig(**extra), temperature=0.0), **vlms}
