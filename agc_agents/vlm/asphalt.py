@@ -1,13 +1,14 @@
 """The road surface's look, estimated from the image itself: an asphalt model.
 
 A town seen from above is mostly road, and asphalt is its darkest large near-neutral
-surface (sidewalks, concrete and light roofs are brighter; vegetation and paint are
-coloured). :func:`estimate_asphalt` finds it as the mode of the brightness histogram
-of the dark near-neutral pixels, then measures its chromaticity (normalised r and b,
-which do not change when light dims) and spread there. :func:`asphalt_mask` keeps the
-near-neutral pixels of its blue-red balance from about a third of its brightness
-(asphalt in shadow, lit by the bluer sky: more blue allowed) to 1.6 times it (worn or
-wet patches). No colour of any renderer is built in: only that asphalt is dark and grey.
+surface (sidewalks, concrete, bare ground and light roofs are brighter; vegetation and
+paint are coloured). :func:`estimate_asphalt` finds it as the darkest heavy peak of the
+brightness histogram of the dark near-neutral pixels, then measures its chromaticity
+(normalised r and b, which do not change when light dims) and spread there.
+:func:`asphalt_mask` keeps the near-neutral pixels of its blue-red balance from about a
+third of its brightness (asphalt in shadow, lit by the bluer sky: more blue allowed) to
+1.6 times it (worn or wet patches). No colour of any renderer is built in: only that
+asphalt is dark and grey.
 """
 
 from __future__ import annotations
@@ -22,6 +23,14 @@ from agc_agents.vlm.channels import channel_max, channel_min, channel_sum
 MIN_SPREAD = 0.015
 """The least chromaticity tolerance: about what sensor noise and JPEG's coarse colour
 planes scatter a grey pixel by."""
+
+PEAK_SHARE = 0.5
+"""A peak of the (brightness, blue-red balance) histogram is a candidate for asphalt if it
+weighs at least this share of the heaviest peak."""
+
+SHADE_RATIO = 0.55
+"""...and is at least this share of the heaviest peak's brightness: a grey at about half
+of it or less is the heaviest surface in shade (lit by the sky alone)."""
 
 
 @dataclass(frozen=True)
@@ -54,8 +63,8 @@ def estimate_asphalt(rgb: np.ndarray, max_value: float = 150.0) -> AsphaltModel:
     not greenish) of brightness 15-150,
     textured ones
     (local std >= 0.7 grey levels: asphalt is rough, flat paint is not) counting fully,
-    untextured ones a sixth; the heaviest cell of the (brightness, blue-red balance)
-    histogram is asphalt, measured over the pixels near it."""
+    untextured ones a sixth; the darkest heavy peak of the (brightness, blue-red balance)
+    histogram (:data:`PEAK_SHARE`) is asphalt, measured over the pixels near it."""
     f = rgb.reshape(-1, 3).astype(np.float32)
     v = channel_max(f)
     sat = (v - channel_min(f)) / np.maximum(v, 1.0)
@@ -76,7 +85,16 @@ def estimate_asphalt(rgb: np.ndarray, max_value: float = 150.0) -> AsphaltModel:
         weights=weight,
     )
     hist = cv2.GaussianBlur(hist.astype(np.float32), (3, 3), 0.7)
-    i, j = np.unravel_index(int(np.argmax(hist)), hist.shape)
+    # Asphalt is the darkest of the large grey surfaces: of the histogram's peaks with at
+    # least PEAK_SHARE of the heaviest's weight, the darkest (bare ground, gravel and
+    # paving can outweigh the road in a frame, and are lighter).
+    peak = (hist >= cv2.dilate(hist, np.ones((3, 3), np.uint8))) & (hist >= PEAK_SHARE * hist.max())
+    rows, cols = np.nonzero(peak)
+    top = np.unravel_index(int(np.argmax(hist)), hist.shape)[0]
+    lit = ve[rows] + 3.0 >= SHADE_RATIO * (ve[top] + 3.0)  # darker: the heaviest's shade
+    rows, cols = rows[lit], cols[lit]
+    k = int(np.lexsort((-hist[rows, cols], rows))[0])
+    i, j = int(rows[k]), int(cols[k])
     mode_v, mode_t = ve[i] + 3.0, te[j] + 0.01
     near = (np.abs(v[prior] - mode_v) <= 0.25 * mode_v) & (np.abs(tilt - mode_t) <= 0.03)
     if near.sum() < 30:

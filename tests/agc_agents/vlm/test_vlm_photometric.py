@@ -2,6 +2,7 @@
 the asphalt model, shadow- and cast-tolerant colour words."""
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -9,9 +10,15 @@ import vlm_synth
 
 import agc_env
 from agc_agents.vlm import OfflineVLM, prompts
-from agc_agents.vlm.asphalt import asphalt_mask, estimate_asphalt
+from agc_agents.vlm.asphalt import AsphaltModel, asphalt_mask, estimate_asphalt
 from agc_agents.vlm.offline import OfflineConfig, find_vehicles
-from agc_agents.vlm.photometric import PhotometricConfig, estimate, noise_sigma, normalize
+from agc_agents.vlm.photometric import (
+    PhotometricConfig,
+    asphalt_gains,
+    estimate,
+    noise_sigma,
+    normalize,
+)
 from agc_env.scenario import make_suite
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "benchmarks"))
@@ -104,6 +111,69 @@ def test_asphalt_model_follows_the_image():
         m = estimate_asphalt(img)
         a, b = asphalt_mask(scene.image, clean) > 0, asphalt_mask(img, m) > 0
         assert m.found and (a & b).sum() / (a | b).sum() > 0.8, gains
+
+
+def test_the_asphalt_model_is_the_darkest_heavy_grey_not_the_largest():
+    """A frame where bare, lighter ground outweighs the road (a town's edge, gravel lots):
+    the model still finds the asphalt."""
+    scene = _scene()
+    img = scene.image.copy()
+    h, w = img.shape[:2]
+    rng = np.random.default_rng(4)
+    ground = np.array([118, 112, 98], np.float32) + rng.normal(0, 6, (h, w // 2, 3))
+    img[:, : w // 2] = np.clip(ground, 0, 255).astype(np.uint8)
+    model = estimate_asphalt(img)
+    assert model.found and abs(model.value - max(vlm_synth.ASPHALT)) < 12
+    road = (asphalt_mask(img, model) > 0)[:, w // 2 :]
+    assert road[scene.road[:, w // 2 :]].mean() > 0.9
+
+
+def _asphalt_chroma(img):
+    m = estimate_asphalt(img)
+    return np.array([m.r, m.b]), m
+
+
+def test_asphalt_gains_bring_the_road_back_to_its_reference_look():
+    """A warm, dim light (dusk): the gains read off the asphalt model undo it (its
+    chromaticity back to the reference, its brightness up); a frame already in the
+    reference look, a hazy one and one whose "asphalt" is brighter than half its light
+    surfaces get none."""
+    scene = _scene()
+    ref, clean = _asphalt_chroma(scene.image)
+    config = PhotometricConfig(reference_asphalt=tuple(ref))
+    assert asphalt_gains(scene.image, clean, 0.0, config) is None
+    dusk = _cast(scene.image, (0.85, 0.75, 0.65))
+    before, model = _asphalt_chroma(dusk)
+    gains = asphalt_gains(dusk, model, 0.0, config)
+    assert gains is not None and gains[2] > gains[1] > gains[0]
+    after, fixed = _asphalt_chroma(_cast(dusk, gains))
+    assert np.abs(after - ref).max() < 0.2 * np.abs(before - ref).max()
+    assert model.value < 60 and abs(fixed.value - config.asphalt_key) < 6
+    assert asphalt_gains(dusk, model, 0.2, config) is None  # under haze
+    assert asphalt_gains(dusk, model, 0.0, PhotometricConfig(asphalt_balance=False)) is None
+    # A "road" brighter than half the frame's light surfaces is paving or concrete.
+    pale = np.full_like(scene.image, 120)
+    pale[:40] = 200
+    paving = AsphaltModel(value=120.0, r=0.36, b=0.30, found=True)
+    assert asphalt_gains(pale, paving, 0.0, config) is None
+    assert asphalt_gains(pale, paving, 0.0, replace(config, asphalt_max_share=0.7)) is not None
+
+
+def test_a_white_truck_at_a_warm_dusk_is_found_through_the_road_s_reading_of_the_light():
+    """Under a warm, dim light white paint is too saturated and too dark for the white
+    patch and the white rule: the grey-pixel and white-patch estimators disagree and leave
+    the cast; the asphalt model reads it, and the truck is found."""
+    found = {True: 0, False: 0}
+    for seed in (1, 2, 3, 4):
+        scene = vlm_synth.town(seed=seed, px_per_m=7.75, target_color="white", noise=2.0)
+        img = _cast(scene.image, (0.6, 0.5, 0.4))
+        h, w = img.shape[:2]
+        p = prompts.locate_planar("the white truck", (w, h))
+        for on in (True, False):
+            config = OfflineConfig(photometric=PhotometricConfig(asphalt_balance=on))
+            r = OfflineVLM(config, temperature=0.0).query("locate_planar", p, [img])
+            found[on] += r.ok and np.hypot(*np.subtract(r.parsed["point"], scene.target)) < 25
+    assert found[True] == 4 and found[False] <= 1
 
 
 def test_locate_survives_casts_noise_and_a_shadow():
