@@ -59,7 +59,14 @@ def readings(images: list[np.ndarray]) -> dict[str, np.ndarray]:
     from agc_agents.vlm.asphalt import estimate_asphalt
     from agc_agents.vlm.photometric import _LUMA, read
 
-    rows: dict[str, list] = {"grey": [], "white": [], "key": [], "asphalt": [], "dark": []}
+    rows: dict[str, list] = {
+        "grey": [],
+        "white": [],
+        "key": [],
+        "asphalt": [],
+        "asphalt_chroma": [],
+        "dark": [],
+    }
     for img in images:
         r = read(img)
         rows["grey"].append(r.grey_gains)
@@ -69,18 +76,19 @@ def readings(images: list[np.ndarray]) -> dict[str, np.ndarray]:
         rows["key"].append(float(np.percentile(small @ _LUMA, 98)))
         road = estimate_asphalt(small.astype(np.uint8))
         rows["asphalt"].append(road.value if road.found else np.nan)
+        rows["asphalt_chroma"].append((road.r, road.b) if road.found else (np.nan, np.nan))
     return {k: np.asarray(v, float) for k, v in rows.items()}
 
 
-def _fmt(values: np.ndarray) -> str:
+def _fmt(values: np.ndarray, names: str = "R, G, B", digits: int = 2) -> str:
     values = values[np.isfinite(values).all(axis=-1) if values.ndim > 1 else np.isfinite(values)]
     med = np.median(values, axis=0)
     q1, q3 = np.percentile(values, [25, 75], axis=0)
     if values.ndim == 1:
         return f"{med:.1f} (IQR {q1:.1f}-{q3:.1f}; {len(values)} frames)"
-    m = ", ".join(f"{v:.2f}" for v in med)
-    iqr = "; ".join(f"{a:.2f}-{b:.2f}" for a, b in zip(q1, q3))
-    return f"({m}) (IQR R, G, B: {iqr}; {len(values)} frames)"
+    m = ", ".join(f"{v:.{digits}f}" for v in med)
+    iqr = "; ".join(f"{a:.{digits}f}-{b:.{digits}f}" for a, b in zip(q1, q3))
+    return f"({m}) (IQR {names}: {iqr}; {len(values)} frames)"
 
 
 def section(rows: dict[str, np.ndarray], n_frames: int, towns: int, per_town: int) -> str:
@@ -103,6 +111,8 @@ def section(rows: dict[str, np.ndarray], n_frames: int, towns: int, per_town: in
         f"| 98th percentile luminance (`key`) | {_fmt(rows['key'])} | {c.key} |",
         f"| sunlit asphalt brightness (`asphalt_key`) | {_fmt(rows['asphalt'])} |"
         f" {c.asphalt_key} |",
+        f"| sunlit asphalt chromaticity r, b (`reference_asphalt`) |"
+        f" {_fmt(rows['asphalt_chroma'], 'r, b', 4)} | {c.reference_asphalt} |",
         f"| dark channel, 0.5th percentile (`black_level`) | {_fmt(rows['dark'])} |"
         f" {c.black_level} |",
     ]

@@ -2,7 +2,7 @@
 
     python benchmarks/vlm_robustness.py --frames /tmp/vr-frames   # writes docs/vlm.md's section
     python benchmarks/vlm_robustness.py --no-write --factors clean,warm,env_fog,varied
-    python benchmarks/vlm_robustness.py --suite town01-easy --no-write  # another town
+    python benchmarks/vlm_robustness.py --suite town01-easy  # another town: its own section
     # before / after: the same cached frames through an older checkout's responder
     python benchmarks/vlm_robustness.py --checkout ../old --frames /tmp/vr-frames \\
         --json before.json --label 4a7c4ab --no-write
@@ -719,7 +719,9 @@ def main(argv: list[str] | None = None) -> int:
     body = "\n".join(report(saved, known, args.baseline))
     print(body)
     if not args.no_write:
-        write_section("robustness", body, DOC)
+        # one section per town: the published town's is "robustness"
+        name = "robustness" if args.suite == "town10hd" else f"robustness-{args.suite}"
+        write_section(name, body, DOC)
     return 0
 
 

@@ -44,7 +44,7 @@ import numpy as np
 from agc_agents.vlm.asphalt import AsphaltModel, asphalt_mask, estimate_asphalt, local_light
 from agc_agents.vlm.parsing import parse_reply
 from agc_agents.vlm.patch_planner import PatchConfig, patch_route
-from agc_agents.vlm.photometric import Photometric, PhotometricConfig, estimate
+from agc_agents.vlm.photometric import Photometric, PhotometricConfig, asphalt_gains, estimate
 from agc_agents.vlm.polyline import simplify
 from agc_agents.vlm.prompts import PromptInfo, parse_prompt
 from agc_agents.vlm.sampling import request_rng, sample_index
@@ -255,13 +255,32 @@ class LocateView:
     light: np.ndarray | None
 
 
+def corrected(
+    image: np.ndarray, width: int, cfg: OfflineConfig, by_road: bool = True
+) -> tuple[Photometric, np.ndarray, float, AsphaltModel]:
+    """``image`` as the colour rules read it: downscaled to about ``width`` (``scale``
+    full-resolution pixels per pixel), the camera's condition undone, then (``by_road``)
+    the road's own reading of the light (:func:`~agc_agents.vlm.photometric.asphalt_gains`).
+    Returns the correction (for crops of ``image``), the corrected copy, ``scale`` and
+    its asphalt model."""
+    photo = cfg.camera(image)
+    small, scale = _resize(image, width)
+    small = photo.apply(small, scale)
+    asphalt = estimate_asphalt(_resize(small, 320)[0])
+    gains = None
+    if by_road and cfg.normalize:
+        gains = asphalt_gains(small, asphalt, photo.haze, cfg.photometric)
+    if gains is not None:
+        photo = photo.with_gains(gains)
+        small = Photometric(gains=tuple(float(g) for g in gains)).apply(small)
+        asphalt = estimate_asphalt(_resize(small, 320)[0])
+    return photo, small, scale, asphalt
+
+
 def locate_view(image: np.ndarray, cfg: OfflineConfig) -> LocateView:
     """The :class:`LocateView` of ``image`` (uint8 RGB, full resolution)."""
-    photo = cfg.camera(image)
-    small, scale = _resize(image, cfg.locate_width)
-    small = photo.apply(small, scale)
+    photo, small, scale, asphalt = corrected(image, cfg.locate_width, cfg)
     hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
-    asphalt = estimate_asphalt(_resize(small, 320)[0])
     road = road_mask(small, model=asphalt)
     light = local_light(small, road, asphalt.value if asphalt.found else 0.0)
     if light.min() >= 1.0:
@@ -535,11 +554,12 @@ def map_road(
     """The road mask of a shared map at ``cfg.plan_width`` (uint8 0/1) and its scale
     (full-resolution pixels per cell): asphalt of the image's own model, untextured
     paint removed, drawn ``marks`` filled in from the road around them."""
-    photo = cfg.camera(image)
-    small, scale = _resize(image, cfg.plan_width)
-    small = photo.apply(small, scale)
+    # The road's reading of the light is not applied here: the mask is relative to the
+    # model already, and on the robustness frames the extra correction moved no route
+    # onto the road (docs/vlm.md).
+    photo, small, scale, asphalt = corrected(image, cfg.plan_width, cfg, by_road=False)
     h, w = small.shape[:2]
-    road = road_mask(small)
+    road = road_mask(small, model=asphalt)
     # Roofs can be asphalt-grey, but they are flat paint; asphalt is textured.
     road[flat_mask(image, (w, h), photo)] = 0
     if marks is not None:

@@ -28,6 +28,13 @@ estimates each of these from the frame itself and undoes it (:func:`estimate`, t
   (the asphalt model's brightness) to :attr:`PhotometricConfig.asphalt_key`, applied
   only when both agree (a town of white roofs is not an over-exposed camera).
 
+The road gives one more reading, used where the colour rules read vehicles
+(:func:`asphalt_gains`, after the correction above): asphalt is the one large surface of
+known colour in a town seen from above, so the gains that bring the asphalt model's
+chromaticity to its reference (:attr:`PhotometricConfig.reference_asphalt`) and its
+brightness up to :attr:`PhotometricConfig.asphalt_key` correct what the two white-balance
+estimators leave (a cast strong enough to hide the white patch, dusk's dim light).
+
 Each estimate has a tolerance under which nothing is changed, so a frame already in
 the reference condition passes through untouched. Shadows are scene content, not a
 camera effect: the colour rules deal with them (chromaticity over brightness).
@@ -35,12 +42,13 @@ camera effect: the colour rules deal with them (chromaticity over brightness).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from agc_agents.vlm.asphalt import estimate_asphalt
+from agc_agents.vlm.asphalt import AsphaltModel, estimate_asphalt
 from agc_agents.vlm.channels import channel_max, channel_min
 
 _LUMA = np.array([0.299, 0.587, 0.114], np.float32)
@@ -97,6 +105,17 @@ class PhotometricConfig:
         airlight_tint_max: the darkest pixels' colour is taken for the air's only if no
             channel departs from their mean by more than this (fraction): air is near
             neutral, a stronger tint is their own colour (tree shade, water).
+        asphalt_balance: correct the locate view once more from the asphalt model
+            (:func:`asphalt_gains`).
+        reference_asphalt: the asphalt model's chromaticity ``(r, b)`` on the reference
+            look (measured on held-out towns by ``benchmarks/vlm_calibrate.py``).
+        asphalt_max_share: the asphalt model is trusted only if its brightness is at most
+            this share of the frame's 98th-percentile luminance: asphalt is among a
+            town's darkest surfaces, and a model brighter than that found paving or
+            concrete, whose colour is not grey.
+        asphalt_exposure_max: the largest brightening :func:`asphalt_gains` applies (it
+            never darkens: a bright road is worn or wet more often than over-exposed).
+        asphalt_gain_range: the smallest and largest per-channel gain it applies.
     """
 
     noise_floor: float = 3.0
@@ -116,6 +135,11 @@ class PhotometricConfig:
     airlight_from_dark: bool = True
     airlight_from_dark_min: float = 0.5
     airlight_tint_max: float = 0.2
+    asphalt_balance: bool = True
+    reference_asphalt: tuple[float, float] = (0.3206, 0.3493)
+    asphalt_max_share: float = 0.5
+    asphalt_exposure_max: float = 1.6
+    asphalt_gain_range: tuple[float, float] = (0.7, 1.6)
 
 
 @dataclass(frozen=True)
@@ -155,6 +179,11 @@ class Photometric:
         if self.haze == 0.0 and self.gains == (1.0, 1.0, 1.0):
             return img
         return cv2.LUT(img, self._lut())
+
+    def with_gains(self, gains) -> Photometric:
+        """This correction followed by per-channel ``gains`` (R, G, B)."""
+        g = tuple(float(round(a * float(b), 4)) for a, b in zip(self.gains, gains))
+        return dataclasses.replace(self, gains=g)  # type: ignore[arg-type]
 
     def _lut(self) -> np.ndarray:
         """Dehazing and the gains are per channel and affine: one 256-entry table each."""
@@ -338,6 +367,38 @@ def estimate(image: np.ndarray, config: PhotometricConfig | None = None) -> Phot
         noise_sigma=r.noise_sigma,
         denoise=r.denoise,
     )
+
+
+def asphalt_gains(
+    rgb: np.ndarray, model: AsphaltModel, haze: float, config: PhotometricConfig | None = None
+) -> np.ndarray | None:
+    """Per-channel gains (R, G, B) that bring ``model``, the asphalt model of ``rgb``
+    (uint8, already through :func:`estimate`'s correction), to the reference look: its
+    chromaticity to :attr:`~PhotometricConfig.reference_asphalt`, its brightness up to
+    :attr:`~PhotometricConfig.asphalt_key`. None when there is nothing to correct or the
+    model is not to be trusted: not found, under haze (dehazing leaves the road's colour
+    uncertain), or brighter than :attr:`~PhotometricConfig.asphalt_max_share` of the
+    frame's light surfaces."""
+    c = config or PhotometricConfig()
+    if not c.asphalt_balance or not model.found or haze > 0.0:
+        return None
+    h, w = rgb.shape[:2]
+    k = max(1, int(round(w / 160)))
+    small = cv2.resize(rgb, (max(1, w // k), max(1, h // k)), interpolation=cv2.INTER_AREA)
+    luma = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY)
+    if model.value > c.asphalt_max_share * float(np.percentile(luma, 98)):
+        return None
+    ref_r, ref_b = c.reference_asphalt
+    seen = np.array([model.r, 1.0 - model.r - model.b, model.b])
+    gains = np.array([ref_r, 1.0 - ref_r - ref_b, ref_b]) / seen
+    gains = gains / gains[1]
+    gains = gains * float(
+        np.clip(c.asphalt_key / max(model.value, 1.0), 1.0, c.asphalt_exposure_max)
+    )
+    gains = np.clip(gains, *c.asphalt_gain_range)
+    if np.all(np.abs(gains - 1.0) <= c.wb_tolerance):
+        return None
+    return gains
 
 
 def normalize(
