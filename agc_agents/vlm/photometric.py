@@ -114,7 +114,9 @@ class PhotometricConfig:
             town's darkest surfaces, and a model brighter than that found paving or
             concrete, whose colour is not grey.
         asphalt_exposure_max: the largest brightening :func:`asphalt_gains` applies (it
-            never darkens: a bright road is worn or wet more often than over-exposed).
+            never darkens: a road brighter than the reference is worn or pale concrete
+            more often than over-exposed; a wet road is darker than a dry one under the
+            same light, which this reading cannot tell from dim light: docs/vlm.md).
         asphalt_gain_range: the smallest and largest per-channel gain it applies.
     """
 
@@ -277,15 +279,21 @@ class Readings:
     white_gains: np.ndarray  # white_patch_gains of the dehazed copy
 
 
+def _working_copy(image: np.ndarray) -> tuple[np.ndarray, int]:
+    """``image`` averaged down by an integer factor ``k`` to about 160 pixels wide, and ``k``
+    (the estimators read the light, which varies slowly)."""
+    h, w = image.shape[:2]
+    k = max(1, int(round(w / 160)))
+    return cv2.resize(image, (max(1, w // k), max(1, h // k)), interpolation=cv2.INTER_AREA), k
+
+
 def read(image: np.ndarray, config: PhotometricConfig | None = None) -> Readings:
     """The raw readings of ``image`` (uint8 RGB), from the image alone."""
     c = config or PhotometricConfig()
     img = np.ascontiguousarray(image)
     sigma = noise_sigma(img)
     denoise = sigma > c.noise_floor
-    h, w = img.shape[:2]
-    k = max(1, int(round(w / 160)))
-    small = cv2.resize(img, (max(1, w // k), max(1, h // k)), interpolation=cv2.INTER_AREA)
+    small, k = _working_copy(img)
     if denoise:
         small = Photometric(noise_sigma=sigma, denoise=True).apply(small, scale=k)
     f = small.astype(np.float32)
@@ -382,10 +390,7 @@ def asphalt_gains(
     c = config or PhotometricConfig()
     if not c.asphalt_balance or not model.found or haze > 0.0:
         return None
-    h, w = rgb.shape[:2]
-    k = max(1, int(round(w / 160)))
-    small = cv2.resize(rgb, (max(1, w // k), max(1, h // k)), interpolation=cv2.INTER_AREA)
-    luma = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY)
+    luma = cv2.cvtColor(_working_copy(rgb)[0], cv2.COLOR_RGB2GRAY)
     if model.value > c.asphalt_max_share * float(np.percentile(luma, 98)):
         return None
     ref_r, ref_b = c.reference_asphalt
