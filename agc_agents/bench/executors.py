@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import functools
 import os
 import queue
 import sys
@@ -71,6 +72,26 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def image_threads(workers: int) -> int:
+    """Threads each of ``workers`` worker processes gives the image library (cv2): its
+    share of the cores, at least one. Workers that fill the cores gain nothing from
+    cv2's own thread pool, which only adds hand-offs between threads (processor time)."""
+    return max(1, default_workers() // max(1, workers))
+
+
+def _start_worker(threads: int, initializer: Callable[[], None] | None) -> None:
+    """A worker's start: cv2 on ``threads`` threads (the same pixels on any number),
+    then the caller's ``initializer``."""
+    try:
+        import cv2
+    except ImportError:  # (cv2 is a core dependency; a stripped install still runs)
+        pass
+    else:
+        cv2.setNumThreads(threads)
+    if initializer is not None:
+        initializer()
+
+
 def run_serial(
     specs: Iterable[Any],
     fn: EpisodeFn,
@@ -103,13 +124,17 @@ def run_processes(
     one episode after that many seconds is killed and the episode recorded as overdue.
 
     Workers ignore Ctrl-C and die with this process; on ``KeyboardInterrupt`` (or any
-    exception from ``on_record``) every worker is ended within a few seconds.
+    exception from ``on_record``) every worker is ended within a few seconds. Each
+    worker runs cv2 on its share of the cores (:func:`image_threads`), then
+    ``initializer``.
     """
     if workers <= 1 and time_limit_s is None:
         return run_serial(specs, fn, on_record, should_stop)
     todo = collections.deque(specs)
     n = 0
-    pool = WorkerPool(max(1, min(workers, len(todo))), start_method, initializer, time_limit_s)
+    size = max(1, min(workers, len(todo)))
+    start = functools.partial(_start_worker, image_threads(size), initializer)
+    pool = WorkerPool(size, start_method, start, time_limit_s)
     stop_at: float | None = None
     try:
         while True:

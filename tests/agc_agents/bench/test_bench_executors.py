@@ -200,3 +200,24 @@ def test_should_stop_ends_the_batch_between_episodes():
         specs(6), trivial_episode, got.append, executor="serial", should_stop=lambda: len(got) >= 2
     )
     assert n == 2 and [r.episode for r in got] == [0, 1]
+
+
+def threads_episode(spec: EpisodeSpec):
+    """A record whose config holds the worker's cv2 thread count."""
+    import cv2
+
+    return spec.base_record(
+        agents={"uav": AgentOutcome(active=False), "ugv": AgentOutcome(active=False)},
+        config={"cv2_threads": cv2.getNumThreads()},
+    )
+
+
+def test_process_workers_share_the_cores_with_cv2():
+    from agc_agents.bench.executors import default_workers, image_threads
+
+    cores = default_workers()
+    assert image_threads(cores) == 1 and image_threads(1) == cores
+    for workers in (2, max(2, cores)):
+        records = []
+        run_batch(specs(2), threads_episode, records.append, "processes", workers)
+        assert [r.config["cv2_threads"] for r in records] == [image_threads(workers)] * 2
