@@ -400,16 +400,58 @@ frame, so they are posed together (:func:`movers_batch`) instead of one by one t
 the posed-vehicle cache; every other vehicle keeps that path and its exact arrays."""
 
 
+@dataclass(frozen=True)
+class _PackedShape:
+    """A compiled shape's arrays as :func:`movers_batch` joins them: the per-vertex
+    floats side by side (bottom, top, normal, face paint), so that joining dozens of
+    shapes is a few concatenations instead of one per field and shape."""
+
+    vertices: np.ndarray  # (V, 12) float: bottom, top, normal, face paint
+    nxt: np.ndarray  # (V,) int64
+    counts: np.ndarray  # (S,) int64: vertices per solid
+    colors: np.ndarray  # (S, 6) uint8: top colour, outline
+    flags: np.ndarray  # (S, 5) bool: has_top, has_outline, detail, underside, convex
+    outline_width: np.ndarray  # (S,) float
+    layer: np.ndarray  # (S,) int64
+    decal_quad: np.ndarray  # (D, 4, 3)
+    decal_paint: np.ndarray  # (D, 3) float
+    decal_face: np.ndarray  # (D,) int64
+
+
+@functools.lru_cache(maxsize=256)  # as _shape_batch's
+def _packed_shape(kind: str, length: float, width: float, height: float, color: tuple):
+    b = _shape_batch(kind, length, width, height, color)
+    return _PackedShape(
+        vertices=np.concatenate([b.bottom, b.top, b.normal, b.face_paint], axis=1),
+        nxt=b.nxt,
+        counts=np.diff(b.start),
+        colors=np.concatenate([b.top_color, b.outline], axis=1),
+        flags=np.column_stack([b.has_top, b.has_outline, b.detail, b.underside, b.convex]),
+        outline_width=b.outline_width,
+        layer=b.layer,
+        decal_quad=b.decal_quad,
+        decal_paint=b.decal_paint,
+        decal_face=b.decal_face,
+    )
+
+
 def movers_batch(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> Batch:
     """The vehicles as one batch, each shape (compiled once per shape) turned and moved
     to its pose in one vectorised pass, lit once: the arrays :func:`_posed` gives each,
-    up to rounding."""
-    local = concat_batches(
-        [_shape_batch(v.kind, v.length, v.width, v.height, tuple(v.color)) for v in vehicles]
-    )
+    up to rounding (and exactly those of posing :func:`concat_batches` of the shapes)."""
+    packs = [_packed_shape(v.kind, v.length, v.width, v.height, tuple(v.color)) for v in vehicles]
+    nv = [len(k.nxt) for k in packs]
+    voff = np.cumsum([0, *nv[:-1]])
+    counts = np.concatenate([k.counts for k in packs])
+    solids = np.array([len(k.counts) for k in packs])
+    vert = np.concatenate([k.vertices for k in packs])
+    colors = np.concatenate([k.colors for k in packs])
+    flags = np.concatenate([k.flags for k in packs])
+    decal_face = np.concatenate([k.decal_face + o for k, o in zip(packs, voff)])
+    decal_quad = np.concatenate([k.decal_quad for k in packs])
     pose = np.array([(v.x, v.y, v.yaw) for v in vehicles], float).reshape(-1, 3)
-    group_of = np.repeat(np.arange(len(vehicles)), np.diff(local.gstart))  # per solid
-    vgroup = np.repeat(group_of, np.diff(local.start))  # per vertex
+    group_of = np.repeat(np.arange(len(vehicles)), solids)  # per solid
+    vgroup = np.repeat(group_of, counts)  # per vertex
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
 
     def place(p: np.ndarray, g: np.ndarray, shift: bool = True) -> np.ndarray:
@@ -422,21 +464,37 @@ def movers_batch(vehicles: Sequence[Vehicle], lighting: Lighting = DEFAULT) -> B
         out[..., 1] = p[..., 0] * sg + p[..., 1] * cg + y
         return out
 
-    normal = place(local.normal, vgroup, shift=False)
-    has_decals = len(local.decal_face) > 0
-    dgroup = vgroup[local.decal_face]
-    return dataclasses.replace(
-        local,
-        bottom=place(local.bottom, vgroup),
-        top=place(local.top, vgroup),
+    normal = place(vert[:, 6:9], vgroup, shift=False)
+    face_paint = np.ascontiguousarray(vert[:, 9:12])
+    decal_paint = np.concatenate([k.decal_paint for k in packs])
+    has_decals = len(decal_face) > 0
+    dgroup = vgroup[decal_face]
+    return Batch(
+        bottom=place(vert[:, 0:3], vgroup),
+        top=place(vert[:, 3:6], vgroup),
+        nxt=np.concatenate([k.nxt + o for k, o in zip(packs, voff)]),
         normal=normal,
-        face_color=lighting.lit(local.face_paint, normal),
-        decal_quad=place(local.decal_quad, dgroup) if has_decals else local.decal_quad,
+        face_color=lighting.lit(face_paint, normal),
+        start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+        top_color=np.ascontiguousarray(colors[:, :3]),
+        has_top=flags[:, 0].copy(),
+        outline=np.ascontiguousarray(colors[:, 3:]),
+        has_outline=flags[:, 1].copy(),
+        outline_width=np.concatenate([k.outline_width for k in packs]),
+        detail=flags[:, 2].copy(),
+        underside=flags[:, 3].copy(),
+        layer=np.concatenate([k.layer for k in packs]),
+        convex=flags[:, 4].copy(),
+        gstart=np.concatenate([[0], np.cumsum(solids)]).astype(np.int64),
+        decal_quad=place(decal_quad, dgroup) if has_decals else decal_quad,
         decal_color=(
-            lighting.lit(local.decal_paint, normal[local.decal_face])
+            lighting.lit(decal_paint, normal[decal_face])
             if has_decals
-            else local.decal_color
+            else np.zeros((0, 3), np.uint8)
         ),
+        decal_face=decal_face,
+        face_paint=face_paint,
+        decal_paint=decal_paint,
     )
 
 

@@ -69,6 +69,27 @@ def test_posed_vehicle_batch_equals_compiling_its_parts(kind, yaw):
     assert_same_batch(fast, slow)
 
 
+def test_movers_batch_equals_the_vehicles_posed_one_by_one():
+    from agc_env.sensors.lighting import Lighting
+
+    people = [
+        Vehicle(1.0 * i, 2.0, 0.4 * i, 0.5, 0.6, 1.7, (30 * i, 90, 200), "blue", "pedestrian")
+        for i in range(3)
+    ]
+    movers = [vehicle(k, 4.0 * i, -1.0, 0.9 - i) for i, k in enumerate(["car", "van", "truck"])]
+    movers += [*people, vehicle("car", 9.0, 9.0, 2.5, (10, 200, 10)), movers[0]]
+    for light in (DEFAULT, Lighting(sun_azimuth_deg=100.0, sun_elevation_deg=20.0)):
+        batch = compiled.movers_batch(movers, light)
+        one_by_one = compiled.concat_batches([compiled._vehicle_batch(v, light) for v in movers])
+        assert_same_batch(batch, one_by_one)
+        assert batch.face_paint.flags.c_contiguous and batch.top_color.flags.c_contiguous
+    # the painter's arrays of the joined batch are those of the batch itself
+    fresh = compiled._Fixed(one_by_one)
+    for name, value in vars(batch.fixed).items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_allclose(value, getattr(fresh, name), atol=1e-9, err_msg=name)
+
+
 def test_cached_scene_batch_draws_like_a_fresh_concatenation(town, raster):
     scene = compiled.Scene.for_town(town)
     cam = DownwardCamera()
