@@ -425,14 +425,7 @@ class Fleet:
         # the UGV, unless it is so far from every car that none could reach it before
         # the next decision and still brake comfortably
         if ugv is not None and np.hypot(self.x - ugv.x, self.y - ugv.y).min() < 80.0:
-            hits = self.net.intrusions(
-                ugv.x,
-                ugv.y,
-                ugv.yaw,
-                ugv.length,
-                ugv.width,
-                self.net.paths.near_segments(ugv.x, ugv.y),
-            )
+            hits = self._ugv_intrusions(ugv)
             if hits:
                 ul = np.array(list(hits), float)
                 ua, ub, hh = np.array(list(hits.values())).T
@@ -473,6 +466,17 @@ class Fleet:
         F[0, :-1][~has] = np.inf
         F[1:, :-1][:, ~has] = self._sentinel[1:]
         return E, F
+
+    def _ugv_intrusions(self, ugv: Box) -> dict:
+        """The lanes the UGV's box reaches into (:meth:`LaneNetwork.intrusions`), kept for
+        a box that has not moved since the last decision (a parked or waiting UGV)."""
+        key = (ugv.x, ugv.y, ugv.yaw, ugv.length, ugv.width)
+        if self._ugv_hits is None or self._ugv_hits[0] != key:
+            near = self.net.paths.near_segments(ugv.x, ugv.y)
+            self._ugv_hits = (key, self.net.intrusions(*key, near))
+        return self._ugv_hits[1]
+
+    _ugv_hits: tuple | None = None
 
     def _leaving(self) -> np.ndarray:
         """The cars changing lane whose body still reaches within :data:`CLEARED` of the

@@ -104,17 +104,29 @@ def test_a_parked_cars_spot_is_where_it_stands(town, lanes):
         assert np.hypot(x[0] - sp.vehicle.x, y[0] - sp.vehicle.y) < 0.3
 
 
-def test_the_ugv_is_a_leader(lanes):
-    """A car behind the UGV stopped in a lane without neighbours queues behind it."""
+@pytest.mark.parametrize("came_from_behind", [False, True])
+def test_the_ugv_is_a_leader(lanes, came_from_behind):
+    """A car behind the UGV stopped in a lane without neighbours queues behind it; also
+    when the UGV stood behind the car at earlier decisions (the lanes it blocks follow
+    it)."""
     single = ~lanes.junction & lanes.live() & (lanes.left < 0) & (lanes.right < 0)
     lane = int(np.argmax(lanes.length * single))
     s_ugv = lanes.length[lane] - 8.0
-    x, y, h = (float(a[0]) for a in lanes.paths.pose(np.array([lane]), np.array([s_ugv])))
-    ugv = Box(x, y, h, 3.9, 1.8)
+
+    def box_at(s):
+        x, y, h = (float(a[0]) for a in lanes.paths.pose(np.array([lane]), np.array([s])))
+        return Box(x, y, h, 3.9, 1.8)
+
+    ugv = box_at(s_ugv)
+    x, y, h = ugv.x, ugv.y, ugv.yaw
     f = Fleet(lanes, stream(1, "traffic"), 1, avoid=Box(0.0, 1e6, 0.0, 1.0, 1.0))
     f.lane[0], f.s[0], f.v[0] = lane, 5.0, 10.0
     f.route[0] = [lane]
     f._extend(0)
+    if came_from_behind:
+        f.v[0] = 0.0
+        for _ in range(3):
+            f.update(1.0, box_at(1.0))
     quad = box_corners(x, y, h, 3.9, 1.8)
     for _ in range(60):
         f.update(1.0, ugv)
