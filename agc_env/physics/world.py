@@ -38,7 +38,7 @@ from pymunk.autogeometry import convex_decomposition
 from agc_env.config import ConfigError
 from agc_env.physics.car import COLLISION_KINDS, Car, CarParams
 from agc_env.physics.levels import RoadLevels
-from agc_env.town.model import Town, Vehicle
+from agc_env.town.model import Town, Vehicle, per_town
 
 try:  # chipmunk's step itself, for substeps where pymunk's wrapper has nothing to do
     from pymunk._chipmunk import lib as _cp
@@ -98,6 +98,17 @@ def convex_pieces(footprint: np.ndarray) -> list[np.ndarray] | None:
     covered = sum(abs(_polygon_area(p)) for p in out)
     if not out or abs(covered - area) > 0.02 * area + 0.5:
         return None
+    return out
+
+
+@per_town
+def _building_pieces(town: Town) -> list[list[list[tuple]] | None]:
+    """Per building, the vertices of the :func:`convex_pieces` of its footprint (None: it
+    does not decompose), once per town: every reset builds its world from them."""
+    out = []
+    for building in town.buildings:
+        pieces = convex_pieces(building.footprint)
+        out.append(None if pieces is None else [[tuple(v) for v in p] for p in pieces])
     return out
 
 
@@ -178,8 +189,7 @@ class PhysicsWorld:
 
     def _add_static(self, town: Town, extra_vehicles: Sequence[Vehicle]) -> None:
         sb = self.space.static_body
-        for building in town.buildings:
-            pieces = convex_pieces(building.footprint)
+        for building, pieces in zip(town.buildings, _building_pieces(town)):
             if pieces is None:
                 fp = np.asarray(building.footprint, dtype=float)
                 shapes = [
@@ -188,7 +198,7 @@ class PhysicsWorld:
                     if np.any(fp[i] != fp[(i + 1) % len(fp)])
                 ]
             else:
-                shapes = [pymunk.Poly(sb, [tuple(v) for v in p], radius=_SKIN) for p in pieces]
+                shapes = [pymunk.Poly(sb, p, radius=_SKIN) for p in pieces]
             if shapes:
                 self._register(shapes, "building")
         for tree in town.trees:
