@@ -92,6 +92,34 @@ def _start_worker(threads: int, initializer: Callable[[], None] | None) -> None:
         initializer()
 
 
+def conditions(spec: Any) -> Any:
+    """What an episode's conditions are drawn from: its suite, seed and env options (the
+    appearance, the traffic, the repainted vehicles); None for a spec without a seed.
+    A worker that runs episodes of the same conditions one after the other reuses what
+    it built for them (the raster lit by that light, the re-lit scene, the shadows)."""
+    seed = getattr(spec, "seed", None)
+    if seed is None:
+        return None
+    options = getattr(spec, "env_options", None) or {}
+    return (getattr(spec, "suite", None), seed, repr(sorted(options.items(), key=repr)))
+
+
+def take_next(todo: collections.deque, last: Any, held: set) -> Any:
+    """Take from ``todo`` the spec for a worker whose last episode had conditions
+    ``last``, while busy workers hold the conditions ``held``: the first of the same
+    conditions, else the first of conditions no busy worker holds, else the first."""
+    if last is not None:
+        for i, spec in enumerate(todo):
+            if conditions(spec) == last:
+                del todo[i]
+                return spec
+    for i, spec in enumerate(todo):
+        if conditions(spec) not in held:
+            del todo[i]
+            return spec
+    return todo.popleft()
+
+
 def run_serial(
     specs: Iterable[Any],
     fn: EpisodeFn,
@@ -126,12 +154,15 @@ def run_processes(
     Workers ignore Ctrl-C and die with this process; on ``KeyboardInterrupt`` (or any
     exception from ``on_record``) every worker is ended within a few seconds. Each
     worker runs cv2 on its share of the cores (:func:`image_threads`), then
-    ``initializer``.
+    ``initializer``. An idle worker takes the next episode of the conditions it ran last,
+    else of conditions no other worker is on (:func:`take_next`): the default bench's
+    five methods of a seed then share one worker's per-conditions work.
     """
     if workers <= 1 and time_limit_s is None:
         return run_serial(specs, fn, on_record, should_stop)
     todo = collections.deque(specs)
     n = 0
+    last: dict[Any, Any] = {}  # worker -> conditions of its last episode
     size = max(1, min(workers, len(todo)))
     start = functools.partial(_start_worker, image_threads(size), initializer)
     pool = WorkerPool(size, start_method, start, time_limit_s)
@@ -142,7 +173,9 @@ def run_processes(
                 stop_at = time.monotonic() + STOP_GRACE_S
             if stop_at is None:
                 for w in pool.idle(len(todo)):
-                    spec = todo.popleft()
+                    held = {conditions(b.task) for b in pool.busy}
+                    spec = take_next(todo, last.get(w), held)
+                    last[w] = conditions(spec)
                     try:
                         w.send(spec, safe_call, (fn, spec))
                     except Exception:  # the call does not pickle: that episode's error

@@ -221,3 +221,33 @@ def test_process_workers_share_the_cores_with_cv2():
         records = []
         run_batch(specs(2), threads_episode, records.append, "processes", workers)
         assert [r.config["cv2_threads"] for r in records] == [image_threads(workers)] * 2
+
+
+def test_a_worker_keeps_to_the_conditions_it_ran_last():
+    import collections
+
+    from agc_agents.bench.executors import conditions, take_next
+
+    def spec(ep, method, **env_options):
+        return EpisodeSpec(method=method, team="m", suite="s", episode=ep, run=0,
+                           seed=derive_seed(0, ep, 0), env_options=env_options)  # fmt: skip
+
+    a0, b0, a1, b1 = spec(0, "a"), spec(0, "b"), spec(1, "a"), spec(1, "b")
+    assert conditions(a0) == conditions(b0) != conditions(a1)
+    assert conditions(spec(0, "a", **{"traffic.cars": 0})) != conditions(a0)
+    todo = collections.deque([a0, b0, a1, b1])
+    assert take_next(todo, None, set()) is a0
+    assert take_next(todo, None, {conditions(a0)}) is a1  # another worker is on episode 0
+    assert take_next(todo, conditions(a0), {conditions(a1)}) is b0
+    assert take_next(todo, conditions(a0), {conditions(a1)}) is b1  # none left: the first
+    assert not todo
+
+    # in a batch, the methods of an episode (one seed) go to one worker, except that a
+    # worker with nothing else left helps with the last one
+    grouped = [spec(ep, m) for ep in (0, 1, 2, 4) for m in "abc"]  # (3 raises)
+    records = []
+    run_batch(grouped, trivial_episode, records.append, "processes", 2)
+    pids = collections.defaultdict(set)
+    for r in records:
+        pids[r.episode].add(r.config["pid"])
+    assert len(records) == 12 and sum(len(p) for p in pids.values()) <= len(pids) + 1
