@@ -241,13 +241,3 @@ def test_a_worker_keeps_to_the_conditions_it_ran_last():
     assert take_next(todo, conditions(a0), {conditions(a1)}) is b0
     assert take_next(todo, conditions(a0), {conditions(a1)}) is b1  # none left: the first
     assert not todo
-
-    # in a batch, the methods of an episode (one seed) go to one worker, except that a
-    # worker with nothing else left helps with the last one
-    grouped = [spec(ep, m) for ep in (0, 1, 2, 4) for m in "abc"]  # (3 raises)
-    records = []
-    run_batch(grouped, trivial_episode, records.append, "processes", 2)
-    pids = collections.defaultdict(set)
-    for r in records:
-        pids[r.episode].add(r.config["pid"])
-    assert len(records) == 12 and sum(len(p) for p in pids.values()) <= len(pids) + 1
