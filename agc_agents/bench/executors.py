@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import functools
 import os
 import queue
 import sys
@@ -71,6 +72,54 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def image_threads(workers: int) -> int:
+    """Threads each of ``workers`` worker processes gives the image library (cv2): its
+    share of the cores, at least one. Workers that fill the cores gain nothing from
+    cv2's own thread pool, which only adds hand-offs between threads (processor time)."""
+    return max(1, default_workers() // max(1, workers))
+
+
+def _start_worker(threads: int, initializer: Callable[[], None] | None) -> None:
+    """A worker's start: cv2 on ``threads`` threads (the same pixels on any number),
+    then the caller's ``initializer``."""
+    try:
+        import cv2
+    except ImportError:  # (cv2 is a core dependency; a stripped install still runs)
+        pass
+    else:
+        cv2.setNumThreads(threads)
+    if initializer is not None:
+        initializer()
+
+
+def conditions(spec: Any) -> Any:
+    """What an episode's conditions are drawn from: its suite, seed and env options (the
+    appearance, the traffic, the repainted vehicles); None for a spec without a seed.
+    A worker that runs episodes of the same conditions one after the other reuses what
+    it built for them (the raster lit by that light, the re-lit scene, the shadows)."""
+    seed = getattr(spec, "seed", None)
+    if seed is None:
+        return None
+    options = getattr(spec, "env_options", None) or {}
+    return (getattr(spec, "suite", None), seed, repr(sorted(options.items(), key=repr)))
+
+
+def take_next(todo: collections.deque, last: Any, held: set) -> Any:
+    """Take from ``todo`` the spec for a worker whose last episode had conditions
+    ``last``, while busy workers hold the conditions ``held``: the first of the same
+    conditions, else the first of conditions no busy worker holds, else the first."""
+    if last is not None:
+        for i, spec in enumerate(todo):
+            if conditions(spec) == last:
+                del todo[i]
+                return spec
+    for i, spec in enumerate(todo):
+        if conditions(spec) not in held:
+            del todo[i]
+            return spec
+    return todo.popleft()
+
+
 def run_serial(
     specs: Iterable[Any],
     fn: EpisodeFn,
@@ -103,13 +152,20 @@ def run_processes(
     one episode after that many seconds is killed and the episode recorded as overdue.
 
     Workers ignore Ctrl-C and die with this process; on ``KeyboardInterrupt`` (or any
-    exception from ``on_record``) every worker is ended within a few seconds.
+    exception from ``on_record``) every worker is ended within a few seconds. Each
+    worker runs cv2 on its share of the cores (:func:`image_threads`), then
+    ``initializer``. An idle worker takes the next episode of the conditions it ran last,
+    else of conditions no other worker is on (:func:`take_next`): the default bench's
+    five methods of a seed then share one worker's per-conditions work.
     """
     if workers <= 1 and time_limit_s is None:
         return run_serial(specs, fn, on_record, should_stop)
     todo = collections.deque(specs)
     n = 0
-    pool = WorkerPool(max(1, min(workers, len(todo))), start_method, initializer, time_limit_s)
+    last: dict[Any, Any] = {}  # worker -> conditions of its last episode
+    size = max(1, min(workers, len(todo)))
+    start = functools.partial(_start_worker, image_threads(size), initializer)
+    pool = WorkerPool(size, start_method, start, time_limit_s)
     stop_at: float | None = None
     try:
         while True:
@@ -117,7 +173,9 @@ def run_processes(
                 stop_at = time.monotonic() + STOP_GRACE_S
             if stop_at is None:
                 for w in pool.idle(len(todo)):
-                    spec = todo.popleft()
+                    held = {conditions(b.task) for b in pool.busy}
+                    spec = take_next(todo, last.get(w), held)
+                    last[w] = conditions(spec)
                     try:
                         w.send(spec, safe_call, (fn, spec))
                     except Exception:  # the call does not pickle: that episode's error

@@ -200,3 +200,44 @@ def test_should_stop_ends_the_batch_between_episodes():
         specs(6), trivial_episode, got.append, executor="serial", should_stop=lambda: len(got) >= 2
     )
     assert n == 2 and [r.episode for r in got] == [0, 1]
+
+
+def threads_episode(spec: EpisodeSpec):
+    """A record whose config holds the worker's cv2 thread count."""
+    import cv2
+
+    return spec.base_record(
+        agents={"uav": AgentOutcome(active=False), "ugv": AgentOutcome(active=False)},
+        config={"cv2_threads": cv2.getNumThreads()},
+    )
+
+
+def test_process_workers_share_the_cores_with_cv2():
+    from agc_agents.bench.executors import default_workers, image_threads
+
+    cores = default_workers()
+    assert image_threads(cores) == 1 and image_threads(1) == cores
+    for workers in (2, max(2, cores)):
+        records = []
+        run_batch(specs(2), threads_episode, records.append, "processes", workers)
+        assert [r.config["cv2_threads"] for r in records] == [image_threads(workers)] * 2
+
+
+def test_a_worker_keeps_to_the_conditions_it_ran_last():
+    import collections
+
+    from agc_agents.bench.executors import conditions, take_next
+
+    def spec(ep, method, **env_options):
+        return EpisodeSpec(method=method, team="m", suite="s", episode=ep, run=0,
+                           seed=derive_seed(0, ep, 0), env_options=env_options)  # fmt: skip
+
+    a0, b0, a1, b1 = spec(0, "a"), spec(0, "b"), spec(1, "a"), spec(1, "b")
+    assert conditions(a0) == conditions(b0) != conditions(a1)
+    assert conditions(spec(0, "a", **{"traffic.cars": 0})) != conditions(a0)
+    todo = collections.deque([a0, b0, a1, b1])
+    assert take_next(todo, None, set()) is a0
+    assert take_next(todo, None, {conditions(a0)}) is a1  # another worker is on episode 0
+    assert take_next(todo, conditions(a0), {conditions(a1)}) is b0
+    assert take_next(todo, conditions(a0), {conditions(a1)}) is b1  # none left: the first
+    assert not todo
