@@ -225,12 +225,15 @@ def _options(spec: str) -> dict:
 
 
 def env_factor(spec: str) -> Factor:
-    """``NAME:KEY=VALUE;KEY=VALUE`` -> a factor that renders with those env options."""
+    """``NAME:KEY=VALUE;KEY=VALUE`` -> a factor that renders with those env options. With
+    ``appearance=varied`` it is seeded like ``varied`` (each episode its own draw), so that
+    ``--env "dry:appearance=varied;appearance.rain=0"`` is the mix with one factor held."""
     name, _, rest = spec.partition(":")
     opts = _options(rest)
     if not name or not opts:
         raise ValueError(f"--env wants NAME:KEY=VALUE[;KEY=VALUE], got {spec!r}")
-    return Factor(name, "env " + ", ".join(f"{k}={v}" for k, v in opts.items()), None, opts)
+    desc = "env " + ", ".join(f"{k}={v}" for k, v in opts.items())
+    return Factor(name, desc, None, opts, seeded=opts.get("appearance") == "varied")
 
 
 # -- episodes -----------------------------------------------------------------------------
@@ -719,10 +722,14 @@ def main(argv: list[str] | None = None) -> int:
     body = "\n".join(report(saved, known, args.baseline))
     print(body)
     if not args.no_write:
-        # one section per town: the published town's is "robustness"
-        name = "robustness" if args.suite == "town10hd" else f"robustness-{args.suite}"
-        write_section(name, body, DOC)
+        write_section(section_name(args.suite), body, DOC)
     return 0
+
+
+def section_name(suite: str) -> str:
+    """The docs/vlm.md section of a suite's table: one per town, the published town's
+    ``robustness``."""
+    return "robustness" if suite == "town10hd" else f"robustness-{suite}"
 
 
 def _commit() -> str:
