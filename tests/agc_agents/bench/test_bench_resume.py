@@ -52,7 +52,8 @@ def test_kill_and_resume(tmp_path):
         stderr=subprocess.PIPE,
     )
     try:
-        deadline = time.monotonic() + 120
+        # the runner warms its workers (town, raster) first: minutes on a loaded machine
+        deadline = time.monotonic() + 300
         while len(_lines(records)) < 6 and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert proc.poll() is None, proc.stderr.read().decode()
