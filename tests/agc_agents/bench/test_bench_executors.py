@@ -213,14 +213,22 @@ def threads_episode(spec: EpisodeSpec):
 
 
 def test_process_workers_share_the_cores_with_cv2():
+    import cv2
+
     from agc_agents.bench.executors import default_workers, image_threads
 
     cores = default_workers()
     assert image_threads(cores) == 1 and image_threads(1) == cores
-    for workers in (2, max(2, cores)):
-        records = []
-        run_batch(specs(2), threads_episode, records.append, "processes", workers)
-        assert [r.config["cv2_threads"] for r in records] == [image_threads(workers)] * 2
+    before = cv2.getNumThreads()
+    for method in ("fork", "spawn"):  # forked: set in the parent for the pool's lifetime
+        for workers in (2, max(2, cores)):
+            records = []
+            run_batch(
+                specs(2), threads_episode, records.append, "processes", workers,
+                start_method=method,
+            )  # fmt: skip
+            assert [r.config["cv2_threads"] for r in records] == [image_threads(workers)] * 2
+            assert cv2.getNumThreads() == before  # this process's count is its own again
 
 
 def test_a_worker_keeps_to_the_conditions_it_ran_last():
