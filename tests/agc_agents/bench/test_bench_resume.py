@@ -52,8 +52,7 @@ def test_kill_and_resume(tmp_path):
         stderr=subprocess.PIPE,
     )
     try:
-        # the runner warms its workers (town, raster) first: minutes on a loaded machine
-        deadline = time.monotonic() + 300
+        deadline = time.monotonic() + 120
         while len(_lines(records)) < 6 and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert proc.poll() is None, proc.stderr.read().decode()
