@@ -111,7 +111,7 @@ class Simulation:
             self.traffic_counts[0] > 0 and tc.parked_turnover > 0 and self.town.parked
         )
         self.scene_town = without_parked(self.town) if self.manage_parked else self.town
-        self.heights = ObstacleHeights(self.scene_town, self.scenario.vehicles)
+        self.heights = ObstacleHeights.of(self.scene_town, self.scenario.vehicles)
         self.car_params = CarParams()
         # The world itself (physics, traffic, first frames) is built by the first reset:
         # reset(seed) when the caller resets first (an env does), else reset(0) at the

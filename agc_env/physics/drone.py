@@ -25,10 +25,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from agc_env.config import ConfigError
+from agc_env.memo import SharedCache
 from agc_env.pages import lazy_zeros
 from agc_env.town.model import Town, Vehicle
 
@@ -125,6 +127,21 @@ class ObstacleHeights:
         self._w, self._h = w, h
         self._height_item = heights.item
         self._kind_item = kinds.item
+
+    _shared: ClassVar[SharedCache[ObstacleHeights]] = SharedCache(2)
+
+    @classmethod
+    def of(cls, town: Town, vehicles: Sequence[Vehicle] = ()) -> ObstacleHeights:
+        """The grid of ``town`` and ``vehicles`` (default resolution), shared: the envs
+        of one scenario (a bench worker's episodes of one seed) build it once. Nobody
+        writes to a grid, so sharing it changes nothing."""
+        vehicles = tuple(vehicles)
+        try:
+            key = (town, vehicles)
+            hash(key)
+        except TypeError:  # a vehicle with an unhashable field
+            return cls(town, vehicles)
+        return cls._shared.get(key, lambda: cls(town, vehicles))
 
     def height_at(self, x: float, y: float) -> float:
         """Top of the obstacle covering (x, y), metres (0 = open ground)."""

@@ -67,6 +67,17 @@ def test_obstacle_heights_grid():
     assert ObstacleHeights(town_with_obstacles()).height_at(-30, 0) == 0.0
 
 
+def test_obstacle_heights_are_shared_per_town_and_vehicles():
+    town = town_with_obstacles()
+    shared = ObstacleHeights.of(town, [TRUCK])
+    assert ObstacleHeights.of(town, (TRUCK,)) is shared
+    fresh = ObstacleHeights(town, vehicles=[TRUCK])
+    assert np.array_equal(shared.heights, fresh.heights)
+    assert np.array_equal(shared.kinds, fresh.kinds)
+    assert ObstacleHeights.of(town).height_at(-30, 0) == 0.0  # other vehicles, another grid
+    assert ObstacleHeights.of(town_with_obstacles(), [TRUCK]) is not shared  # another town
+
+
 def test_horizontal_acceleration_and_speed_limits():
     d = Drone(0, 0, 50, 0)
     d.command(10.0, 0.0, 0.0, 0.0)  # beyond max_speed: clipped to 5
