@@ -79,17 +79,40 @@ def image_threads(workers: int) -> int:
     return max(1, default_workers() // max(1, workers))
 
 
-def _start_worker(threads: int, initializer: Callable[[], None] | None) -> None:
-    """A worker's start: cv2 on ``threads`` threads (the same pixels on any number),
-    then the caller's ``initializer``."""
+def _start_worker(threads: int | None, initializer: Callable[[], None] | None) -> None:
+    """A worker's start: cv2 on ``threads`` threads (the same pixels on any number; None:
+    as inherited), then the caller's ``initializer``."""
+    if threads is not None:
+        _set_image_threads(threads)
+    if initializer is not None:
+        initializer()
+
+
+@contextlib.contextmanager
+def _image_threads(threads: int, restore: bool = False):
+    """cv2 on ``threads`` threads in this process (back as it was after, if ``restore``).
+
+    A forked worker must inherit the setting rather than make it: cv2's thread pool in
+    the child is a copy of the parent's, whose threads the child does not have, and
+    resizing it there waits for them forever. So a forking parent sets it while it
+    forks (its pool's threads are real), and only a spawned worker sets its own."""
+    before = _set_image_threads(threads)
+    try:
+        yield
+    finally:
+        if restore and before is not None:
+            _set_image_threads(before)
+
+
+def _set_image_threads(threads: int) -> int | None:
+    """cv2 on ``threads`` threads; returns the count before (None without cv2)."""
     try:
         import cv2
     except ImportError:  # (cv2 is a core dependency; a stripped install still runs)
-        pass
-    else:
-        cv2.setNumThreads(threads)
-    if initializer is not None:
-        initializer()
+        return None
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(threads)
+    return before
 
 
 def conditions(spec: Any) -> Any:
@@ -164,51 +187,54 @@ def run_processes(
     n = 0
     last: dict[Any, Any] = {}  # worker -> conditions of its last episode
     size = max(1, min(workers, len(todo)))
-    start = functools.partial(_start_worker, image_threads(size), initializer)
-    pool = WorkerPool(size, start_method, start, time_limit_s)
-    stop_at: float | None = None
-    try:
-        while True:
-            if stop_at is None and should_stop():
-                stop_at = time.monotonic() + STOP_GRACE_S
-            if stop_at is None:
-                for w in pool.idle(len(todo)):
-                    held = {conditions(b.task) for b in pool.busy}
-                    spec = take_next(todo, last.get(w), held)
-                    last[w] = conditions(spec)
-                    try:
-                        w.send(spec, safe_call, (fn, spec))
-                    except Exception:  # the call does not pickle: that episode's error
-                        on_record(spec.error_record(scrub(traceback.format_exc())))
-                        n += 1
-            if not pool.busy:
-                break
-            timeout = None if stop_at is None else max(0.0, stop_at - time.monotonic())
-            if stop_at is not None and timeout == 0.0:
-                break  # in-flight episodes past the grace period are dropped (rerun on resume)
-            for kind, w, value in pool.wait(timeout):
-                spec = w.task
-                if kind == "done":
-                    rec = value
-                elif kind == "died":
-                    rec = spec.error_record(
-                        f"worker process died (exit code {value}) in this episode: killed, "
-                        "out of memory or crashed",
-                        kind="worker_died",
-                    )
-                else:
-                    rec = spec.error_record(
-                        f"episode exceeded its wall-time limit of {time_limit_s:.0f} s "
-                        f"({value:.0f} s); its worker was killed",
-                        kind="deadline",
-                    )
-                on_record(rec)
-                n += 1
-    except BaseException:
-        pool.close(graceful=False)
-        raise
-    pool.close(graceful=True)
-    return n
+    threads = image_threads(size)
+    forked = start_method == "fork"
+    start = functools.partial(_start_worker, None if forked else threads, initializer)
+    with _image_threads(threads, restore=True) if forked else contextlib.nullcontext():
+        pool = WorkerPool(size, start_method, start, time_limit_s)
+        stop_at: float | None = None
+        try:
+            while True:
+                if stop_at is None and should_stop():
+                    stop_at = time.monotonic() + STOP_GRACE_S
+                if stop_at is None:
+                    for w in pool.idle(len(todo)):
+                        held = {conditions(b.task) for b in pool.busy}
+                        spec = take_next(todo, last.get(w), held)
+                        last[w] = conditions(spec)
+                        try:
+                            w.send(spec, safe_call, (fn, spec))
+                        except Exception:  # the call does not pickle: that episode's error
+                            on_record(spec.error_record(scrub(traceback.format_exc())))
+                            n += 1
+                if not pool.busy:
+                    break
+                timeout = None if stop_at is None else max(0.0, stop_at - time.monotonic())
+                if stop_at is not None and timeout == 0.0:
+                    break  # in-flight episodes past the grace period are dropped (rerun on resume)
+                for kind, w, value in pool.wait(timeout):
+                    spec = w.task
+                    if kind == "done":
+                        rec = value
+                    elif kind == "died":
+                        rec = spec.error_record(
+                            f"worker process died (exit code {value}) in this episode: killed, "
+                            "out of memory or crashed",
+                            kind="worker_died",
+                        )
+                    else:
+                        rec = spec.error_record(
+                            f"episode exceeded its wall-time limit of {time_limit_s:.0f} s "
+                            f"({value:.0f} s); its worker was killed",
+                            kind="deadline",
+                        )
+                    on_record(rec)
+                    n += 1
+        except BaseException:
+            pool.close(graceful=False)
+            raise
+        pool.close(graceful=True)
+        return n
 
 
 def run_threads(

@@ -217,10 +217,18 @@ def test_process_workers_share_the_cores_with_cv2():
 
     cores = default_workers()
     assert image_threads(cores) == 1 and image_threads(1) == cores
-    for workers in (2, max(2, cores)):
+    import cv2
+    import numpy as np
+
+    before = cv2.getNumThreads()
+    # this process's pool at work first: a forked worker must not try to resize its copy
+    cv2.resize(np.zeros((960, 1280, 3), np.uint8), (640, 480))
+    for method in ("spawn", "fork"):
         records = []
-        run_batch(specs(2), threads_episode, records.append, "processes", workers)
-        assert [r.config["cv2_threads"] for r in records] == [image_threads(workers)] * 2
+        run_batch(specs(2), threads_episode, records.append, "processes", 2, start_method=method,
+                  time_limit_s=60.0)  # fmt: skip
+        assert [r.config.get("cv2_threads") for r in records] == [image_threads(2)] * 2, method
+    assert cv2.getNumThreads() == before  # the parent's setting is back
 
 
 def test_a_worker_keeps_to_the_conditions_it_ran_last():
