@@ -79,36 +79,40 @@ def image_threads(workers: int) -> int:
     return max(1, default_workers() // max(1, workers))
 
 
-def _set_image_threads(threads: int) -> int | None:
-    """cv2 on ``threads`` threads in this process (the same pixels on any number); the
-    count before, None without cv2 (a core dependency; a stripped install still runs)."""
-    try:
-        import cv2
-    except ImportError:
-        return None
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(threads)
-    return before
-
-
-@contextlib.contextmanager
-def _image_threads_here(threads: int):
-    """cv2 on ``threads`` threads in this process for the block, then as before."""
-    before = _set_image_threads(threads)
-    try:
-        yield
-    finally:
-        if before is not None:
-            _set_image_threads(before)
-
-
 def _start_worker(threads: int | None, initializer: Callable[[], None] | None) -> None:
-    """A worker's start: cv2 on ``threads`` threads (None: as inherited), then the
-    caller's ``initializer``."""
+    """A worker's start: cv2 on ``threads`` threads (the same pixels on any number; None:
+    as inherited), then the caller's ``initializer``."""
     if threads is not None:
         _set_image_threads(threads)
     if initializer is not None:
         initializer()
+
+
+@contextlib.contextmanager
+def _image_threads(threads: int, restore: bool = False):
+    """cv2 on ``threads`` threads in this process (back as it was after, if ``restore``).
+
+    A forked worker must inherit the setting rather than make it: cv2's thread pool in
+    the child is a copy of the parent's, whose threads the child does not have, and
+    resizing it there waits for them forever. So a forking parent sets it while it
+    forks (its pool's threads are real), and only a spawned worker sets its own."""
+    before = _set_image_threads(threads)
+    try:
+        yield
+    finally:
+        if restore and before is not None:
+            _set_image_threads(before)
+
+
+def _set_image_threads(threads: int) -> int | None:
+    """cv2 on ``threads`` threads; returns the count before (None without cv2)."""
+    try:
+        import cv2
+    except ImportError:  # (cv2 is a core dependency; a stripped install still runs)
+        return None
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(threads)
+    return before
 
 
 def conditions(spec: Any) -> Any:
@@ -183,14 +187,10 @@ def run_processes(
     n = 0
     last: dict[Any, Any] = {}  # worker -> conditions of its last episode
     size = max(1, min(workers, len(todo)))
-    # A forked worker must not reconfigure cv2's thread pool: the pool's threads stay
-    # behind in the parent, and one that held the pool's lock at the fork leaves it held
-    # in the child forever (a quarter of the starts hung under load). The count is set here
-    # instead, for the pool's lifetime: forked workers inherit it, spawned ones set it.
-    forked = start_method == "fork"
     threads = image_threads(size)
+    forked = start_method == "fork"
     start = functools.partial(_start_worker, None if forked else threads, initializer)
-    with _image_threads_here(threads) if forked else contextlib.nullcontext():
+    with _image_threads(threads, restore=True) if forked else contextlib.nullcontext():
         pool = WorkerPool(size, start_method, start, time_limit_s)
         stop_at: float | None = None
         try:
