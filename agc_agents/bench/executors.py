@@ -89,8 +89,8 @@ def _start_worker(threads: int | None, initializer: Callable[[], None] | None) -
 
 
 @contextlib.contextmanager
-def _image_threads(threads: int, restore: bool = False):
-    """cv2 on ``threads`` threads in this process (back as it was after, if ``restore``).
+def _image_threads(threads: int):
+    """cv2 on ``threads`` threads in this process for the block, then as it was.
 
     A forked worker must inherit the setting rather than make it: cv2's thread pool in
     the child is a copy of the parent's, whose threads the child does not have, and
@@ -100,7 +100,7 @@ def _image_threads(threads: int, restore: bool = False):
     try:
         yield
     finally:
-        if restore and before is not None:
+        if before is not None:
             _set_image_threads(before)
 
 
@@ -190,7 +190,7 @@ def run_processes(
     threads = image_threads(size)
     forked = start_method == "fork"
     start = functools.partial(_start_worker, None if forked else threads, initializer)
-    with _image_threads(threads, restore=True) if forked else contextlib.nullcontext():
+    with _image_threads(threads) if forked else contextlib.nullcontext():
         pool = WorkerPool(size, start_method, start, time_limit_s)
         stop_at: float | None = None
         try:

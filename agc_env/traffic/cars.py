@@ -210,6 +210,7 @@ class Fleet:
         self._junction_list = net.junction.tolist()
         e = np.array(statics_e, float).reshape(-1, 3)
         self._static = (e[:, 0].astype(np.int64), e[:, 1], e[:, 2])
+        self._ugv_hits: tuple | None = None  # (UGV box, its lane intrusions)
         self.spots = [self._attach(v) for v in parked]
         for sp in self.spots:
             if sp.lane >= 0 and not self._sweep_clear(sp, statics):
@@ -475,8 +476,6 @@ class Fleet:
             near = self.net.paths.near_segments(ugv.x, ugv.y)
             self._ugv_hits = (key, self.net.intrusions(*key, near))
         return self._ugv_hits[1]
-
-    _ugv_hits: tuple | None = None
 
     def _leaving(self) -> np.ndarray:
         """The cars changing lane whose body still reaches within :data:`CLEARED` of the
