@@ -21,8 +21,9 @@ it stopped; a tree with uncommitted changes is ``<commit>-dirty-<hash of the dif
 
 then writes ``docs/results.md`` with one section per suite (the table, SR_joint by road
 distance, failure attribution; the paper's rows beside ``town10hd`` only), the command
-that made it and each suite's wall time. Every episode is determined by its seed and
-config, which the run directories record.
+that made it and each suite's wall time; what the maintainers wrote between the
+:data:`NOTES` markers (how the runs were made) is kept. Every episode is determined by its
+seed and config, which the run directories record.
 
 Safety: one run at a time per ``OUT`` (a second one, e.g. in another shell, stops with an
 error naming the first: ``OUT/suite_results.lock``; a lock left by a killed run is taken
@@ -327,7 +328,25 @@ def publish(args: argparse.Namespace, suites: list[str], argv, fixed: Path | Non
             given.pop(0)
         elif a != "--report-only" and not a.startswith(("--commit=", "--docs=", "--out=")):
             shown.append(a)
+    kept = kept_notes(args.docs)
     publish_suites(dirs, args.docs, " ".join(shown), notes)
+    if kept:
+        text = args.docs.read_text("utf-8")
+        at = text.find("\n## ")
+        at = len(text) if at < 0 else at + 1
+        args.docs.write_text(f"{text[:at]}{kept}\n\n{text[at:]}", "utf-8")
+
+
+NOTES = ("<!-- runs-notes:start -->", "<!-- runs-notes:end -->")
+"""What the maintainers wrote about how the runs were made: kept, markers included, across
+every regeneration of the doc, before its first suite."""
+
+
+def kept_notes(doc: Path) -> str:
+    """The block between :data:`NOTES` in ``doc`` (markers included), or ``""``."""
+    text = doc.read_text("utf-8") if doc.is_file() else ""
+    start, end = text.find(NOTES[0]), text.find(NOTES[1])
+    return text[start : end + len(NOTES[1])] if 0 <= start < end else ""
 
 
 if __name__ == "__main__":

@@ -101,3 +101,19 @@ def test_report_only_rebuilds_the_doc_from_each_suites_newest_run(tmp_path):
     assert suite_results.main([*argv, "--commit", "1111111"]) == 0
     text = doc.read_text()
     assert "Code: commit `1111111`" in text and "| uav-3dspf | 4 (4) | — | 25.0% |" in text
+
+
+def test_the_maintainers_notes_survive_a_regeneration(tmp_path):
+    out, doc = tmp_path / "runs", tmp_path / "results.md"
+    _store(out / "2222222", "town01-easy", "2026-12-02T10:00:00Z", wins=3)
+    argv = ["--report-only", "--out", str(out), "--docs", str(doc), "--suites", "town01-easy"]
+    assert suite_results.main(argv) == 0
+    start, end = suite_results.NOTES
+    note = f"{start}\nHow these runs were made: by hand.\n{end}"
+    text = doc.read_text()
+    at = text.index("## Suite")
+    doc.write_text(text[:at] + note + "\n\n" + text[at:])
+    for _ in range(2):
+        assert suite_results.main(argv) == 0
+        text = doc.read_text()
+        assert text.count(note) == 1 and text.index(note) < text.index("## Suite `town01-easy`")
